@@ -1,0 +1,36 @@
+"""tddp: stochastic DDP through temporally decomposed, learned dynamics.
+
+Importing tddp loads no plugin entry points; they are loaded on the first lookup of a
+plugin name that is not registered yet.
+"""
+
+from tddp.core.errors import (
+    DatabaseError,
+    EpisodeFailure,
+    GraphError,
+    PluginError,
+    TddpError,
+    ValidationError,
+)
+from tddp.core.graph import ProcessContext, StageContext
+from tddp.core.protocols import Environment, Model, Planner, Reward
+from tddp.core.registry import (
+    PluginConfig,
+    environment,
+    executor,
+    make,
+    model,
+    planner,
+    reward,
+)
+from tddp.core.schema import Evaluation as EvaluationSpec
+from tddp.core.schema import Process, Stage, TaskSpec
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DatabaseError", "Environment", "EpisodeFailure", "EvaluationSpec", "GraphError", "Model",
+    "Planner", "PluginConfig", "PluginError", "Process", "ProcessContext", "Reward", "Stage",
+    "StageContext", "TaskSpec", "TddpError", "ValidationError", "environment", "executor",
+    "make", "model", "planner", "reward",
+]

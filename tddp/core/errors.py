@@ -1,0 +1,39 @@
+"""tddp's exceptions. Every one carries a message written for the person who caused it."""
+
+from __future__ import annotations
+
+
+class TddpError(Exception):
+    """Base of every error tddp raises on purpose."""
+
+
+class PluginError(TddpError):
+    """An unknown, duplicate or malformed plugin."""
+
+
+class ValidationError(TddpError):
+    """A task or experiment definition is invalid; ``problems`` lists each located problem."""
+
+    def __init__(self, problems: list[str] | str, source: str | None = None):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        self.source = source
+        super().__init__("\n".join(self.problems))
+
+
+class GraphError(ValidationError):
+    """The stages and processes do not form a valid graph."""
+
+
+class EpisodeFailure(TddpError):
+    """An environment could not complete an episode (simulator error, NaN observation...).
+
+    The learning loop records the episode as failed with ``reason`` and goes on.
+    """
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+class DatabaseError(TddpError):
+    """The episode database cannot be opened or written as asked."""

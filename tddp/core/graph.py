@@ -1,0 +1,280 @@
+"""The graph of stages and processes, built and checked from a :class:`TaskSpec`.
+
+Vectors follow the stages' declared order. A process's input vector is its input
+stages' states concatenated in the order of ``from``, followed by those stages'
+actions in the same order (DESIGN §3).
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+import pydantic
+
+from tddp.core import registry
+from tddp.core.errors import GraphError, PluginError, TddpError
+from tddp.core.loader import LineMap, Location, pydantic_problems
+from tddp.core.schema import Stage, TaskSpec
+
+
+def _bounds_array(values: dict[str, Any] | None) -> np.ndarray:
+    """(D, 2) array of [low, high]; NaN where a dimension is unbounded."""
+    if not values:
+        return np.zeros((0, 2))
+    return np.array(
+        [(np.nan, np.nan) if b is None else (float(b[0]), float(b[1])) for b in values.values()],
+        dtype=float,
+    ).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a reward plugin is told about its stage."""
+
+    name: str
+    state_names: tuple[str, ...]
+    state_bounds: np.ndarray  # (D, 2), NaN where unbounded
+
+    @property
+    def dim(self) -> int:
+        return len(self.state_names)
+
+
+@dataclass(frozen=True)
+class ProcessContext:
+    """What a model plugin is told about its process.
+
+    The input is ``[x_from[0], x_from[1], ..., a_from[0], a_from[1], ...]`` of dimension
+    ``state_dim + action_dim``; the output is the ``to`` stage's state.
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    output: str
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_bounds: np.ndarray  # (D_in, 2), NaN where unbounded
+    output_bounds: np.ndarray  # (D_out, 2)
+    state_dim: int
+    action_dim: int
+
+    @property
+    def input_dim(self) -> int:
+        return self.state_dim + self.action_dim
+
+    @property
+    def output_dim(self) -> int:
+        return len(self.output_names)
+
+
+@dataclass
+class StageInfo:
+    name: str
+    spec: Stage
+    context: StageContext
+    action_names: tuple[str, ...]
+    action_bounds: np.ndarray  # (A, 2)
+    reward: Any = None
+
+    @property
+    def dim(self) -> int:
+        return self.context.dim
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_names)
+
+
+@dataclass
+class ProcessInfo:
+    index: int
+    inputs: tuple[str, ...]
+    output: str
+    context: ProcessContext
+    model: Any = None
+    # Where each input stage's state and action sit in the process's input vector.
+    state_slices: dict[str, slice] = field(default_factory=dict)
+    action_slices: dict[str, slice] = field(default_factory=dict)
+
+
+class Graph:
+    """Stages, processes and their order; built by :func:`build_graph`."""
+
+    def __init__(self, stages: dict[str, StageInfo], processes: list[ProcessInfo],
+                 digraph: nx.DiGraph):
+        self.stages = stages
+        self.processes = processes
+        self.digraph = digraph
+        self.order = list(nx.lexicographical_topological_sort(
+            digraph, key=list(stages).index))
+        self.producer: dict[str, ProcessInfo] = {p.output: p for p in processes}
+        self.consumers: dict[str, list[ProcessInfo]] = {s: [] for s in stages}
+        for process in processes:
+            for name in process.inputs:
+                self.consumers[name].append(process)
+        rank = {name: i for i, name in enumerate(self.order)}
+        self.process_order = sorted(processes, key=lambda p: rank[p.output])
+        self._descendants: dict[str, list[str]] = {}
+
+    @property
+    def roots(self) -> list[str]:
+        """Stages no process produces: observed at the start of an episode."""
+        return [s for s in self.order if s not in self.producer]
+
+    def descendants(self, stage: str) -> list[str]:
+        """Stages after ``stage`` (reachable through processes), in topological order."""
+        if stage not in self._descendants:
+            below = nx.descendants(self.digraph, stage)
+            self._descendants[stage] = [s for s in self.order if s in below]
+        return self._descendants[stage]
+
+    def action_stages(self, stage: str) -> list[str]:
+        """``stage`` and the stages after it that have an action: what a plan chooses."""
+        return [s for s in [stage, *self.descendants(stage)] if self.stages[s].action_dim]
+
+    def check_stage(self, stage: str) -> StageInfo:
+        if stage not in self.stages:
+            close = difflib.get_close_matches(stage, list(self.stages), n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+            raise TddpError(
+                f"no stage {stage!r} in this task{hint} (stages: {', '.join(self.stages)})"
+            )
+        return self.stages[stage]
+
+
+def _build_plugin(kind: str, block: dict[str, Any], context: Any, loc: Location,
+                  lines: LineMap, problems: list[str]) -> Any:
+    try:
+        entry, config = registry.config_of(kind, block)
+    except PluginError as error:
+        problems.append(lines.message(loc + ("plugin",), str(error)))
+        return None
+    except pydantic.ValidationError as error:
+        problems.extend(pydantic_problems(error, lines, loc))
+        return None
+    try:
+        return entry.factory(config, context)
+    except (ValueError, TypeError, TddpError) as error:
+        problems.append(lines.message(loc, f"{kind} {block['plugin']!r}: {error}"))
+        return None
+
+
+def _missing_stage(name: str, stages: dict[str, Stage]) -> str:
+    close = difflib.get_close_matches(name, list(stages), n=2, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+    return f"stage {name!r} does not exist{hint} (stages: {', '.join(stages)})"
+
+
+def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
+    """Check the graph and build every model and reward; raises :class:`GraphError`."""
+    lines = lines or LineMap()
+    problems: list[str] = []
+    stages: dict[str, StageInfo] = {}
+    for name, stage in spec.stages.items():
+        context = StageContext(name, tuple(stage.state), _bounds_array(stage.state))
+        stages[name] = StageInfo(
+            name, stage, context, tuple(stage.action or ()), _bounds_array(stage.action)
+        )
+
+    digraph = nx.DiGraph()
+    digraph.add_nodes_from(spec.stages)
+    producers: dict[str, int] = {}
+    processes: list[ProcessInfo] = []
+    for index, process in enumerate(spec.processes):
+        loc = ("processes", index)
+        ok = True
+        if len(set(process.inputs)) != len(process.inputs):
+            problems.append(lines.message(loc + ("from",), "an input stage is listed twice"))
+            ok = False
+        for j, name in enumerate(process.inputs):
+            if name not in spec.stages:
+                problems.append(lines.message(loc + ("from", j), _missing_stage(name, spec.stages)))
+                ok = False
+        if process.output not in spec.stages:
+            problems.append(lines.message(loc + ("to",), _missing_stage(process.output,
+                                                                        spec.stages)))
+            ok = False
+        elif process.output in producers:
+            problems.append(lines.message(
+                loc + ("to",),
+                f"stage {process.output!r} is produced by two processes "
+                f"(processes[{producers[process.output]}] and processes[{index}]); "
+                "each stage has at most one producing process",
+            ))
+            ok = False
+        else:
+            producers[process.output] = index
+        if not ok:
+            continue
+        for name in process.inputs:
+            digraph.add_edge(name, process.output)
+        state_names, action_names, bounds, action_bounds = [], [], [], []
+        state_slices, action_slices = {}, {}
+        offset = 0
+        for name in process.inputs:
+            info = stages[name]
+            state_slices[name] = slice(offset, offset + info.dim)
+            offset += info.dim
+            state_names += [f"{name}.{d}" for d in info.context.state_names]
+            bounds.append(info.context.state_bounds)
+        state_dim = offset
+        for name in process.inputs:
+            info = stages[name]
+            if info.action_dim:
+                action_slices[name] = slice(offset, offset + info.action_dim)
+                offset += info.action_dim
+                action_names += [f"{name}.{a}" for a in info.action_names]
+                action_bounds.append(info.action_bounds)
+        out = stages[process.output]
+        context = ProcessContext(
+            name=f"{'+'.join(process.inputs)}->{process.output}",
+            inputs=tuple(process.inputs),
+            output=process.output,
+            input_names=tuple(state_names + action_names),
+            output_names=tuple(f"{process.output}.{d}" for d in out.context.state_names),
+            input_bounds=np.concatenate(bounds + action_bounds).reshape(-1, 2),
+            output_bounds=out.context.state_bounds,
+            state_dim=state_dim,
+            action_dim=offset - state_dim,
+        )
+        processes.append(ProcessInfo(index, tuple(process.inputs), process.output, context,
+                                     state_slices=state_slices, action_slices=action_slices))
+
+    cycles = list(nx.simple_cycles(digraph))
+    if cycles:
+        involved = sorted({s for cycle in cycles for s in cycle}, key=list(spec.stages).index)
+        shown = " -> ".join(cycles[0] + [cycles[0][0]])
+        problems.append(lines.message(
+            ("processes",),
+            f"Circular dependencies exist among the following {len(involved)} stage(s): "
+            f"{', '.join(involved)} (for example {shown}); processes must form a DAG",
+        ))
+
+    fed = {name for p in processes for name in p.inputs}
+    for name, info in stages.items():
+        if info.action_dim and name not in fed:
+            problems.append(lines.message(
+                ("stages", name, "action"),
+                f"stage {name!r} has an action but feeds no process, so the action "
+                "could never matter; add a process from it or remove the action",
+            ))
+
+    if problems:
+        raise GraphError(problems, lines.source)
+
+    for process in processes:
+        loc = ("processes", process.index, "model")
+        block = spec.processes[process.index].model
+        process.model = _build_plugin("model", block, process.context, loc, lines, problems)
+    for name, info in stages.items():
+        if info.spec.reward is not None:
+            loc = ("stages", name, "reward")
+            info.reward = _build_plugin("reward", info.spec.reward, info.context, loc, lines,
+                                        problems)
+    if problems:
+        raise GraphError(problems, lines.source)
+    return Graph(stages, processes, digraph)

@@ -1,0 +1,211 @@
+"""The plugin registry: models, rewards, planners, environments and executors by name.
+
+Plugins register with the decorators of this module (re-exported as ``tddp.model`` etc.).
+Installed distributions add plugins through the entry-point group ``tddp.plugins``; those
+are imported lazily, on the first lookup of a name that is not registered yet (or by
+:func:`load_entry_points`), never at ``import tddp``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.metadata
+import importlib.util
+import sys
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pydantic
+
+from tddp.core.errors import PluginError
+
+KINDS = ("model", "reward", "planner", "environment", "executor")
+ENTRY_POINT_GROUP = "tddp.plugins"
+
+
+class PluginConfig(pydantic.BaseModel):
+    """Base of every plugin's ``Config``: unknown keys are errors and configs are frozen."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered plugin."""
+
+    kind: str
+    name: str
+    factory: Any
+    origin: str
+
+
+_entries: dict[str, dict[str, Entry]] = {kind: {} for kind in KINDS}
+_entry_points_loaded = False
+_builtins_loaded = False
+
+
+def _origin_of(obj: Any) -> str:
+    module = getattr(obj, "__module__", None) or "?"
+    return _current_origin or module
+
+
+_current_origin: str | None = None
+
+
+def register(kind: str, name: str, factory: Any, origin: str | None = None) -> Any:
+    """Register ``factory`` (a class with a pydantic ``Config``) as plugin ``name`` of ``kind``."""
+    if kind not in KINDS:
+        raise PluginError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
+    if not isinstance(name, str) or not name:
+        raise PluginError(f"a {kind} plugin needs a non-empty string name, got {name!r}")
+    config = getattr(factory, "Config", None)
+    if not (isinstance(config, type) and issubclass(config, pydantic.BaseModel)):
+        raise PluginError(
+            f"{kind} plugin {name!r} ({factory!r}) needs a pydantic `Config` class attribute"
+        )
+    existing = _entries[kind].get(name)
+    if existing is not None:
+        if existing.factory is factory:
+            return factory
+        raise PluginError(
+            f"duplicate {kind} plugin name {name!r}: already registered from {existing.origin}"
+        )
+    _entries[kind][name] = Entry(kind, name, factory, origin or _origin_of(factory))
+    return factory
+
+
+def _decorator(kind: str) -> Callable[[str], Callable[[Any], Any]]:
+    def decorator(name: str) -> Callable[[Any], Any]:
+        def wrap(factory: Any) -> Any:
+            register(kind, name, factory)
+            factory.plugin_name = name
+            return factory
+
+        return wrap
+
+    decorator.__name__ = kind
+    decorator.__doc__ = f"Class decorator: register a {kind} plugin under ``name``."
+    return decorator
+
+
+model = _decorator("model")
+reward = _decorator("reward")
+planner = _decorator("planner")
+environment = _decorator("environment")
+executor = _decorator("executor")
+
+
+def _load_builtins() -> None:
+    global _builtins_loaded
+    if _builtins_loaded:
+        return
+    _builtins_loaded = True
+    importlib.import_module("tddp.plugins")
+
+
+def load_entry_points() -> list[str]:
+    """Import every ``tddp.plugins`` entry point once; warn about (and skip) broken ones.
+
+    Returns the names of the entry points that failed.
+    """
+    global _entry_points_loaded, _current_origin
+    _load_builtins()
+    if _entry_points_loaded:
+        return []
+    _entry_points_loaded = True
+    failed = []
+    for point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        dist = getattr(point.dist, "name", None) or "?"
+        _current_origin = f"entry point {point.name} ({dist})"
+        try:
+            loaded = point.load()
+            if callable(loaded) and not isinstance(loaded, type):
+                loaded()
+        except Exception as error:  # a broken plugin must not break tddp
+            failed.append(point.name)
+            warnings.warn(
+                f"tddp plugin entry point {point.name!r} ({point.value}, from {dist}) "
+                f"failed to load and is skipped: {type(error).__name__}: {error}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        finally:
+            _current_origin = None
+    return failed
+
+
+def load_module(path_or_name: str) -> None:
+    """Import a plugin module given as a file path or a dotted module name."""
+    global _current_origin
+    path = Path(path_or_name)
+    _current_origin = str(path_or_name)
+    try:
+        if path.suffix == ".py" or path.exists():
+            if not path.is_file():
+                raise PluginError(f"{path_or_name}: no such plugin file")
+            module_name = f"tddp_user_plugins_{abs(hash(str(path.resolve())))}"
+            if module_name in sys.modules:
+                return
+            spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[module_name] = module
+            try:
+                spec.loader.exec_module(module)
+            except Exception:
+                del sys.modules[module_name]
+                raise
+        else:
+            importlib.import_module(path_or_name)
+    finally:
+        _current_origin = None
+
+
+def lookup(kind: str, name: str) -> Entry:
+    """The plugin ``name`` of ``kind``; loads entry points once if it is not registered yet."""
+    if kind not in KINDS:
+        raise PluginError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
+    _load_builtins()
+    entry = _entries[kind].get(name)
+    if entry is None and not _entry_points_loaded:
+        load_entry_points()
+        entry = _entries[kind].get(name)
+    if entry is None:
+        known = sorted(_entries[kind])
+        close = difflib.get_close_matches(str(name), known, n=3, cutoff=0.5)
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        listing = ", ".join(known) or "none"
+        raise PluginError(f"unknown {kind} plugin {name!r}{hint} (registered: {listing})")
+    return entry
+
+
+def entries(kind: str | None = None) -> list[Entry]:
+    """Every registered plugin (of one kind, or all), after loading the entry points."""
+    load_entry_points()
+    kinds = [kind] if kind else list(KINDS)
+    return [e for k in kinds for _, e in sorted(_entries[k].items())]
+
+
+def config_of(kind: str, block: Mapping[str, Any]) -> tuple[Entry, pydantic.BaseModel]:
+    """Validate a plugin block ``{"plugin": name, **options}``; returns the entry and its Config."""
+    if not isinstance(block, Mapping):
+        raise PluginError(f"a {kind} block must be a mapping with a 'plugin' key, got {block!r}")
+    if "plugin" not in block:
+        raise PluginError(f"a {kind} block needs a 'plugin' key naming a registered {kind}")
+    options = {k: v for k, v in block.items() if k != "plugin"}
+    entry = lookup(kind, block["plugin"])
+    return entry, entry.factory.Config.model_validate(options)
+
+
+def make(kind: str, block: Mapping[str, Any], context: Any = None) -> Any:
+    """Build the plugin that ``block`` names: ``factory(config, context)``.
+
+    ``context`` is kind-specific: a :class:`tddp.core.graph.ProcessContext` for models, a
+    :class:`tddp.core.graph.StageContext` for rewards, the task for environments and
+    planners, ``None`` for executors.
+    """
+    entry, config = config_of(kind, block)
+    return entry.factory(config, context)

@@ -1,0 +1,155 @@
+"""The task definition: pydantic models equal to the YAML task-file format (DESIGN §3).
+
+A task built in Python from these classes and the same task loaded from YAML are the
+same object and evaluate identically::
+
+    spec = TaskSpec(
+        name="toy",
+        stages={"start": Stage(state={"p": (-1, 1)}, action={"u": (-0.5, 0.5)}),
+                "end": Stage(state={"r": None}, reward={"plugin": "quadratic",
+                                                        "target": {"r": 0.3}})},
+        processes=[Process(inputs=["start"], output="end",
+                           model={"plugin": "linear", "A": [[1.0]], "B": [[1.0]]})],
+    )
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+import pydantic
+from pydantic import Field
+
+Bound = tuple[float, float] | None
+PluginBlock = Annotated[dict[str, Any], Field(description="{plugin: NAME, ...its options}")]
+
+_STRICT = pydantic.ConfigDict(extra="forbid", populate_by_name=True)
+
+
+def _check_bounds(values: dict[str, Bound], what: str) -> dict[str, Bound]:
+    for name, bound in values.items():
+        if not name or not isinstance(name, str):
+            raise ValueError(f"{what} names must be non-empty strings, got {name!r}")
+        if bound is None:
+            continue
+        low, high = bound
+        if math.isnan(low) or math.isnan(high):
+            raise ValueError(f"{what} {name!r}: bounds must be numbers, got [{low}, {high}]")
+        if not low < high:
+            raise ValueError(f"{what} {name!r}: low must be below high, got [{low}, {high}]")
+    return values
+
+
+def _check_block(block: dict[str, Any] | None) -> dict[str, Any] | None:
+    if block is None:
+        return None
+    plugin = block.get("plugin")
+    if not isinstance(plugin, str) or not plugin:
+        raise ValueError("a plugin block needs a 'plugin' key naming a registered plugin")
+    return block
+
+
+class Stage(pydantic.BaseModel):
+    """A node of the graph: named state dimensions, an optional action, an optional reward."""
+
+    model_config = _STRICT
+
+    state: dict[str, Bound] = Field(
+        description="State dimensions in order: name -> [low, high], or null for unbounded."
+    )
+    action: dict[str, tuple[float, float]] | None = Field(
+        default=None,
+        description="Action dimensions in order: name -> [low, high] (bounds are required).",
+    )
+    reward: PluginBlock | None = Field(
+        default=None, description="Reward plugin block on this stage's state, R_n(x_n)."
+    )
+    description: str = Field(default="", description="Free text for people.")
+
+    @pydantic.field_validator("state")
+    @classmethod
+    def _state(cls, value: dict[str, Bound]) -> dict[str, Bound]:
+        if not value:
+            raise ValueError("a stage needs at least one state dimension")
+        return _check_bounds(value, "state dimension")
+
+    @pydantic.field_validator("action")
+    @classmethod
+    def _action(cls, value: dict[str, tuple[float, float]] | None):
+        if value is None:
+            return None
+        if not value:
+            raise ValueError("an action needs at least one dimension (omit it for none)")
+        return _check_bounds(value, "action dimension")
+
+    @pydantic.field_validator("reward")
+    @classmethod
+    def _reward(cls, value):
+        return _check_block(value)
+
+
+class Process(pydantic.BaseModel):
+    """An edge group: maps the states and actions of ``from`` stages to the ``to`` stage."""
+
+    model_config = _STRICT
+
+    inputs: list[str] = Field(
+        alias="from", min_length=1, description="Input stages, in the order of concatenation."
+    )
+    output: str = Field(alias="to", description="The stage this process produces.")
+    model: PluginBlock = Field(description="Model plugin block, F_n.")
+
+    @pydantic.field_validator("model")
+    @classmethod
+    def _model(cls, value):
+        return _check_block(value)
+
+
+class Evaluation(pydantic.BaseModel):
+    """The evaluation J_n: ``sum`` of expected rewards (Eq. 1) or ``ucb`` (Eq. 2)."""
+
+    model_config = _STRICT
+
+    kind: Literal["sum", "ucb"] = Field(default="sum", description="sum (Eq. 1) or ucb (Eq. 2).")
+    f_ucb: float = Field(default=1.0, description="UCB coefficient f_UCB of Eq. 2.")
+
+
+class TaskSpec(pydantic.BaseModel):
+    """A whole task: stages, processes, evaluation, planner and environment."""
+
+    model_config = _STRICT
+
+    name: str = Field(min_length=1, description="Task name; recorded with every episode.")
+    description: str = Field(default="", description="Free text for people.")
+    stages: dict[str, Stage] = Field(min_length=1, description="Stages by name.")
+    processes: list[Process] = Field(default_factory=list, description="Processes (edges).")
+    evaluation: Evaluation = Field(default_factory=Evaluation, description="Evaluation J_n.")
+    planner: PluginBlock = Field(
+        default_factory=lambda: {"plugin": "gd"}, description="Planner plugin block."
+    )
+    environment: PluginBlock | None = Field(
+        default=None, description="Environment plugin block (needed for learning)."
+    )
+
+    @pydantic.field_validator("planner", "environment")
+    @classmethod
+    def _blocks(cls, value):
+        return _check_block(value)
+
+
+def field_docs() -> dict[str, str]:
+    """Every field of the schema, dotted (``stages.*.state``), with its description."""
+    out: dict[str, str] = {}
+
+    def walk(model: type[pydantic.BaseModel], prefix: str) -> None:
+        for name, field in model.model_fields.items():
+            key = f"{prefix}{field.alias or name}"
+            out[key] = field.description or ""
+            sub = {"stages": (Stage, ".*."), "processes": (Process, "[]."),
+                   "evaluation": (Evaluation, ".")}.get(name if model is TaskSpec else "")
+            if sub:
+                walk(sub[0], key + sub[1])
+
+    walk(TaskSpec, "")
+    return out
