@@ -25,11 +25,15 @@ from tddp.core.registry import (
 )
 from tddp.core.schema import Evaluation as EvaluationSpec
 from tddp.core.schema import Process, Stage, TaskSpec
+from tddp.core.task import Evaluation, Plan, Problem, Task, load_task
+from tddp.plugins.models.function import function_model
+from tddp.plugins.rewards.function import function_reward
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "DatabaseError", "Environment", "EpisodeFailure", "EvaluationSpec", "GraphError", "Model",
+    "DatabaseError", "Environment", "Evaluation", "Plan", "Problem", "Task",
+    "function_model", "function_reward", "load_task", "EpisodeFailure", "EvaluationSpec", "GraphError", "Model",
     "Planner", "PluginConfig", "PluginError", "Process", "ProcessContext", "Reward", "Stage",
     "StageContext", "TaskSpec", "TddpError", "ValidationError", "environment", "executor",
     "make", "model", "planner", "reward",

@@ -1,1 +1,3 @@
 """Standard environments."""
+
+from tddp.plugins.environments import simulated  # noqa: F401

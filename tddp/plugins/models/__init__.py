@@ -1,1 +1,3 @@
 """Standard models."""
+
+from tddp.plugins.models import function, linear  # noqa: F401

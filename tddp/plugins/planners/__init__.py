@@ -1,1 +1,3 @@
 """Standard planners."""
+
+from tddp.plugins.planners import random  # noqa: F401

@@ -1,0 +1,300 @@
+"""The task: a validated definition, its graph, and evaluation/planning in dict form."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pydantic
+
+from tddp.core import registry
+from tddp.core.errors import PluginError, TddpError, ValidationError
+from tddp.core.evaluation import (
+    BatchEvaluation,
+    Criterion,
+    ExpectedReward,
+    evaluate,
+    forward,
+)
+from tddp.core.graph import Graph, build_graph
+from tddp.core.loader import LineMap, pydantic_problems, read_yaml, require_mapping
+from tddp.core.schema import TaskSpec
+
+Belief = Mapping[str, tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class Evaluation:
+    """The result of :meth:`Task.evaluate` for one action sequence.
+
+    ``gradient`` has the nesting of the actions (``{stage: {action name: ∂J/∂a}}``);
+    ``beliefs`` maps every predicted stage to ``(mean (D,), cov (D, D))``; ``expected``
+    and ``variance`` map rewarded stages to E[R] and var[R].
+    """
+
+    value: float
+    gradient: dict[str, dict[str, float]]
+    beliefs: dict[str, tuple[np.ndarray, np.ndarray]]
+    expected: dict[str, float]
+    variance: dict[str, float]
+
+
+@dataclass
+class Plan:
+    """Actions for the planned stage and every later stage, and the predicted J.
+
+    ``actions`` has the nesting ``{stage: {action name: value}}``; ``vector`` is the
+    same actions as a flat array in :attr:`Problem.slices` order.
+    """
+
+    actions: dict[str, dict[str, float]]
+    value: float
+    seconds: float = 0.0
+    iterations: int = 0
+    planner: str = ""
+    vector: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    random: bool = False  # chosen at random because a model could not predict yet
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Problem:
+    """Planning from one stage: the action stages as one flat vector, evaluated in batches.
+
+    ``evaluate(flat (B, K))`` returns a :class:`BatchEvaluation` whose ``gradient`` maps
+    each action stage to (B, A); :meth:`flat_gradient` joins them into (B, K).
+    """
+
+    def __init__(self, task: Task, stage: str, belief: Belief):
+        self.task = task
+        self.graph = task.graph
+        self.stage = stage
+        self.belief = dict(belief)
+        self.plan_stages = self.graph.action_stages(stage)
+        self.slices: dict[str, slice] = {}
+        offset = 0
+        for name in self.plan_stages:
+            dim = self.graph.stages[name].action_dim
+            self.slices[name] = slice(offset, offset + dim)
+            offset += dim
+        self.dim = offset
+        self.bounds = (
+            np.concatenate([self.graph.stages[s].action_bounds for s in self.plan_stages])
+            if self.plan_stages
+            else np.zeros((0, 2))
+        )
+        self.criterion = task.criterion
+
+    @property
+    def ready(self) -> bool:
+        """Whether every model this plan depends on can predict."""
+        below = set(self.graph.descendants(self.stage))
+        return all(p.model.ready for p in self.graph.processes if p.output in below)
+
+    def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        flat = np.asarray(flat, float).reshape(-1, self.dim)
+        return {name: flat[:, where] for name, where in self.slices.items()}
+
+    def join(self, actions: Mapping[str, np.ndarray]) -> np.ndarray:
+        parts = [np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
+                 for name in self.plan_stages]
+        return np.concatenate(parts, axis=1) if parts else np.zeros((1, 0))
+
+    def clip(self, flat: np.ndarray) -> np.ndarray:
+        return np.clip(flat, self.bounds[:, 0], self.bounds[:, 1])
+
+    def random(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """``count`` action vectors uniform within the bounds (count, K)."""
+        return rng.uniform(self.bounds[:, 0], self.bounds[:, 1], size=(count, self.dim))
+
+    def evaluate(self, flat: np.ndarray, criterion: Criterion | None = None,
+                 gradient: bool = True) -> BatchEvaluation:
+        rollout = forward(self.graph, self.stage, self.belief, self.split(flat))
+        return evaluate(self.graph, rollout, criterion or self.criterion, gradient)
+
+    def flat_gradient(self, result: BatchEvaluation) -> np.ndarray:
+        return self.join(result.gradient)
+
+    def to_plan(self, flat: np.ndarray, value: float, **info: Any) -> Plan:
+        flat = np.asarray(flat, float).reshape(self.dim)
+        actions = {
+            name: dict(zip(self.graph.stages[name].action_names,
+                           map(float, flat[where]), strict=True))
+            for name, where in self.slices.items()
+        }
+        return Plan(actions=actions, value=float(value), vector=flat.copy(), **info)
+
+
+class Task:
+    """A validated task: its definition (``spec``), graph, criterion, planner and hash."""
+
+    def __init__(self, spec: TaskSpec, lines: LineMap | None = None, source: str | None = None):
+        self.spec = spec
+        self.source = source
+        self.lines = lines or LineMap(source)
+        self.graph: Graph = build_graph(spec, self.lines)
+        self.criterion = ExpectedReward(spec.evaluation.kind, spec.evaluation.f_ucb)
+        problems: list[str] = []
+        self._check_block("planner", spec.planner, ("planner",), problems)
+        if spec.environment is not None:
+            self._check_block("environment", spec.environment, ("environment",), problems)
+        if problems:
+            raise ValidationError(problems, source)
+        self._planner = None
+
+    def _check_block(self, kind, block, loc, problems) -> None:
+        try:
+            registry.config_of(kind, block)
+        except PluginError as error:
+            problems.append(self.lines.message(loc + ("plugin",), str(error)))
+        except pydantic.ValidationError as error:
+            problems.extend(pydantic_problems(error, self.lines, loc))
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def hash(self) -> str:
+        """SHA-256 of the canonical definition (what a database was written for)."""
+        canonical = json.dumps(self.spec.model_dump(mode="json", by_alias=True),
+                               sort_keys=True, default=repr)
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+    @property
+    def stages(self) -> list[str]:
+        return list(self.graph.stages)
+
+    # -- vectors <-> dicts -------------------------------------------------------------
+    def state_vector(self, stage: str, state: Mapping[str, float] | np.ndarray) -> np.ndarray:
+        info = self.graph.check_stage(stage)
+        if isinstance(state, Mapping):
+            missing = [d for d in info.context.state_names if d not in state]
+            extra = [k for k in state if k not in info.context.state_names]
+            if missing or extra:
+                raise TddpError(
+                    f"state of stage {stage!r}: expected dimensions "
+                    f"{list(info.context.state_names)}"
+                    + (f"; missing {missing}" if missing else "")
+                    + (f"; unknown {extra}" if extra else "")
+                )
+            return np.array([float(state[d]) for d in info.context.state_names])
+        vector = np.asarray(state, float).reshape(-1)
+        if vector.shape != (info.dim,):
+            raise TddpError(f"state of stage {stage!r}: expected {info.dim} values, "
+                            f"got {vector.shape}")
+        return vector
+
+    def action_vector(self, stage: str, action: Mapping[str, float] | np.ndarray) -> np.ndarray:
+        info = self.graph.check_stage(stage)
+        if not info.action_dim:
+            raise TddpError(f"stage {stage!r} has no action")
+        if isinstance(action, Mapping):
+            missing = [a for a in info.action_names if a not in action]
+            extra = [k for k in action if k not in info.action_names]
+            if missing or extra:
+                raise TddpError(
+                    f"action of stage {stage!r}: expected {list(info.action_names)}"
+                    + (f"; missing {missing}" if missing else "")
+                    + (f"; unknown {extra}" if extra else "")
+                )
+            return np.array([float(action[a]) for a in info.action_names])
+        vector = np.asarray(action, float).reshape(-1)
+        if vector.shape != (info.action_dim,):
+            raise TddpError(f"action of stage {stage!r}: expected {info.action_dim} values")
+        return vector
+
+    def belief(self, stage: str, state, observed: Mapping[str, Any] | None = None) -> dict:
+        """Known states as beliefs with zero covariance (the planned-from state is exact)."""
+        out = {}
+        for name, value in {**(observed or {}), stage: state}.items():
+            vector = self.state_vector(name, value)
+            out[name] = (vector, np.zeros((vector.size, vector.size)))
+        return out
+
+    # -- the public surface ------------------------------------------------------------
+    def problem(self, stage: str, belief: Belief) -> Problem:
+        self.graph.check_stage(stage)
+        return Problem(self, stage, belief)
+
+    def evaluate(self, stage: str, state, actions: Mapping[str, Mapping[str, float]],
+                 observed: Mapping[str, Any] | None = None,
+                 criterion: Criterion | None = None) -> Evaluation:
+        """J from ``stage`` for one action sequence, with ∂J/∂a, beliefs, E[R], var[R]."""
+        problem = self.problem(stage, self.belief(stage, state, observed))
+        unknown = [s for s in actions if s not in problem.slices]
+        if unknown:
+            raise TddpError(f"actions given for {unknown}, but planning from {stage!r} chooses "
+                            f"the actions of {problem.plan_stages} only")
+        missing = [s for s in problem.plan_stages if s not in actions]
+        if missing:
+            raise TddpError(f"evaluating from {stage!r} needs actions for {missing}")
+        flat = problem.join({s: self.action_vector(s, a) for s, a in actions.items()})
+        result = problem.evaluate(flat, criterion)
+        rollout = result.rollout
+        gradient = {
+            s: dict(zip(self.graph.stages[s].action_names, map(float, g[0]), strict=True))
+            for s, g in result.gradient.items()
+        }
+        return Evaluation(
+            value=float(result.value[0]),
+            gradient=gradient,
+            beliefs={s: (rollout.means[s][0], rollout.covs[s][0]) for s in rollout.stages},
+            expected={s: float(v[0]) for s, v in result.expected.items()},
+            variance={s: float(v[0]) for s, v in result.variance.items()},
+        )
+
+    def planner(self, block: Mapping[str, Any] | None = None):
+        """The planner plugin (the task's own unless ``block`` is given)."""
+        if block is not None:
+            return registry.make("planner", block, self)
+        if self._planner is None:
+            self._planner = registry.make("planner", self.spec.planner, self)
+        return self._planner
+
+    def plan(self, stage: str, state, database=None, observed=None, seed: int | None = None,
+             rng: np.random.Generator | None = None, planner=None) -> Plan:
+        """Choose the actions of ``stage`` and every later stage from a known ``state``."""
+        rng = rng if rng is not None else np.random.default_rng(seed)
+        problem = self.problem(stage, self.belief(stage, state, observed))
+        planner = planner or self.planner()
+        began = time.perf_counter()
+        if problem.dim == 0:
+            plan = Plan(actions={}, value=float(problem.evaluate(np.zeros((1, 0)),
+                                                                 gradient=False).value[0]))
+        else:
+            plan = planner.plan(problem, stage, problem.belief, database, rng)
+        plan.seconds = time.perf_counter() - began
+        plan.planner = plan.planner or getattr(type(planner), "plugin_name", "")
+        return plan
+
+    def environment(self, block: Mapping[str, Any] | None = None):
+        block = block or self.spec.environment
+        if block is None:
+            raise TddpError(f"task {self.name!r} has no environment block")
+        return registry.make("environment", block, self)
+
+
+def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:
+    """A validated :class:`Task` from a YAML path, a dict or a :class:`TaskSpec`.
+
+    Raises :class:`ValidationError` whose ``problems`` name file, line and field.
+    """
+    if isinstance(source, TaskSpec):
+        return Task(source)
+    if isinstance(source, Mapping):
+        data, lines, name = source, LineMap("<task>"), None
+    else:
+        data, lines = read_yaml(source)
+        name = str(source)
+    data = require_mapping(data, lines)
+    try:
+        spec = TaskSpec.model_validate(data)
+    except pydantic.ValidationError as error:
+        raise ValidationError(pydantic_problems(error, lines), name) from None
+    return Task(spec, lines, name)

@@ -1,0 +1,55 @@
+"""``function`` rewards: a plain R(x (B, D)) -> (B,), expanded numerically (Eq. 3, 4).
+
+From Python, ``{"plugin": "function", "f": callable}``; from a task file, register the
+function with ``@tddp.function_reward("name")`` and use ``name``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from tddp.core.protocols import Reward
+from tddp.core.registry import PluginConfig, register, reward
+
+
+class FunctionReward(Reward):
+    function: Callable | None = None
+
+    class Config(PluginConfig):
+        pass
+
+    def __init__(self, config, context=None):
+        super().__init__(config, context)
+        self.f = getattr(config, "f", None) or type(self).function
+
+    def value(self, x):
+        return np.asarray(self.f(x), float).reshape(x.shape[0])
+
+
+@reward("function")
+class CallableReward(FunctionReward):
+    """``function``: the callable given in the block (Python only)."""
+
+    class Config(PluginConfig):
+        f: Callable[..., Any] = Field(description="R(x (B, D)) -> (B,).")
+
+
+def function_reward(name: str):
+    """Decorator: register ``R(x (B, D)) -> (B,)`` as reward plugin ``name`` (no options)."""
+
+    def wrap(f: Callable) -> Callable:
+        cls = type(f"FunctionReward_{name}", (FunctionReward,), {
+            "function": staticmethod(f),
+            "__doc__": f.__doc__ or f"Function reward {name!r}.",
+            "__module__": getattr(f, "__module__", __name__),
+        })
+        register("reward", name, cls)
+        cls.plugin_name = name
+        f.reward_class = cls
+        return f
+
+    return wrap
