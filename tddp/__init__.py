@@ -4,6 +4,7 @@ Importing tddp loads no plugin entry points; they are loaded on the first lookup
 plugin name that is not registered yet.
 """
 
+from tddp.core.database import Database
 from tddp.core.errors import (
     DatabaseError,
     EpisodeFailure,
@@ -32,6 +33,7 @@ from tddp.plugins.rewards.function import function_reward
 __version__ = "0.1.0"
 
 __all__ = [
+    "Database",
     "DatabaseError", "Environment", "Evaluation", "Plan", "Problem", "Task",
     "function_model", "function_reward", "load_task", "EpisodeFailure", "EvaluationSpec", "GraphError", "Model",
     "Planner", "PluginConfig", "PluginError", "Process", "ProcessContext", "Reward", "Stage",
