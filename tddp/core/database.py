@@ -825,4 +825,5 @@ class Database:
 
     def __repr__(self) -> str:
         state = "closed" if self._connection is None else ("read-only" if self.readonly else "open")
-        return f"Database({str(self.path)!r}, task_name={self.task_name!r}, {state})"
+        task_name = getattr(self, "task_name", None)
+        return f"Database({str(self.path)!r}, task_name={task_name!r}, {state})"
