@@ -91,9 +91,9 @@ class ExpectedReward(Criterion):
             safe = std > 1e-12
             # d√var/dx̄ = (1 / (2√var)) · 2 Hᵀ Σ b = H Σ b / √var   (H symmetric)
             hsb = np.einsum("bij,bjk,bk->bi", expansion.hessian, cov, expansion.gradient)
-            grad = grad + self.f_ucb * np.where(safe[:, None], hsb / np.where(safe, std, 1.0)[:,
-                                                                                          None],
-                                                0.0)
+            grad = grad + self.f_ucb * np.where(
+                safe[:, None], hsb / np.where(safe, std, 1.0)[:, None], 0.0
+            )
         return value, grad, expected, variance
 
 
@@ -104,8 +104,12 @@ def _batch_size(arrays) -> int:
     return sizes.pop() if sizes else 1
 
 
-def forward(graph: Graph, start: str, belief: Mapping[str, tuple[np.ndarray, np.ndarray]],
-            actions: Mapping[str, np.ndarray]) -> Rollout:
+def forward(
+    graph: Graph,
+    start: str,
+    belief: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    actions: Mapping[str, np.ndarray],
+) -> Rollout:
     """Propagate beliefs from ``start`` through every stage after it.
 
     Args:
@@ -144,8 +148,9 @@ def forward(graph: Graph, start: str, belief: Mapping[str, tuple[np.ndarray, np.
             parts_cov.append(np.broadcast_to(covs[name], (batch,) + covs[name].shape[1:]))
         for name in process.action_slices:
             if name not in acts:
-                raise TddpError(f"no action given for stage {name!r} "
-                                f"(needed by process {process.context.name})")
+                raise TddpError(
+                    f"no action given for stage {name!r} (needed by process {process.context.name})"
+                )
             parts_mean.append(np.broadcast_to(acts[name], (batch, acts[name].shape[1])))
         ctx = process.context
         mean_in = np.concatenate(parts_mean, axis=1)
@@ -157,17 +162,20 @@ def forward(graph: Graph, start: str, belief: Mapping[str, tuple[np.ndarray, np.
             offset += d
         mean_out, cov_out, jac = process.model.predict(mean_in, cov_in)
         means[process.output] = np.asarray(mean_out, float).reshape(batch, ctx.output_dim)
-        covs[process.output] = np.asarray(cov_out, float).reshape(batch, ctx.output_dim,
-                                                                 ctx.output_dim)
+        covs[process.output] = np.asarray(cov_out, float).reshape(
+            batch, ctx.output_dim, ctx.output_dim
+        )
         rollout.jacobians[process.index] = np.asarray(jac, float).reshape(
-            batch, ctx.output_dim, ctx.input_dim)
+            batch, ctx.output_dim, ctx.input_dim
+        )
         rollout.processes.append(process.index)
         rollout.stages.append(process.output)
     return rollout
 
 
-def evaluate(graph: Graph, rollout: Rollout, criterion: Criterion,
-             gradient: bool = True) -> BatchEvaluation:
+def evaluate(
+    graph: Graph, rollout: Rollout, criterion: Criterion, gradient: bool = True
+) -> BatchEvaluation:
     """J of a rollout under ``criterion`` (the rewards of the stages after the start)."""
     batch = rollout.batch
     value = np.zeros(batch)

@@ -78,12 +78,15 @@ def expand(reward, mean: np.ndarray, cov: np.ndarray | None = None) -> Expansion
     """
     if hasattr(reward, "expansion"):
         value, gradient, hessian = reward.expansion(mean)
-        return Expansion(np.asarray(value, float), np.asarray(gradient, float),
-                         np.asarray(hessian, float))
+        return Expansion(
+            np.asarray(value, float), np.asarray(gradient, float), np.asarray(hessian, float)
+        )
     if hasattr(reward, "gradient") and hasattr(reward, "hessian"):
-        return Expansion(np.asarray(reward.value(mean), float),
-                         np.asarray(reward.gradient(mean), float),
-                         np.asarray(reward.hessian(mean), float))
+        return Expansion(
+            np.asarray(reward.value(mean), float),
+            np.asarray(reward.gradient(mean), float),
+            np.asarray(reward.hessian(mean), float),
+        )
     return numeric_expansion(reward.value, mean, numeric_steps(mean, cov))
 
 

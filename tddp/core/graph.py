@@ -104,13 +104,13 @@ class ProcessInfo:
 class Graph:
     """Stages, processes and their order; built by :func:`build_graph`."""
 
-    def __init__(self, stages: dict[str, StageInfo], processes: list[ProcessInfo],
-                 digraph: nx.DiGraph):
+    def __init__(
+        self, stages: dict[str, StageInfo], processes: list[ProcessInfo], digraph: nx.DiGraph
+    ):
         self.stages = stages
         self.processes = processes
         self.digraph = digraph
-        self.order = list(nx.lexicographical_topological_sort(
-            digraph, key=list(stages).index))
+        self.order = list(nx.lexicographical_topological_sort(digraph, key=list(stages).index))
         self.producer: dict[str, ProcessInfo] = {p.output: p for p in processes}
         self.consumers: dict[str, list[ProcessInfo]] = {s: [] for s in stages}
         for process in processes:
@@ -146,8 +146,14 @@ class Graph:
         return self.stages[stage]
 
 
-def _build_plugin(kind: str, block: dict[str, Any], context: Any, loc: Location,
-                  lines: LineMap, problems: list[str]) -> Any:
+def _build_plugin(
+    kind: str,
+    block: dict[str, Any],
+    context: Any,
+    loc: Location,
+    lines: LineMap,
+    problems: list[str],
+) -> Any:
     try:
         entry, config = registry.config_of(kind, block)
     except PluginError as error:
@@ -195,16 +201,19 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
                 problems.append(lines.message(loc + ("from", j), _missing_stage(name, spec.stages)))
                 ok = False
         if process.output not in spec.stages:
-            problems.append(lines.message(loc + ("to",), _missing_stage(process.output,
-                                                                        spec.stages)))
+            problems.append(
+                lines.message(loc + ("to",), _missing_stage(process.output, spec.stages))
+            )
             ok = False
         elif process.output in producers:
-            problems.append(lines.message(
-                loc + ("to",),
-                f"stage {process.output!r} is produced by two processes "
-                f"(processes[{producers[process.output]}] and processes[{index}]); "
-                "each stage has at most one producing process",
-            ))
+            problems.append(
+                lines.message(
+                    loc + ("to",),
+                    f"stage {process.output!r} is produced by two processes "
+                    f"(processes[{producers[process.output]}] and processes[{index}]); "
+                    "each stage has at most one producing process",
+                )
+            )
             ok = False
         else:
             producers[process.output] = index
@@ -241,27 +250,39 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             state_dim=state_dim,
             action_dim=offset - state_dim,
         )
-        processes.append(ProcessInfo(index, tuple(process.inputs), process.output, context,
-                                     state_slices=state_slices, action_slices=action_slices))
+        processes.append(
+            ProcessInfo(
+                index,
+                tuple(process.inputs),
+                process.output,
+                context,
+                state_slices=state_slices,
+                action_slices=action_slices,
+            )
+        )
 
     cycles = list(nx.simple_cycles(digraph))
     if cycles:
         involved = sorted({s for cycle in cycles for s in cycle}, key=list(spec.stages).index)
         shown = " -> ".join(cycles[0] + [cycles[0][0]])
-        problems.append(lines.message(
-            ("processes",),
-            f"Circular dependencies exist among the following {len(involved)} stage(s): "
-            f"{', '.join(involved)} (for example {shown}); processes must form a DAG",
-        ))
+        problems.append(
+            lines.message(
+                ("processes",),
+                f"Circular dependencies exist among the following {len(involved)} stage(s): "
+                f"{', '.join(involved)} (for example {shown}); processes must form a DAG",
+            )
+        )
 
     fed = {name for p in processes for name in p.inputs}
     for name, info in stages.items():
         if info.action_dim and name not in fed:
-            problems.append(lines.message(
-                ("stages", name, "action"),
-                f"stage {name!r} has an action but feeds no process, so the action "
-                "could never matter; add a process from it or remove the action",
-            ))
+            problems.append(
+                lines.message(
+                    ("stages", name, "action"),
+                    f"stage {name!r} has an action but feeds no process, so the action "
+                    "could never matter; add a process from it or remove the action",
+                )
+            )
 
     if problems:
         raise GraphError(problems, lines.source)
@@ -273,8 +294,9 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     for name, info in stages.items():
         if info.spec.reward is not None:
             loc = ("stages", name, "reward")
-            info.reward = _build_plugin("reward", info.spec.reward, info.context, loc, lines,
-                                        problems)
+            info.reward = _build_plugin(
+                "reward", info.spec.reward, info.context, loc, lines, problems
+            )
     if problems:
         raise GraphError(problems, lines.source)
     return Graph(stages, processes, digraph)

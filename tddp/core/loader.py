@@ -54,8 +54,9 @@ class LineMap:
         return f"{where}: {dotted(loc)}: {text}"
 
 
-def _walk(node: yaml.Node, loc: Location, lines: dict[Location, int], problems: list[str],
-          source: str) -> None:
+def _walk(
+    node: yaml.Node, loc: Location, lines: dict[Location, int], problems: list[str], source: str
+) -> None:
     lines.setdefault(loc, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         seen: dict[str, int] = {}
@@ -108,8 +109,7 @@ def parse_yaml(text: str, source: str = "<string>") -> tuple[Any, LineMap]:
         node = loader.get_single_node()
         if node is None:
             raise ValidationError(
-                f"{source}: the file is empty; expected a mapping with at least "
-                "'name' and 'stages'"
+                f"{source}: the file is empty; expected a mapping with at least 'name' and 'stages'"
             )
         lines: dict[Location, int] = {}
         problems: list[str] = []
@@ -129,8 +129,9 @@ def parse_yaml(text: str, source: str = "<string>") -> tuple[Any, LineMap]:
     return data, LineMap(source, lines)
 
 
-def pydantic_problems(error: pydantic.ValidationError, lines: LineMap,
-                      prefix: Location = ()) -> list[str]:
+def pydantic_problems(
+    error: pydantic.ValidationError, lines: LineMap, prefix: Location = ()
+) -> list[str]:
     """One located message per pydantic error."""
     out = []
     for item in error.errors(include_url=False):
@@ -155,7 +156,10 @@ def require_mapping(data: Any, lines: LineMap) -> Mapping[str, Any]:
         if isinstance(data, list):
             kind = "a list"
         raise ValidationError(
-            lines.message((), f"expected a mapping with keys like 'name', 'stages' and "
-                              f"'processes' at the top level, got {kind}")
+            lines.message(
+                (),
+                f"expected a mapping with keys like 'name', 'stages' and "
+                f"'processes' at the top level, got {kind}",
+            )
         )
     return data

@@ -146,8 +146,11 @@ def field_docs() -> dict[str, str]:
         for name, field in model.model_fields.items():
             key = f"{prefix}{field.alias or name}"
             out[key] = field.description or ""
-            sub = {"stages": (Stage, ".*."), "processes": (Process, "[]."),
-                   "evaluation": (Evaluation, ".")}.get(name if model is TaskSpec else "")
+            sub = {
+                "stages": (Stage, ".*."),
+                "processes": (Process, "[]."),
+                "evaluation": (Evaluation, "."),
+            }.get(name if model is TaskSpec else "")
             if sub:
                 walk(sub[0], key + sub[1])
 

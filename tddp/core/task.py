@@ -97,12 +97,17 @@ class Problem:
         return all(p.model.ready for p in self.graph.processes if p.output in below)
 
     def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
-        flat = np.asarray(flat, float).reshape(-1, self.dim)
+        flat = np.asarray(flat, float)
+        flat = flat[None] if flat.ndim == 1 else flat
+        if flat.ndim != 2 or flat.shape[1] != self.dim:
+            raise TddpError(f"action vectors: expected shape (B, {self.dim}), got {flat.shape}")
         return {name: flat[:, where] for name, where in self.slices.items()}
 
     def join(self, actions: Mapping[str, np.ndarray]) -> np.ndarray:
-        parts = [np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
-                 for name in self.plan_stages]
+        parts = [
+            np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
+            for name in self.plan_stages
+        ]
         return np.concatenate(parts, axis=1) if parts else np.zeros((1, 0))
 
     def clip(self, flat: np.ndarray) -> np.ndarray:
@@ -112,8 +117,9 @@ class Problem:
         """``count`` action vectors uniform within the bounds (count, K)."""
         return rng.uniform(self.bounds[:, 0], self.bounds[:, 1], size=(count, self.dim))
 
-    def evaluate(self, flat: np.ndarray, criterion: Criterion | None = None,
-                 gradient: bool = True) -> BatchEvaluation:
+    def evaluate(
+        self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
+    ) -> BatchEvaluation:
         rollout = forward(self.graph, self.stage, self.belief, self.split(flat))
         return evaluate(self.graph, rollout, criterion or self.criterion, gradient)
 
@@ -123,8 +129,9 @@ class Problem:
     def to_plan(self, flat: np.ndarray, value: float, **info: Any) -> Plan:
         flat = np.asarray(flat, float).reshape(self.dim)
         actions = {
-            name: dict(zip(self.graph.stages[name].action_names,
-                           map(float, flat[where]), strict=True))
+            name: dict(
+                zip(self.graph.stages[name].action_names, map(float, flat[where]), strict=True)
+            )
             for name, where in self.slices.items()
         }
         return Plan(actions=actions, value=float(value), vector=flat.copy(), **info)
@@ -162,8 +169,9 @@ class Task:
     @property
     def hash(self) -> str:
         """SHA-256 of the canonical definition (what a database was written for)."""
-        canonical = json.dumps(self.spec.model_dump(mode="json", by_alias=True),
-                               sort_keys=True, default=repr)
+        canonical = json.dumps(
+            self.spec.model_dump(mode="json", by_alias=True), sort_keys=True, default=repr
+        )
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
     @property
@@ -186,8 +194,9 @@ class Task:
             return np.array([float(state[d]) for d in info.context.state_names])
         vector = np.asarray(state, float).reshape(-1)
         if vector.shape != (info.dim,):
-            raise TddpError(f"state of stage {stage!r}: expected {info.dim} values, "
-                            f"got {vector.shape}")
+            raise TddpError(
+                f"state of stage {stage!r}: expected {info.dim} values, got {vector.shape}"
+            )
         return vector
 
     def action_vector(self, stage: str, action: Mapping[str, float] | np.ndarray) -> np.ndarray:
@@ -222,15 +231,22 @@ class Task:
         self.graph.check_stage(stage)
         return Problem(self, stage, belief)
 
-    def evaluate(self, stage: str, state, actions: Mapping[str, Mapping[str, float]],
-                 observed: Mapping[str, Any] | None = None,
-                 criterion: Criterion | None = None) -> Evaluation:
+    def evaluate(
+        self,
+        stage: str,
+        state,
+        actions: Mapping[str, Mapping[str, float]],
+        observed: Mapping[str, Any] | None = None,
+        criterion: Criterion | None = None,
+    ) -> Evaluation:
         """J from ``stage`` for one action sequence, with ∂J/∂a, beliefs, E[R], var[R]."""
         problem = self.problem(stage, self.belief(stage, state, observed))
         unknown = [s for s in actions if s not in problem.slices]
         if unknown:
-            raise TddpError(f"actions given for {unknown}, but planning from {stage!r} chooses "
-                            f"the actions of {problem.plan_stages} only")
+            raise TddpError(
+                f"actions given for {unknown}, but planning from {stage!r} chooses "
+                f"the actions of {problem.plan_stages} only"
+            )
         missing = [s for s in problem.plan_stages if s not in actions]
         if missing:
             raise TddpError(f"evaluating from {stage!r} needs actions for {missing}")
@@ -257,16 +273,25 @@ class Task:
             self._planner = registry.make("planner", self.spec.planner, self)
         return self._planner
 
-    def plan(self, stage: str, state, database=None, observed=None, seed: int | None = None,
-             rng: np.random.Generator | None = None, planner=None) -> Plan:
+    def plan(
+        self,
+        stage: str,
+        state,
+        database=None,
+        observed=None,
+        seed: int | None = None,
+        rng: np.random.Generator | None = None,
+        planner=None,
+    ) -> Plan:
         """Choose the actions of ``stage`` and every later stage from a known ``state``."""
         rng = rng if rng is not None else np.random.default_rng(seed)
         problem = self.problem(stage, self.belief(stage, state, observed))
         planner = planner or self.planner()
         began = time.perf_counter()
         if problem.dim == 0:
-            plan = Plan(actions={}, value=float(problem.evaluate(np.zeros((1, 0)),
-                                                                 gradient=False).value[0]))
+            plan = Plan(
+                actions={}, value=float(problem.evaluate(np.zeros((1, 0)), gradient=False).value[0])
+            )
         else:
             plan = planner.plan(problem, stage, problem.belief, database, rng)
         plan.seconds = time.perf_counter() - began

@@ -23,14 +23,18 @@ def check_action(info, action: np.ndarray) -> np.ndarray:
     """The action as a vector, or a clear error when its shape or bounds are wrong."""
     action = np.asarray(action, float).reshape(-1)
     if action.shape != (info.action_dim,):
-        raise TddpError(f"action of stage {info.name!r}: expected {info.action_dim} values "
-                        f"({', '.join(info.action_names)}), got {action.size}")
+        raise TddpError(
+            f"action of stage {info.name!r}: expected {info.action_dim} values "
+            f"({', '.join(info.action_names)}), got {action.size}"
+        )
     low, high = info.action_bounds[:, 0], info.action_bounds[:, 1]
     bad = np.flatnonzero(~((action >= low - 1e-12) & (action <= high + 1e-12)))
     if bad.size:
         j = int(bad[0])
-        raise TddpError(f"action {info.name}.{info.action_names[j]} = {action[j]:g} is outside "
-                        f"its bounds [{low[j]:g}, {high[j]:g}]")
+        raise TddpError(
+            f"action {info.name}.{info.action_names[j]} = {action[j]:g} is outside "
+            f"its bounds [{low[j]:g}, {high[j]:g}]"
+        )
     return action
 
 
@@ -45,13 +49,16 @@ class SimulatedEnvironment(Environment):
 
     class Config(PluginConfig):
         truth: dict[str, dict[str, Any]] = Field(
-            default_factory=dict, description="Produced stage -> model block of the truth.")
+            default_factory=dict, description="Produced stage -> model block of the truth."
+        )
         noise: dict[str, float | list[float]] = Field(
-            default_factory=dict, description="Stage -> extra Gaussian noise std (scalar or "
-                                              "per dimension).")
+            default_factory=dict,
+            description="Stage -> extra Gaussian noise std (scalar or per dimension).",
+        )
         initial: dict[str, dict[str, float]] = Field(
-            default_factory=dict, description="Root stage -> fixed state (default: uniform "
-                                              "within the stage's bounds).")
+            default_factory=dict,
+            description="Root stage -> fixed state (default: uniform within the stage's bounds).",
+        )
 
     def __init__(self, config: Config, task=None):
         super().__init__(config, task)
@@ -61,20 +68,26 @@ class SimulatedEnvironment(Environment):
         self.truth = {}
         for stage, block in config.truth.items():
             if stage not in graph.producer:
-                raise ValueError(f"truth given for {stage!r}, which no process produces "
-                                 f"(produced stages: {', '.join(graph.producer)})")
+                raise ValueError(
+                    f"truth given for {stage!r}, which no process produces "
+                    f"(produced stages: {', '.join(graph.producer)})"
+                )
             self.truth[stage] = registry.make("model", block, graph.producer[stage].context)
         for stage, process in graph.producer.items():
             if stage not in self.truth:
                 if process.model.learned:
-                    raise ValueError(f"stage {stage!r} is produced by a learned model; give "
-                                     f"its truth under environment.truth.{stage}")
+                    raise ValueError(
+                        f"stage {stage!r} is produced by a learned model; give "
+                        f"its truth under environment.truth.{stage}"
+                    )
                 self.truth[stage] = process.model
         for stage in graph.roots:
             info = graph.stages[stage]
             if stage not in config.initial and np.isnan(info.context.state_bounds).any():
-                raise ValueError(f"root stage {stage!r} has unbounded dimensions; give bounds "
-                                 f"or environment.initial.{stage}")
+                raise ValueError(
+                    f"root stage {stage!r} has unbounded dimensions; give bounds "
+                    f"or environment.initial.{stage}"
+                )
         self.rng = np.random.default_rng(0)
         self.states: dict[str, np.ndarray] = {}
         self.actions: dict[str, np.ndarray] = {}
@@ -94,8 +107,10 @@ class SimulatedEnvironment(Environment):
     def step(self, stage: str, action) -> dict[str, np.ndarray]:
         info = self.graph.check_stage(stage)
         if stage not in self.states:
-            raise TddpError(f"stage {stage!r} has not been observed yet; act on "
-                            f"{[s for s in self.states if s not in self.actions]}")
+            raise TddpError(
+                f"stage {stage!r} has not been observed yet; act on "
+                f"{[s for s in self.states if s not in self.actions]}"
+            )
         if stage in self.actions:
             raise TddpError(f"stage {stage!r} already acted on in this episode")
         self.actions[stage] = check_action(info, action)
@@ -111,17 +126,21 @@ class SimulatedEnvironment(Environment):
                 continue
             if not all(s in self.actions for s in process.action_slices):
                 continue
-            x = np.concatenate([self.states[s] for s in process.inputs]
-                               + [self.actions[s] for s in process.action_slices])
+            x = np.concatenate(
+                [self.states[s] for s in process.inputs]
+                + [self.actions[s] for s in process.action_slices]
+            )
             dim = x.size
             mean, cov, _ = self.truth[out].predict(x[None], np.zeros((1, dim, dim)))
             state = mean[0] + psd_sqrt(cov[0]) @ self.rng.standard_normal(mean.shape[1])
             if out in self.config.noise:
-                state = state + np.asarray(self.config.noise[out], float) * \
-                    self.rng.standard_normal(state.size)
+                state = state + np.asarray(
+                    self.config.noise[out], float
+                ) * self.rng.standard_normal(state.size)
             if not np.all(np.isfinite(state)):
-                raise EpisodeFailure(f"the truth model of stage {out!r} gave a non-finite "
-                                     f"state {state.tolist()}")
+                raise EpisodeFailure(
+                    f"the truth model of stage {out!r} gave a non-finite state {state.tolist()}"
+                )
             self.states[out] = state
             new[out] = state.copy()
         return new

@@ -22,14 +22,19 @@ from tddp.plugins.models.linear import noise_matrix
 RELATIVE_STEP = 1e-6
 
 
-def central_jacobian(function: Callable[[np.ndarray], np.ndarray], mean: np.ndarray,
-                     relative_step: float = RELATIVE_STEP) -> np.ndarray:
+def central_jacobian(
+    function: Callable[[np.ndarray], np.ndarray],
+    mean: np.ndarray,
+    relative_step: float = RELATIVE_STEP,
+) -> np.ndarray:
     """d function / d input at ``mean`` (B, D_in) -> (B, D_out, D_in), in one batched call."""
     batch, dim = mean.shape
     steps = relative_step * (1.0 + np.abs(mean))  # (B, D)
     eye = np.eye(dim)
-    points = np.concatenate([mean[:, None, :] + steps[:, :, None] * eye,
-                             mean[:, None, :] - steps[:, :, None] * eye], axis=1)
+    points = np.concatenate(
+        [mean[:, None, :] + steps[:, :, None] * eye, mean[:, None, :] - steps[:, :, None] * eye],
+        axis=1,
+    )
     values = np.asarray(function(points.reshape(-1, dim)), float).reshape(batch, 2 * dim, -1)
     diff = (values[:, :dim] - values[:, dim:]) / (2.0 * steps[:, :, None])
     return np.transpose(diff, (0, 2, 1))
@@ -43,7 +48,8 @@ class FunctionModel(Model):
 
     class Config(PluginConfig):
         noise: float | list[float] | list[list[float]] | None = Field(
-            default=None, description="Process noise covariance: scalar, diagonal or matrix.")
+            default=None, description="Process noise covariance: scalar, diagonal or matrix."
+        )
 
     def __init__(self, config, context=None):
         super().__init__(config, context)
@@ -66,8 +72,9 @@ class FunctionModel(Model):
     def predict(self, mean, cov):
         mean_out = self._call(mean)
         if self.out_dim is not None and mean_out.shape[1] != self.out_dim:
-            raise ValueError(f"the function returned {mean_out.shape[1]} values; the stage "
-                             f"has {self.out_dim}")
+            raise ValueError(
+                f"the function returned {mean_out.shape[1]} values; the stage has {self.out_dim}"
+            )
         if self.jac is not None:
             state_dim = self.state_dim if self.state_dim is not None else mean.shape[1]
             jac = np.asarray(self.jac(mean[:, :state_dim], mean[:, state_dim:]), float)
@@ -87,9 +94,11 @@ class CallableModel(FunctionModel):
     class Config(FunctionModel.Config):
         f: Callable[..., Any] = Field(description="f(x (B, D_x), a (B, D_a)) -> (B, D_out).")
         jacobian: Callable[..., Any] | None = Field(
-            default=None, description="Optional exact Jacobian (B, D_out, D_x + D_a).")
+            default=None, description="Optional exact Jacobian (B, D_out, D_x + D_a)."
+        )
         state_dim: int | None = Field(
-            default=None, description="Only outside a task: how many inputs are states.")
+            default=None, description="Only outside a task: how many inputs are states."
+        )
 
 
 def function_model(name: str, jacobian: Callable | None = None):
@@ -100,12 +109,16 @@ def function_model(name: str, jacobian: Callable | None = None):
     """
 
     def wrap(f: Callable) -> Callable:
-        cls = type(f"FunctionModel_{name}", (FunctionModel,), {
-            "function": staticmethod(f),
-            "jacobian_function": staticmethod(jacobian) if jacobian else None,
-            "__doc__": f.__doc__ or f"Function model {name!r}.",
-            "__module__": getattr(f, "__module__", __name__),
-        })
+        cls = type(
+            f"FunctionModel_{name}",
+            (FunctionModel,),
+            {
+                "function": staticmethod(f),
+                "jacobian_function": staticmethod(jacobian) if jacobian else None,
+                "__doc__": f.__doc__ or f"Function model {name!r}.",
+                "__module__": getattr(f, "__module__", __name__),
+            },
+        )
         register("model", name, cls)
         cls.plugin_name = name
         f.model_class = cls

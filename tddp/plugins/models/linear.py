@@ -19,8 +19,10 @@ def noise_matrix(noise, dim: int, what: str = "noise") -> np.ndarray:
     elif array.ndim == 1:
         array = np.diag(array)
     if array.shape != (dim, dim):
-        raise ValueError(f"{what} must be a scalar, {dim} values or a {dim}x{dim} matrix, "
-                         f"got shape {array.shape}")
+        raise ValueError(
+            f"{what} must be a scalar, {dim} values or a {dim}x{dim} matrix, "
+            f"got shape {array.shape}"
+        )
     if not np.allclose(array, array.T) or np.linalg.eigvalsh(array).min() < -1e-12:
         raise ValueError(f"{what} must be a symmetric positive semi-definite matrix")
     return array
@@ -33,10 +35,12 @@ class LinearModel(Model):
     class Config(PluginConfig):
         A: list[list[float]] = Field(description="State matrix (D_out x D_x).")
         B: list[list[float]] | None = Field(
-            default=None, description="Action matrix (D_out x D_a); required with actions.")
+            default=None, description="Action matrix (D_out x D_a); required with actions."
+        )
         c: list[float] | None = Field(default=None, description="Offset (D_out); default 0.")
         noise: float | list[float] | list[list[float]] | None = Field(
-            default=None, description="Process noise covariance: scalar, diagonal or matrix.")
+            default=None, description="Process noise covariance: scalar, diagonal or matrix."
+        )
 
     def __init__(self, config: Config, context=None):
         super().__init__(config, context)
@@ -45,19 +49,26 @@ class LinearModel(Model):
             raise ValueError(f"A must be a matrix (a list of rows), got shape {a.shape}")
         out_dim = a.shape[0]
         state_dim = context.state_dim if context is not None else a.shape[1]
-        action_dim = context.action_dim if context is not None else (
-            np.asarray(config.B).shape[1] if config.B is not None else 0)
+        action_dim = (
+            context.action_dim
+            if context is not None
+            else (np.asarray(config.B).shape[1] if config.B is not None else 0)
+        )
         if context is not None and out_dim != context.output_dim:
             raise ValueError(
                 f"A has {out_dim} rows but stage {context.output!r} has {context.output_dim} "
-                f"state dimensions ({', '.join(context.output_names)})")
+                f"state dimensions ({', '.join(context.output_names)})"
+            )
         if a.shape[1] != state_dim:
-            raise ValueError(f"A has {a.shape[1]} columns but the input states have "
-                             f"{state_dim} dimensions")
+            raise ValueError(
+                f"A has {a.shape[1]} columns but the input states have {state_dim} dimensions"
+            )
         if config.B is None:
             if action_dim:
-                raise ValueError(f"the inputs have {action_dim} action dimension(s); give B "
-                                 f"({out_dim} x {action_dim})")
+                raise ValueError(
+                    f"the inputs have {action_dim} action dimension(s); give B "
+                    f"({out_dim} x {action_dim})"
+                )
             b = np.zeros((out_dim, 0))
         else:
             b = np.asarray(config.B, float)

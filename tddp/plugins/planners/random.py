@@ -22,5 +22,4 @@ class RandomPlanner(Planner):
             return problem.to_plan(candidates[0], np.nan, random=True, planner="random")
         result = problem.evaluate(candidates, gradient=False)
         best = int(np.argmax(result.value))
-        return problem.to_plan(candidates[best], result.value[best], iterations=1,
-                               planner="random")
+        return problem.to_plan(candidates[best], result.value[best], iterations=1, planner="random")

@@ -42,11 +42,15 @@ def function_reward(name: str):
     """Decorator: register ``R(x (B, D)) -> (B,)`` as reward plugin ``name`` (no options)."""
 
     def wrap(f: Callable) -> Callable:
-        cls = type(f"FunctionReward_{name}", (FunctionReward,), {
-            "function": staticmethod(f),
-            "__doc__": f.__doc__ or f"Function reward {name!r}.",
-            "__module__": getattr(f, "__module__", __name__),
-        })
+        cls = type(
+            f"FunctionReward_{name}",
+            (FunctionReward,),
+            {
+                "function": staticmethod(f),
+                "__doc__": f.__doc__ or f"Function reward {name!r}.",
+                "__module__": getattr(f, "__module__", __name__),
+            },
+        )
         register("reward", name, cls)
         cls.plugin_name = name
         f.reward_class = cls

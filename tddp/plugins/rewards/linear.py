@@ -28,5 +28,8 @@ class LinearReward(Reward):
 
     def expansion(self, x):
         batch, dim = x.shape
-        return self.value(x), np.broadcast_to(self.weight, (batch, dim)), np.zeros((batch, dim,
-                                                                                     dim))
+        return (
+            self.value(x),
+            np.broadcast_to(self.weight, (batch, dim)),
+            np.zeros((batch, dim, dim)),
+        )

@@ -12,8 +12,9 @@ from tddp.core.registry import PluginConfig, reward
 def named_vector(values: dict[str, float], names, default: float, what: str) -> np.ndarray:
     unknown = [k for k in values if k not in names]
     if unknown:
-        raise ValueError(f"{what} names {unknown} are not dimensions of this stage "
-                         f"({', '.join(names)})")
+        raise ValueError(
+            f"{what} names {unknown} are not dimensions of this stage ({', '.join(names)})"
+        )
     return np.array([float(values.get(n, default)) for n in names])
 
 
@@ -22,13 +23,14 @@ class QuadraticReward(Reward):
     """Penalises the distance to a target; dimensions without a weight get ``default_weight``."""
 
     class Config(PluginConfig):
-        target: dict[str, float] = Field(default_factory=dict,
-                                         description="Target per dimension (default 0).")
-        weight: dict[str, float] = Field(default_factory=dict,
-                                         description="Weight per dimension.")
+        target: dict[str, float] = Field(
+            default_factory=dict, description="Target per dimension (default 0)."
+        )
+        weight: dict[str, float] = Field(default_factory=dict, description="Weight per dimension.")
         default_weight: float = Field(
-            default=0.0, description="Weight of dimensions missing from `weight` "
-                                     "(1.0 when `weight` is empty).")
+            default=0.0,
+            description="Weight of dimensions missing from `weight` (1.0 when `weight` is empty).",
+        )
 
     def __init__(self, config: Config, context=None):
         super().__init__(config, context)

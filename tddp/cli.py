@@ -1,0 +1,170 @@
+"""The ``tddp`` command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from tddp.core import registry
+from tddp.core.errors import TddpError, ValidationError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Plan and learn through temporally decomposed dynamics.",
+)
+console = Console()
+errors = Console(stderr=True)
+
+PluginsOption = typer.Option(
+    None,
+    "--plugins",
+    "-p",
+    help="A plugin module (file path or dotted name) to import first; may be repeated.",
+)
+
+
+def _load_plugins(modules: list[str] | None) -> None:
+    for module in modules or []:
+        try:
+            registry.load_module(module)
+        except TddpError:
+            raise
+        except Exception as error:
+            raise TddpError(
+                f"--plugins {module}: failed to import: {type(error).__name__}: {error}"
+            ) from None
+
+
+def _fail(error: Exception) -> None:
+    if isinstance(error, ValidationError):
+        for problem in error.problems[:20]:
+            print(problem, file=sys.stderr)
+        if len(error.problems) > 20:
+            print(f"... and {len(error.problems) - 20} more problems", file=sys.stderr)
+    else:
+        print(f"error: {error}", file=sys.stderr)
+    raise typer.Exit(1)
+
+
+def _load(path: Path, plugins: list[str] | None):
+    from tddp.core.task import load_task
+
+    _load_plugins(plugins)
+    return load_task(path)
+
+
+@app.command()
+def validate(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    plugins: list[str] = PluginsOption,
+    environment: bool = typer.Option(True, help="Also build the environment."),
+):
+    """Check a task file; exit 0 when valid, 1 with located errors."""
+    try:
+        task = _load(path, plugins)
+        if environment and task.spec.environment is not None:
+            try:
+                task.environment().close()
+            except (ValueError, TypeError, TddpError) as error:
+                raise ValidationError(
+                    task.lines.message(
+                        ("environment",),
+                        f"environment {task.spec.environment['plugin']!r}: {error}",
+                    )
+                ) from None
+    except TddpError as error:
+        _fail(error)
+    console.print(
+        f"{path}: valid task {task.name!r} — {len(task.graph.stages)} stages, "
+        f"{len(task.graph.processes)} processes",
+        markup=False,
+        highlight=False,
+    )
+
+
+@app.command()
+def plugins(plugins: list[str] = PluginsOption):
+    """List every registered plugin by kind, with where it came from."""
+    try:
+        _load_plugins(plugins)
+    except TddpError as error:
+        _fail(error)
+    table = Table("kind", "name", "from", "description")
+    for entry in registry.entries():
+        doc = (entry.factory.__doc__ or "").strip().splitlines()
+        table.add_row(entry.kind, entry.name, entry.origin, doc[0] if doc else "")
+    console.print(table)
+
+
+def _json_arg(text: str, what: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise TddpError(f"{what} is not valid JSON: {error.msg} at column {error.colno}") from None
+
+
+@app.command()
+def plan(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    stage: str = typer.Option(..., "--stage", "-s", help="Stage to plan from."),
+    state: str = typer.Option(
+        ..., "--state", help="The stage's state as JSON, e.g. '{\"p\": 0.2}'."
+    ),
+    observed: str = typer.Option("{}", help="Other known stages' states as JSON."),
+    db: Path | None = typer.Option(
+        None, "--db", help="Episode database to plan with (models learned from it)."
+    ),
+    seed: int = typer.Option(0, help="Random seed of the planner."),
+    plugins: list[str] = PluginsOption,
+):
+    """Plan the actions of a stage and every later stage; print the plan as JSON."""
+    try:
+        task = _load(path, plugins)
+        database = None
+        if db is not None:
+            from tddp.core.learning import open_database, warm_start
+
+            database = open_database(task, db, reuse=True, must_exist=True)
+            warm_start(task, database)
+        result = task.plan(
+            stage,
+            _json_arg(state, "--state"),
+            database=database,
+            observed=_json_arg(observed, "--observed"),
+            seed=seed,
+        )
+    except TddpError as error:
+        _fail(error)
+    print(
+        json.dumps(
+            {
+                "stage": stage,
+                "actions": result.actions,
+                "value": result.value,
+                "seconds": result.seconds,
+                "iterations": result.iterations,
+                "planner": result.planner,
+                "random": result.random,
+            },
+            indent=2,
+        )
+    )
+
+
+def main() -> None:
+    """Console entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        errors.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()
