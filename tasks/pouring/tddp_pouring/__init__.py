@@ -1,0 +1,45 @@
+"""tddp-pouring: the MuJoCo pouring environment of Sec. IV as a tddp plugin.
+
+Importing the package registers the ``pouring`` environment. Without tddp installed,
+:func:`run_episode` (plain Python) still works.
+"""
+
+import os
+
+# Headless unless the user picked a GL backend (the pictures command does for frames).
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+from tddp_pouring.stages import (  # noqa: E402
+    ACTION_BOUNDS,
+    ACTION_NAMES,
+    AMOUNT_PER_BALL,
+    STAGE_DIMS,
+    STAGES,
+)
+from tddp_pouring.state_machine import (  # noqa: E402
+    EpisodeResult,
+    PouringEpisode,
+    PouringFailure,
+    Skill,
+    run_episode,
+)
+
+try:
+    import tddp as _tddp  # noqa: F401
+except ImportError:  # plain-Python use
+    pass
+else:
+    from tddp_pouring import environment  # noqa: E402, F401  (registers "pouring")
+
+__all__ = [
+    "ACTION_BOUNDS",
+    "ACTION_NAMES",
+    "AMOUNT_PER_BALL",
+    "STAGE_DIMS",
+    "STAGES",
+    "EpisodeResult",
+    "PouringEpisode",
+    "PouringFailure",
+    "Skill",
+    "run_episode",
+]

@@ -1,0 +1,118 @@
+"""The ``pouring`` tddp environment: St5 / St4 / St3 decompositions of the pouring task.
+
+``reset(seed) -> {"x0"}``; ``step("x0", [h_g]) -> {"x1"}``;
+``step("x1", [pour_x_rel, pour_z])`` runs the whole pour and returns the remaining stages
+(St5: x2, x3, x4; St4: x2, x3; St3: x2). Names and bounds: :mod:`tddp_pouring.stages`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import tddp
+from pydantic import Field, model_validator
+
+from tddp_pouring import stages
+from tddp_pouring.state_machine import PouringEpisode, PouringFailure
+
+
+def check_action(stage: str, action) -> np.ndarray:
+    """``action`` as a vector within the bounds of ``stage``, or a clear TddpError."""
+    names, bounds = stages.ACTION_NAMES[stage], stages.ACTION_BOUNDS[stage]
+    vector = np.asarray(action, float).reshape(-1)
+    if vector.shape != (len(names),):
+        raise tddp.TddpError(
+            f"pouring: the action at stage {stage!r} needs {len(names)} "
+            f"value(s) ({', '.join(names)}), got shape {np.shape(action)}"
+        )
+    for name, value, (low, high) in zip(names, vector, bounds, strict=True):
+        if not (low <= value <= high):  # also rejects NaN
+            raise tddp.TddpError(
+                f"pouring: action {stage}.{name} = {value:g} is outside its "
+                f"bounds [{low:g}, {high:g}]"
+            )
+    return vector
+
+
+@tddp.environment("pouring")
+class PouringEnvironment(tddp.Environment):
+    """The MuJoCo pouring scene of Sec. IV driven by the grasp-and-pour state machine."""
+
+    class Config(tddp.PluginConfig):
+        decomposition: Literal["st5", "st4", "st3"] = Field(
+            "st5", description="Stage decomposition of Sec. IV-C."
+        )
+        material: Literal["bouncy", "less_bouncy"] = Field(
+            "bouncy", description="Ball restitution: bouncy 0.70 (the paper's), less_bouncy 0.30."
+        )
+        receiver: Literal["default", "wide", "narrow"] = Field(
+            "default", description="Receiver inside size: 0.3x0.4, 0.4x0.5 or 0.2x0.3 m (x, y)."
+        )
+        receiver_x_range: tuple[float, float] = Field(
+            stages.RECEIVER_X_RANGE, description="Receiver base x, uniform per episode (m)."
+        )
+        receiver_y_range: tuple[float, float] = Field(
+            stages.RECEIVER_Y_RANGE, description="Receiver base y, uniform per episode (m)."
+        )
+
+        @model_validator(mode="after")
+        def _ranges(self):
+            for name in ("receiver_x_range", "receiver_y_range"):
+                low, high = getattr(self, name)
+                if not low <= high:
+                    raise ValueError(f"{name}: the low end {low} is above the high end {high}")
+            if not 0.45 <= self.receiver_x_range[0]:
+                raise ValueError(
+                    "receiver_x_range: below 0.45 m the receiver overlaps the "
+                    "source's start position"
+                )
+            return self
+
+    stage_dims = stages.STAGE_DIMS
+    action_names = stages.ACTION_NAMES
+    action_bounds = stages.ACTION_BOUNDS
+
+    def __init__(self, config: Config, task=None):
+        super().__init__(config, task)
+        self.episode = PouringEpisode(
+            material=config.material,
+            receiver=config.receiver,
+            receiver_x_range=config.receiver_x_range,
+            receiver_y_range=config.receiver_y_range,
+            record=False,
+        )
+        self._next = None
+
+    def reset(self, seed: int) -> dict[str, np.ndarray]:
+        try:
+            observed = self.episode.reset(int(seed))
+        except PouringFailure as error:
+            raise tddp.EpisodeFailure(f"pouring: {error}") from error
+        self._next = "x0"
+        return stages.decompose(observed, self.config.decomposition)
+
+    def step(self, stage: str, action: np.ndarray) -> dict[str, np.ndarray]:
+        if stage not in stages.ACTION_NAMES:
+            raise tddp.TddpError(
+                f"pouring: stage {stage!r} takes no action; the actions are "
+                f"at stages {', '.join(stages.ACTION_NAMES)}"
+            )
+        if stage != self._next:
+            expected = "reset(seed) first" if self._next is None else f"stage {self._next!r}"
+            raise tddp.TddpError(f"pouring: step({stage!r}) out of order; expected {expected}")
+        vector = check_action(stage, action)
+        try:
+            if stage == "x0":
+                observed = self.episode.grasp(vector[0])
+                self._next = "x1"
+            else:
+                observed = self.episode.pour(vector[0], vector[1])
+                self._next = None
+        except PouringFailure as error:
+            self._next = None
+            raise tddp.EpisodeFailure(f"pouring: {error}") from error
+        return stages.decompose(observed, self.config.decomposition)
+
+    def close(self) -> None:
+        self.episode = None

@@ -1,0 +1,125 @@
+"""The MJCF scene: geometry constants, materials, receiver sizes, and the XML it compiles to.
+
+Sizes follow the original ODE simulator (source 0.3 x 0.3 x 0.5 m inside, receiver
+0.3 x 0.4 x 0.2 m, 100 spheres of radius 0.025 m). Walls are 2 cm thick and placed outward,
+so the interiors keep the ODE sizes; thin walls let balls tunnel (see the README).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+TIMESTEP = 0.005  # s; sqrt(k) * dt = 0.5 keeps the restitution of the direct solref exact
+CONTROL_TIMESTEP = 0.025  # s; one state-machine tick, as in the ODE simulator
+WALL = 0.02  # m, wall thickness of both containers
+BALL_RADIUS = 0.025
+N_BALLS = 100
+BALL_MASS = 0.005
+GRIPPER_GAP = 0.01  # m; contacts within this distance are detected but exert no force
+
+SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT = 0.3, 0.3, 0.5  # inside, x / y / z
+GRIPPER_HALF = (0.0525, 0.175, 0.05)  # half sizes of each gripper block
+PIVOT_START = (0.0, SOURCE_HEIGHT + WALL + 0.01)  # pouring point (x, z) at the start
+
+# Direct solref "-stiffness -damping": restitution e = exp(-pi z / sqrt(1 - z^2)),
+# z = damping / (2 sqrt(stiffness)), independent of mass.
+MATERIALS = {
+    "bouncy": (-1.0e4, -22.6),  # e = 0.70, the paper's high bounce (ODE bounce 0.7)
+    "less_bouncy": (-1.0e4, -71.6),  # e = 0.30
+}
+
+
+@dataclass(frozen=True)
+class ReceiverSize:
+    """Inside sizes of the receiver (m) and its mass (kg)."""
+
+    width: float  # x
+    depth: float  # y
+    height: float  # z, floor to rim
+    mass: float = 1.0
+
+
+RECEIVERS = {
+    "default": ReceiverSize(0.3, 0.4, 0.2),
+    "wide": ReceiverSize(0.4, 0.5, 0.2),
+    "narrow": ReceiverSize(0.2, 0.3, 0.2),
+}
+
+_TEMPLATE = Path(__file__).with_name("pouring.xml")
+
+
+def restitution(material: str) -> float:
+    """The restitution the material's solref predicts (a drop test measures it)."""
+    k, b = (-v for v in MATERIALS[material])
+    zeta = b / (2.0 * np.sqrt(k))
+    return float(np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2)))
+
+
+def _vec(*values: float) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def ball_start_positions() -> np.ndarray:
+    """(N_BALLS, 3) world positions of the balls at the start: a 5 x 5 x 4 grid in the source."""
+    spacing = 2.1 * BALL_RADIUS
+    x_centre = PIVOT_START[0] - WALL - SOURCE_WIDTH / 2
+    z_floor = PIVOT_START[1] - SOURCE_HEIGHT
+    offsets = (np.arange(5) - 2) * spacing
+    layers = z_floor + BALL_RADIUS + 0.002 + np.arange(4) * spacing
+    grid = np.array([(x_centre + dx, dy, z) for z in layers for dy in offsets for dx in offsets])
+    return grid[:N_BALLS]
+
+
+def scene_xml(material: str = "bouncy", receiver: str = "default") -> str:
+    """The MJCF of the scene for one material and receiver size."""
+    rcv = RECEIVERS[receiver]
+    w, d, h, t = SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT, WALL
+    x_mid = -t - w / 2  # inner centre of the source, relative to the pouring point
+    rw, rd, rh = rcv.width, rcv.depth, rcv.height
+    rcv_com_z = rh / 2
+    inertia = [rcv.mass * (b**2 + c**2) / 12 for b, c in ((rd, rh), (rw, rh), (rw, rd))]
+    fields = dict(
+        timestep=TIMESTEP,
+        ball_radius=BALL_RADIUS,
+        ball_mass=BALL_MASS,
+        ball_solref=_vec(*MATERIALS[material]),
+        gripper_gap=GRIPPER_GAP,
+        pivot_x0=PIVOT_START[0],
+        pivot_z0=PIVOT_START[1],
+        src_com_x=x_mid,
+        src_com_z=-h / 2,
+        src_bot_size=_vec(w / 2 + t, d / 2 + t, t / 2),
+        src_bot_pos=_vec(x_mid, 0, -h - t / 2),
+        src_px_size=_vec(t / 2, d / 2 + t, h / 2),
+        src_px_pos=_vec(-t / 2, 0, -h / 2),
+        src_nx_pos=_vec(-1.5 * t - w, 0, -h / 2),
+        src_py_size=_vec(w / 2, t / 2, h / 2),
+        src_py_pos=_vec(x_mid, d / 2 + t / 2, -h / 2),
+        src_ny_pos=_vec(x_mid, -d / 2 - t / 2, -h / 2),
+        gripper_z0=-h / 2,
+        grip_size=_vec(*GRIPPER_HALF),
+        grip_px_pos=_vec(GRIPPER_HALF[0], 0, 0),
+        grip_nx_pos=_vec(-2 * t - w - GRIPPER_HALF[0], 0, 0),
+        rcv_x0=0.6,
+        rcv_com_z=rcv_com_z,
+        rcv_mass=rcv.mass,
+        rcv_inertia=_vec(*inertia),
+        rcv_bot_size=_vec(rw / 2 + t, rd / 2 + t, t / 2),
+        rcv_bot_pos=_vec(0, 0, -t / 2 + t),
+        rcv_px_size=_vec(t / 2, rd / 2 + t, (rh + t) / 2),
+        rcv_px_pos=_vec(rw / 2 + t / 2, 0, (rh + t) / 2),
+        rcv_nx_pos=_vec(-rw / 2 - t / 2, 0, (rh + t) / 2),
+        rcv_py_size=_vec(rw / 2, t / 2, (rh + t) / 2),
+        rcv_py_pos=_vec(0, rd / 2 + t / 2, (rh + t) / 2),
+        rcv_ny_pos=_vec(0, -rd / 2 - t / 2, (rh + t) / 2),
+    )
+    balls = "\n".join(
+        f'    <body name="ball{i}" pos="{_vec(*p)}" childclass="ball">'
+        f'<joint name="ball{i}_x" axis="1 0 0"/><joint name="ball{i}_y" axis="0 1 0"/>'
+        f'<joint name="ball{i}_z" axis="0 0 1"/><geom name="ball{i}"/></body>'
+        for i, p in enumerate(ball_start_positions())
+    )
+    return _TEMPLATE.read_text().format(**fields).replace("<!-- balls -->", balls)

@@ -1,0 +1,77 @@
+"""Stage names, dimension names and action bounds of the pouring task (Sec. IV, Fig. 6).
+
+Task files are written against these constants. Units: metres, seconds, radians; amounts
+in the ODE simulator's unit (0.0055 per ball, so 100 balls are 0.55).
+
+* ``a0 = (h_g,)``: grasp height of the gripper blocks' centre above the source's inner floor.
+* ``a1 = (pour_x_rel, pour_z)``: the pouring point (the hinge at the mouth edge) during
+  flow control; x relative to the receiver's base centre observed in x1, z the height above
+  the floor (the receiver's base is on the floor, so this is also relative to it).
+* ``<...>`` terms of the paper are passed through ``arctan``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+AMOUNT_PER_BALL = 0.0055
+
+STAGE_DIMS: dict[str, dict[str, tuple[str, ...]]] = {
+    "st5": {
+        "x0": ("rcv_x", "rcv_y"),
+        "x1": ("rcv_x", "rcv_y", "h_g"),
+        "x2": ("d_rcv_x", "d_rcv_y", "v_rcv", "pour_x_rel", "pour_z_rel"),
+        "x3": ("flow_x_rel", "flow_y_rel", "flow_var", "pour_z_rel"),
+        "x4": ("a_rcv", "neg_a_spill"),
+    },
+    "st4": {
+        "x0": ("rcv_x", "rcv_y"),
+        "x1": ("rcv_x", "rcv_y", "h_g"),
+        "x2": ("d_rcv_x", "d_rcv_y", "v_rcv", "pour_x_rel", "pour_z_rel"),
+        "x3": ("amount",),  # a_rcv4 - a_spill4
+    },
+    "st3": {
+        "x0": ("rcv_x", "rcv_y"),
+        "x1": ("rcv_x", "rcv_y", "h_g"),
+        "x2": ("total",),  # a_rcv - a_spill - receiver-movement penalty
+    },
+}
+STAGES = STAGE_DIMS["st5"]
+ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x_rel", "pour_z")}
+ACTION_BOUNDS = {
+    "x0": np.array([[0.05, 0.45]]),
+    "x1": np.array([[-0.55, 0.35], [0.25, 0.8]]),
+}
+# Default receiver randomisation: base centre uniform in these ranges (m).
+RECEIVER_X_RANGE = (0.5, 0.8)
+RECEIVER_Y_RANGE = (-0.1, 0.1)
+
+
+def receiver_penalty(x2: np.ndarray) -> np.ndarray:
+    """Receiver-movement penalty of Sec. IV on x2 (..., 5): -(<dx>^2 + <dy>^2 + <v>^2)."""
+    x2 = np.asarray(x2, float)
+    return -(x2[..., 0] ** 2 + x2[..., 1] ** 2 + x2[..., 2] ** 2)
+
+
+def amount_reward(x4: np.ndarray) -> np.ndarray:
+    """Reward at x4 (..., 2): a_rcv - a_spill."""
+    x4 = np.asarray(x4, float)
+    return x4[..., 0] + x4[..., 1]
+
+
+def decompose(observed: dict[str, np.ndarray], decomposition: str) -> dict[str, np.ndarray]:
+    """The St5 stage states mapped to St4 or St3 (Sec. IV-C)."""
+    if decomposition == "st5":
+        return dict(observed)
+    out = {k: observed[k] for k in ("x0", "x1") if k in observed}
+    if "x2" not in observed:
+        return out
+    if decomposition == "st4":
+        out["x2"] = observed["x2"]
+        out["x3"] = np.array([amount_reward(observed["x4"])])
+    elif decomposition == "st3":
+        total = amount_reward(observed["x4"]) + receiver_penalty(observed["x2"])
+        out["x2"] = np.array([total])
+    else:
+        raise ValueError(f"unknown decomposition {decomposition!r}; expected st5, st4 or st3")
+    return out

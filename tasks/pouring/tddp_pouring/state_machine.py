@@ -1,0 +1,317 @@
+"""The pouring state machine (a simplified version of the paper's ref. [4]) and the
+plain-Python episode runner used by the tddp environment, the tests, the benchmark and
+the pictures command.
+
+Phases, one control tick = 0.025 s in the g = 1 m/s^2 world, rates as in the ODE client:
+
+1. ``reset``: the balls settle in the upright source; observe x0.
+2. ``grasp``: the gripper blocks move to the grasp height h_g; observe x1.
+3. ``approach``: interpolate the pouring point to the pre-pour point (a1 + 0.2 m up) while
+   tipping to 45 deg; then ``shift`` down at 0.1 m/s, stopping when the source or gripper
+   touches the receiver; observe x2.
+4. ``flow control``: tip at 0.7 dtheta per tick to 90 deg, then at 0.2 dtheta per tick
+   while nothing flows, hold while it flows; the height follows a1 at 0.06 m/s, or backs
+   off towards the pre-pour point on contact. Ends when the target amount is received,
+   too much is spilled, the source stays empty at the maximum angle, or at the time
+   limit; observe x3.
+5. ``return``: tip back at dtheta per tick, let the balls settle; observe x4.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from dm_control.rl import control
+
+from tddp_pouring import scene, stages
+from tddp_pouring.physics import CLASS_NAMES, PouringPhysics
+from tddp_pouring.task import PouringTask
+
+
+class PouringFailure(RuntimeError):
+    """The simulation broke (MuJoCo warning, non-finite state); the episode is unusable."""
+
+
+@dataclass(frozen=True)
+class Skill:
+    """State-machine constants (ODE client defaults where it had them)."""
+
+    settle_start: float = 1.0  # s, balls settle before x0
+    approach_speed: float = 0.4  # m/s, mean speed of the interpolation to the pre-pour point
+    approach_min: float = 1.0  # s
+    pre_pour_lift: float = 0.2  # m above a1
+    theta_init: float = math.pi / 4
+    theta_flow: float = math.pi / 2
+    theta_max: float = 0.9 * math.pi
+    dtheta_max: float = 0.02  # rad per tick
+    shift_speed: float = 0.1  # m/s
+    height_speed: float = 0.06  # m/s
+    target_amount: float = 0.3
+    spill_limit: int = 5  # balls
+    pour_time_limit: float = 15.0  # s of flow control
+    empty_patience: float = 2.0  # s at theta_max without flow
+    settle_end: float = 1.5  # s after tipping back
+
+
+@dataclass
+class EpisodeResult:
+    """Everything one episode observed. ``classes`` (T, N) and ``positions`` (T, N, 3) are
+    per tick (empty unless recorded); ``phases`` maps phase name -> first tick index."""
+
+    seed: int
+    actions: dict[str, np.ndarray]
+    observations: dict[str, np.ndarray]
+    raw: dict[str, float]
+    classes: np.ndarray
+    positions: np.ndarray
+    times: np.ndarray
+    phases: dict[str, int]
+    counts: dict[str, int]
+    end_reason: str
+    tunnelled: int
+    sim_time: float
+    wall_time: float
+    physics_time: float
+    class_names: dict[int, str] = field(default_factory=lambda: dict(CLASS_NAMES))
+
+
+def _smoothstep(s: float) -> float:
+    return s * s * (3.0 - 2.0 * s)
+
+
+class PouringEpisode:
+    """One simulated world; ``reset`` -> ``grasp`` -> ``pour``, repeatable per seed."""
+
+    def __init__(
+        self,
+        material: str = "bouncy",
+        receiver: str = "default",
+        receiver_x_range: tuple[float, float] = stages.RECEIVER_X_RANGE,
+        receiver_y_range: tuple[float, float] = stages.RECEIVER_Y_RANGE,
+        skill: Skill = Skill(),
+        record: bool = True,
+    ):
+        if material not in scene.MATERIALS:
+            raise ValueError(
+                f"unknown material {material!r}; expected one of {', '.join(scene.MATERIALS)}"
+            )
+        if receiver not in scene.RECEIVERS:
+            raise ValueError(
+                f"unknown receiver size {receiver!r}; expected one of {', '.join(scene.RECEIVERS)}"
+            )
+        self.physics = PouringPhysics.from_scene(material, receiver)
+        self.task = PouringTask(receiver_x_range, receiver_y_range, record=record)
+        self.env = control.Environment(
+            self.physics,
+            self.task,
+            time_limit=float("inf"),
+            control_timestep=scene.CONTROL_TIMESTEP,
+        )
+        self.skill = skill
+        self.stage = None  # the next expected call: None -> reset, "x0" -> grasp, "x1" -> pour
+
+    # --- ticks ---------------------------------------------------------------------
+    def _tick(self) -> None:
+        try:
+            self.env.step(self._targets)
+        except control.PhysicsError as error:
+            self.stage = None
+            raise PouringFailure(f"MuJoCo reported an invalid state: {error}") from error
+
+    def _ticks(self, seconds: float) -> int:
+        return max(1, int(round(seconds / scene.CONTROL_TIMESTEP)))
+
+    def _mark(self, phase: str) -> None:
+        self._phases[phase] = len(self.task.history_time)
+
+    def _finite(self, stage: str, state: np.ndarray) -> np.ndarray:
+        if not np.all(np.isfinite(state)):
+            self.stage = None
+            raise PouringFailure(f"non-finite observation at {stage}: {state}")
+        return state
+
+    # --- the three calls -----------------------------------------------------------
+    def reset(self, seed: int) -> dict[str, np.ndarray]:
+        """Start an episode; returns ``{"x0": (rcv_x, rcv_y)}``."""
+        self._wall_start = time.perf_counter()
+        self.seed = int(seed)
+        self.task.seed(self.seed)
+        self.physics.set_grasp_height(scene.SOURCE_HEIGHT / 2)
+        self.env.reset()
+        self._phases: dict[str, int] = {}
+        self._raw: dict[str, float] = {}
+        self._actions: dict[str, np.ndarray] = {}
+        self._observations: dict[str, np.ndarray] = {}
+        self._targets = np.array([scene.PIVOT_START[0], scene.PIVOT_START[1], 0.0])
+        self._mark("settle")
+        for _ in range(self._ticks(self.skill.settle_start)):
+            self._tick()
+        self._rcv0 = self.physics.receiver_position()
+        x0 = self._finite("x0", self._rcv0[:2].copy())
+        self._observations["x0"] = x0
+        self.stage = "x0"
+        return {"x0": x0}
+
+    def grasp(self, h_g: float) -> dict[str, np.ndarray]:
+        """Grasp at ``h_g``; returns ``{"x1": (rcv_x, rcv_y, h_g achieved)}``."""
+        self._expect("x0", "grasp")
+        self._actions["a0"] = np.array([h_g], float)
+        self.physics.set_grasp_height(float(h_g))
+        self.physics.forward()
+        self._rcv1 = self.physics.receiver_position()
+        x1 = self._finite("x1", np.array([*self._rcv1[:2], self.physics.grasp_height()]))
+        self._observations["x1"] = x1
+        self.stage = "x1"
+        return {"x1": x1}
+
+    def pour(self, pour_x_rel: float, pour_z: float) -> dict[str, np.ndarray]:
+        """Move, tip with flow control, return; returns ``{"x2", "x3", "x4"}``."""
+        self._expect("x1", "pour")
+        self._actions["a1"] = np.array([pour_x_rel, pour_z], float)
+        sk, physics, task = self.skill, self.physics, self.task
+        target_x = self._rcv1[0] + pour_x_rel
+        pre_z = pour_z + sk.pre_pour_lift
+        task.receiver_peak_speed = 0.0
+
+        # approach: interpolate to the pre-pour point while tipping to theta_init
+        self._mark("approach")
+        start = self._targets.copy()
+        goal = np.array([target_x, pre_z, sk.theta_init])
+        distance = float(np.hypot(*(goal[:2] - start[:2])))
+        n = self._ticks(max(sk.approach_min, distance / sk.approach_speed))
+        for i in range(1, n + 1):
+            self._targets = start + _smoothstep(i / n) * (goal - start)
+            self._tick()
+        # shift down to the pouring point, stopping on contact with the receiver
+        self._mark("shift")
+        step = sk.shift_speed * scene.CONTROL_TIMESTEP
+        while self._targets[1] > pour_z and not physics.holder_touches_receiver():
+            self._targets[1] = max(pour_z, self._targets[1] - step)
+            self._tick()
+        rcv2 = physics.receiver_position()
+        pour2 = physics.pour_point()
+        d_rcv = rcv2[:2] - self._rcv1[:2]
+        self._raw.update(d_rcv_x=d_rcv[0], d_rcv_y=d_rcv[1], v_rcv=task.receiver_peak_speed)
+        x2 = np.array(
+            [
+                math.atan(d_rcv[0]),
+                math.atan(d_rcv[1]),
+                math.atan(task.receiver_peak_speed),
+                pour2[0] - rcv2[0],
+                pour2[1] - rcv2[2],
+            ]
+        )
+
+        # flow control
+        self._mark("flow_control")
+        task.reset_flow_filter(physics)
+        theta, idle, reason, started = self._targets[2], 0.0, "timeout", False
+        step_down = sk.height_speed * scene.CONTROL_TIMESTEP
+        for _ in range(self._ticks(sk.pour_time_limit)):
+            counts = task.counts()
+            if counts["rcv"] * stages.AMOUNT_PER_BALL >= sk.target_amount:
+                reason = "poured"
+                break
+            if counts["spill"] >= sk.spill_limit:
+                reason = "spilled"
+                break
+            flowing = counts["flow"] > 0
+            started = started or flowing
+            if not flowing:  # fast until the first flow (or 90 deg), then slowly
+                fast = not started and theta < sk.theta_flow
+                rate = 0.7 if fast else 0.2
+                theta = min(theta + rate * sk.dtheta_max, sk.theta_max)
+            idle = idle + scene.CONTROL_TIMESTEP if (theta >= sk.theta_max and not flowing) else 0.0
+            if idle >= sk.empty_patience:
+                reason = "empty"
+                break
+            if physics.holder_touches_receiver():
+                self._targets[1] = min(self._targets[1] + step_down, pre_z)
+            else:
+                self._targets[1] = max(self._targets[1] - step_down, pour_z)
+            self._targets[2] = theta
+            self._tick()
+        rcv3 = physics.receiver_position()
+        flow_rel = task.flow_position - rcv3[:2]
+        self._raw.update(flow_x_rel=flow_rel[0], flow_y_rel=flow_rel[1])
+        x3 = np.array(
+            [
+                math.atan(flow_rel[0]),
+                math.atan(flow_rel[1]),
+                task.flow_variance,
+                physics.pour_point()[1] - rcv3[2],
+            ]
+        )
+
+        # return: tip back, let the balls land
+        self._mark("return")
+        while self._targets[2] > 0.0:
+            self._targets[2] = max(0.0, self._targets[2] - sk.dtheta_max)
+            self._tick()
+        for _ in range(self._ticks(sk.settle_end)):
+            self._tick()
+        counts = task.counts()
+        x4 = np.array([counts["rcv"], -counts["spill"]], float) * stages.AMOUNT_PER_BALL
+        self._end_reason, self._counts = reason, counts
+        out = {
+            "x2": self._finite("x2", x2),
+            "x3": self._finite("x3", x3),
+            "x4": self._finite("x4", x4),
+        }
+        self._observations.update(out)
+        self._wall_time = time.perf_counter() - self._wall_start
+        self.stage = "done"
+        return out
+
+    def _expect(self, stage: str, call: str) -> None:
+        if self.stage != stage:
+            order = "reset(seed) -> grasp(h_g) -> pour(pour_x_rel, pour_z)"
+            raise ValueError(
+                f"{call}() called out of order (the episode is at "
+                f"{self.stage or 'not reset'}; the order is {order})"
+            )
+
+    def result(self) -> EpisodeResult:
+        """The finished episode's observations and diagnostics."""
+        if self.stage != "done":
+            raise ValueError("result() needs a finished episode (reset, grasp, pour)")
+        task = self.task
+        n = scene.N_BALLS
+        classes = np.array(task.history_classes, np.int8).reshape(-1, n)
+        positions = np.array(task.history_positions, np.float32).reshape(-1, n, 3)
+        return EpisodeResult(
+            seed=self.seed,
+            actions=dict(self._actions),
+            observations={k: v.copy() for k, v in self._observations.items()},
+            raw=dict(self._raw),
+            classes=classes,
+            positions=positions,
+            times=np.array(task.history_time),
+            phases=dict(self._phases),
+            counts=dict(self._counts),
+            end_reason=self._end_reason,
+            tunnelled=task.tunnelled,
+            sim_time=float(self.physics.data.time),
+            wall_time=self._wall_time,
+            physics_time=self.physics.step_seconds,
+        )
+
+
+def run_episode(
+    seed: int,
+    h_g: float,
+    pour_x_rel: float,
+    pour_z: float,
+    episode: PouringEpisode | None = None,
+    **options,
+) -> EpisodeResult:
+    """Run one episode with the given actions (no tddp needed); ``options`` go to
+    :class:`PouringEpisode` when ``episode`` is not given."""
+    episode = episode or PouringEpisode(**options)
+    episode.reset(seed)
+    episode.grasp(h_g)
+    episode.pour(pour_x_rel, pour_z)
+    return episode.result()
