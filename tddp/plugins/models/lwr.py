@@ -1,0 +1,485 @@
+"""``lwr``: locally weighted regression with the expectation improvement (Sec. III).
+
+For a query x with belief N(x̄, Σ) the model weighs every stored sample k by a Gaussian
+kernel of width c_k, fits a local linear model (Eq. 15, 16) and returns
+
+- the mean  β̃ᵀ[x̄; 1]                         (Eq. 18),
+- the Jacobian β (the weights' dependence on x ignored, as the paper does),
+- the covariance J Σ Jᵀ + Q(x̄)                  (Eq. 19), Q the weighted error (Eq. 17).
+
+With ``expectation: true`` the kernel's covariance is diag(c_k²) + diag(Σ) (Sec. III-B),
+so the fit smooths over the query's own uncertainty; ``false`` is the paper's NoLWRex.
+
+Inputs are scaled per dimension before distances are taken (the states mix units):
+by the stages' bounds where given, else by the data's range. Kernel widths are
+c_k = clip(c_gain · d_nn(k), c_min, c_max) in those scaled units, d_nn(k) being the
+distance to the nearest other sample. The model's derived state (scale, widths, caches)
+is a function of the stored samples alone, so M samples given at once give the same model
+as M single updates in the same order. Large memories are searched with KD trees (one per
+band of kernel widths); samples whose weight is below ``prune_threshold`` times the
+query's largest are dropped there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pydantic
+from pydantic import Field
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from tddp.core.errors import TddpError
+from tddp.core.graph import ProcessContext
+from tddp.core.protocols import Model
+from tddp.core.registry import PluginConfig, model
+from tddp.plugins.models.lwr_numerics import (
+    FeatureLayout,
+    local_fit,
+    paired_exponents,
+    query_exponents,
+    update_nearest,
+)
+
+FILE_FORMAT = "tddp-lwr"
+FILE_VERSION = 1
+#: Width bands per factor of two in c for the KD trees of large memories.
+BANDS_PER_OCTAVE = 2
+#: A width band with fewer samples than this gets no tree; its samples are always weighed.
+BAND_TREE_MIN = 64
+
+
+@model("lwr")
+class LWRModel(Model):
+    """Locally weighted regression over the samples of one process."""
+
+    exact_jacobian = False
+    learned = True
+
+    class Config(PluginConfig):
+        c_gain: float = Field(
+            0.7,
+            gt=0,
+            description="Kernel width of a sample = c_gain x its nearest-neighbour "
+            "distance (in scaled input units), before clipping to [c_min, c_max].",
+        )
+        c_min: float = Field(0.01, gt=0, description="Smallest kernel width (scaled units).")
+        c_max: float = Field(
+            1e6,
+            gt=0,
+            description="Largest kernel width (scaled units); also the width of "
+            "a sample with no neighbour yet.",
+        )
+        ridge: float = Field(
+            1e-4,
+            gt=0,
+            description="Ridge λ on the local slopes, relative to the kernel "
+            "mass and mean width (dimensionless); the bias is not regularised.",
+        )
+        expectation: bool = Field(
+            True,
+            description="Expectation improvement (Sec. III-B): widen each kernel by "
+            "the query's variances. false = the paper's NoLWRex condition.",
+        )
+        scaling: Literal["bounds", "data", "none"] = Field(
+            "bounds",
+            description="Per-dimension input scale: the process's bounds where "
+            "given (else the data's range), the data's range, or raw units.",
+        )
+        min_samples: int = Field(
+            3, ge=1, description="Samples needed before the model predicts (`ready`)."
+        )
+        error_dof: Literal["effective", "paper"] = Field(
+            "effective",
+            description="Degrees of freedom of Q (Eq. 17): 'paper' uses "
+            "tr(W)(1 − D/M); 'effective' its weighted counterpart, unbiased for local fits.",
+        )
+        prune_threshold: float = Field(
+            1e-6,
+            gt=0,
+            lt=1,
+            description="With KD trees, drop samples whose weight is "
+            "below this fraction of the query's largest weight.",
+        )
+        tree_min_samples: int = Field(
+            20000,
+            ge=2,
+            description="Use KD trees from this many samples on; below it "
+            "every sample is weighed (exact).",
+        )
+
+        @pydantic.model_validator(mode="after")
+        def _widths_ordered(self):
+            if self.c_min > self.c_max:
+                raise ValueError(f"c_min ({self.c_min}) must not exceed c_max ({self.c_max})")
+            return self
+
+    def __init__(self, config: Config | None = None, context: ProcessContext | None = None):
+        super().__init__(config if config is not None else self.Config(), context)
+        self.input_dim: int | None = None
+        self.output_dim: int | None = None
+        if context is not None:
+            self._set_dims(context.input_dim, context.output_dim)
+        self._inputs = np.zeros((0, 0))
+        self._outputs = np.zeros((0, 0))
+        self._count = 0
+        self._derived = 0  # samples covered by the derived state below
+        self._tree_state = None
+
+    # -- samples -------------------------------------------------------------------
+
+    @property
+    def ready(self) -> bool:
+        return self._count >= self.config.min_samples
+
+    @property
+    def sample_count(self) -> int:
+        return self._count
+
+    @property
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the stored inputs (M, D_in) and outputs (M, D_out), in arrival order."""
+        return self._inputs[: self._count].copy(), self._outputs[: self._count].copy()
+
+    @property
+    def kernel_widths(self) -> np.ndarray:
+        """c_k (M,) in scaled input units."""
+        self._refresh()
+        return np.sqrt(self._width_sq[: self._count])
+
+    def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
+        """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` (or one sample as 1-D).
+
+        A sample with a NaN or inf is refused with :class:`TddpError` and nothing is added.
+        """
+        x = np.array(inputs, dtype=float, ndmin=1)
+        y = np.array(outputs, dtype=float, ndmin=1)
+        if x.ndim == 1:
+            x = x[None, :]
+        if y.ndim == 1:
+            y = y[None, :] if len(x) == 1 else y[:, None]
+        if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
+            raise TddpError(
+                f"lwr update{self._where()}: expected inputs (M, D_in) and outputs "
+                f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
+            )
+        if self.input_dim is None:
+            self._set_dims(x.shape[1], y.shape[1])
+        if x.shape[1] != self.input_dim or y.shape[1] != self.output_dim:
+            raise TddpError(
+                f"lwr update{self._where()}: expected {self.input_dim} inputs and "
+                f"{self.output_dim} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
+            )
+        for name, values in (("input", x), ("output", y)):
+            bad = ~np.isfinite(values)
+            if bad.any():
+                row, col = np.argwhere(bad)[0]
+                raise TddpError(
+                    f"lwr update{self._where()}: sample {row} of this update has a non-finite "
+                    f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
+                    f"(the model still holds {self._count})"
+                )
+        if len(x) == 0:
+            return
+        needed = self._count + len(x)
+        if self._inputs.shape[1:] != (self.input_dim,):
+            self._inputs = np.zeros((0, self.input_dim))
+            self._outputs = np.zeros((0, self.output_dim))
+        if needed > len(self._inputs):
+            capacity = max(needed, 2 * len(self._inputs), 16)
+            self._inputs = _grow(self._inputs, capacity)
+            self._outputs = _grow(self._outputs, capacity)
+        self._inputs[self._count : needed] = x
+        self._outputs[self._count : needed] = y
+        self._count = needed
+
+    # -- prediction ----------------------------------------------------------------
+
+    def predict(self, mean: np.ndarray, cov: np.ndarray | None = None):
+        """Output belief at input beliefs N(mean (B, D_in), cov (B, D_in, D_in)).
+
+        Returns mean (B, D_out), covariance (B, D_out, D_out) and Jacobian β
+        (B, D_out, D_in) of the output mean w.r.t. the input mean.
+        """
+        if not self.ready:
+            raise TddpError(
+                f"lwr model{self._where()} has {self._count} sample(s) and needs "
+                f"{self.config.min_samples} before it can predict; check `model.ready` first "
+                "(planners then choose actions at random)"
+            )
+        dim = self.input_dim
+        mean = np.asarray(mean, dtype=float)
+        if mean.ndim == 1:
+            mean = mean[None, :]
+        if mean.ndim != 2 or mean.shape[1] != dim:
+            raise TddpError(
+                f"lwr predict{self._where()}: mean must be (B, {dim}), got shape {mean.shape}"
+            )
+        batch = len(mean)
+        if cov is None:
+            cov = np.zeros((batch, dim, dim))
+        else:
+            cov = np.asarray(cov, dtype=float)
+            if cov.ndim == 2:
+                cov = np.broadcast_to(cov, (batch, dim, dim))
+            if cov.shape != (batch, dim, dim):
+                raise TddpError(
+                    f"lwr predict{self._where()}: cov must be ({batch}, {dim}, "
+                    f"{dim}), got shape {cov.shape}"
+                )
+        if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
+            raise TddpError(f"lwr predict{self._where()}: the query has a NaN or inf")
+        self._refresh()
+        queries = (mean - self._centre) / self._scale
+        if self.config.expectation:
+            variance = np.diagonal(cov, axis1=1, axis2=2) / np.square(self._scale)
+            variance = np.maximum(variance, 0.0)
+        else:
+            variance = np.zeros_like(queries)
+        if self._count >= self.config.tree_min_samples:
+            weights = self._tree_weights(queries, variance)
+        else:
+            weights = self._dense_weights(queries, variance)
+        count = self._count
+        sums = weights @ self._features[:count]
+        sums_sq = (
+            weights.multiply(weights) if sparse.issparse(weights) else np.square(weights)
+        ) @ self._features[:count, : self._layout.size_squared]
+        prediction, slopes, error_cov = local_fit(
+            np.asarray(sums),
+            np.asarray(sums_sq),
+            self._layout,
+            queries,
+            variance,
+            self.config.ridge,
+            count,
+            self.config.error_dof,
+        )
+        jacobian = slopes / self._scale  # dỹ/dξ · dξ/dx
+        out_mean = prediction + self._output_ref
+        propagated = jacobian @ cov @ np.transpose(jacobian, (0, 2, 1))
+        out_cov = 0.5 * (propagated + np.transpose(propagated, (0, 2, 1))) + error_cov
+        return out_mean, out_cov, jacobian
+
+    def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
+        count = self._count
+        shared = bool((variance == variance[0]).all())
+        bound = float(np.square(queries).sum(axis=1).max()) + self._coord_bound
+        exponents = query_exponents(
+            queries, variance, self._xi[:count], self._width_sq[:count], shared, bound
+        )
+        exponents -= exponents.min(axis=1, keepdims=True)
+        exponents *= -0.5
+        return np.exp(exponents, out=exponents)
+
+    def _tree_weights(self, queries: np.ndarray, variance: np.ndarray):
+        """Sparse (B, M) weights: only samples that can reach ``prune_threshold``."""
+        bands, loose = self._trees()
+        batch = len(queries)
+        xi, width_sq = self._xi[: self._count], self._width_sq[: self._count]
+        every = np.arange(batch)
+        # Any sample's exponent bounds the smallest one from above.
+        best = np.full(batch, np.inf)
+        for tree, index, _ in bands:
+            _, nearest = tree.query(queries, k=1)
+            cand = index[nearest]
+            best = np.minimum(best, paired_exponents(queries, variance, xi, width_sq, every, cand))
+        rows, cols = [], []
+        if len(loose):
+            rows.append(np.repeat(every, len(loose)))
+            cols.append(np.tile(loose, batch))
+            loose_e = paired_exponents(queries, variance, xi, width_sq, rows[0], cols[0])
+            best = np.minimum(best, loose_e.reshape(batch, -1).min(axis=1))
+        # w_k ≥ τ w_max implies |ξ_q − ξ_k|² ≤ (c_k² + max σ²)(e_best + 2 ln 1/τ).
+        reach = best + 2.0 * math.log(1.0 / self.config.prune_threshold)
+        max_var = variance.max(axis=1)
+        for tree, index, band_width_sq in bands:
+            radius = np.sqrt((band_width_sq + max_var) * reach)
+            found = tree.query_ball_point(queries, radius, return_sorted=False)
+            lengths = np.fromiter(map(len, found), dtype=np.intp, count=batch)
+            if lengths.sum() == 0:
+                continue
+            flat = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if f])
+            rows.append(np.repeat(every, lengths))
+            cols.append(index[flat])
+        rows = np.concatenate(rows)
+        cols = np.concatenate(cols)
+        exponents = paired_exponents(queries, variance, xi, width_sq, rows, cols)
+        smallest = np.full(batch, np.inf)
+        np.minimum.at(smallest, rows, exponents)
+        weights = np.exp(-0.5 * (exponents - smallest[rows]))
+        keep = weights >= self.config.prune_threshold
+        return sparse.csr_array(
+            (weights[keep], (rows[keep], cols[keep])), shape=(batch, self._count)
+        )
+
+    # -- derived state -------------------------------------------------------------
+
+    def _set_dims(self, input_dim: int, output_dim: int) -> None:
+        self.input_dim, self.output_dim = int(input_dim), int(output_dim)
+        if self.input_dim < 1 or self.output_dim < 1:
+            raise TddpError(
+                f"lwr{self._where()}: needs at least one input and one output "
+                f"dimension, got {self.input_dim} and {self.output_dim}"
+            )
+        self._layout = FeatureLayout(self.input_dim, self.output_dim)
+        bounds = np.full((self.input_dim, 2), np.nan)
+        if self.context is not None and self.config.scaling == "bounds":
+            given = np.asarray(self.context.input_bounds, dtype=float).reshape(-1, 2)
+            if len(given) == self.input_dim:
+                bounds = given
+        span = bounds[:, 1] - bounds[:, 0]
+        self._bounded = np.isfinite(span) & (span > 0)
+        self._bound_centre = np.where(self._bounded, 0.5 * (bounds[:, 0] + bounds[:, 1]), 0.0)
+        self._bound_scale = np.where(self._bounded, span, 1.0)
+
+    def _scaling_from(self, low: np.ndarray, high: np.ndarray):
+        if self.config.scaling == "none":
+            return np.zeros(self.input_dim), np.ones(self.input_dim)
+        span = high - low
+        usable = np.isfinite(span) & (span > 0)
+        centre = np.where(self._bounded, self._bound_centre, 0.5 * (low + high))
+        scale = np.where(self._bounded, self._bound_scale, np.where(usable, span, 1.0))
+        return centre, scale
+
+    def _refresh(self) -> None:
+        """Bring scale, coordinates, widths and features up to the stored samples."""
+        count = self._count
+        if self._derived == count:
+            return
+        old = self._derived
+        x = self._inputs[:count]
+        if old == 0:
+            self._low, self._high = x.min(axis=0), x.max(axis=0)
+            self._output_ref = self._outputs[0].copy()
+        else:
+            self._low = np.minimum(self._low, x[old:].min(axis=0))
+            self._high = np.maximum(self._high, x[old:].max(axis=0))
+        centre, scale = self._scaling_from(self._low, self._high)
+        if old and not (
+            np.array_equal(centre, self._centre) and np.array_equal(scale, self._scale)
+        ):
+            old = 0  # the scale moved: every coordinate and width is recomputed
+        self._centre, self._scale = centre, scale
+        capacity = len(self._inputs)
+        if old == 0:
+            self._xi = np.empty((capacity, self.input_dim))
+            self._nearest_sq = np.empty(capacity)
+            self._width_sq = np.empty(capacity)
+            self._features = np.empty((capacity, self._layout.size))
+        elif len(self._xi) < capacity:
+            self._xi = _grow(self._xi, capacity)
+            self._nearest_sq = _grow(self._nearest_sq, capacity)
+            self._width_sq = _grow(self._width_sq, capacity)
+            self._features = _grow(self._features, capacity)
+        self._xi[old:count] = (x[old:] - centre) / scale
+        xi = self._xi[:count]
+        self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
+        cfg = self.config
+        widths = np.clip(cfg.c_gain * np.sqrt(self._nearest_sq[:count]), cfg.c_min, cfg.c_max)
+        self._width_sq[:count] = np.square(widths)
+        self._features[old:count] = self._layout.features(
+            xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
+        )
+        self._features[:old, self._layout.width] = self._width_sq[:old]
+        self._coord_bound = float(np.square(xi).sum(axis=1).max())
+        self._derived = count
+        self._tree_state = None
+
+    def _trees(self):
+        """KD trees over bands of similar kernel width, and the samples outside any tree."""
+        if self._tree_state is None:
+            width_sq = self._width_sq[: self._count]
+            band = np.floor(BANDS_PER_OCTAVE * 0.5 * np.log2(width_sq)).astype(np.intp)
+            order = np.argsort(band, kind="stable")
+            labels, starts = np.unique(band[order], return_index=True)
+            groups = np.split(order, starts[1:])
+            bands, loose = [], []
+            for members in groups:
+                if len(members) >= BAND_TREE_MIN:
+                    tree = cKDTree(self._xi[members])
+                    bands.append((tree, members, float(width_sq[members].max())))
+                else:
+                    loose.append(members)
+            loose = np.sort(np.concatenate(loose)) if loose else np.zeros(0, dtype=np.intp)
+            self._tree_state = (bands, loose)
+        return self._tree_state
+
+    def _where(self) -> str:
+        return f" of process {self.context.name!r}" if self.context is not None else ""
+
+    # -- files ---------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        """Write the samples, config and context to ``path`` (npz; no pickled objects)."""
+        meta = {
+            "format": FILE_FORMAT,
+            "version": FILE_VERSION,
+            "config": self.config.model_dump(mode="json"),
+            "input_dim": self.input_dim,
+            "output_dim": self.output_dim,
+            "context": _context_to_json(self.context),
+        }
+        inputs, outputs = self.samples
+        with open(path, "wb") as handle:
+            np.savez(handle, inputs=inputs, outputs=outputs, meta=np.array(json.dumps(meta)))
+
+    @classmethod
+    def load(cls, path: str | Path) -> LWRModel:
+        """Read a model written by :meth:`save`; refuses files holding pickled objects."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"][()]))
+                inputs, outputs = data["inputs"], data["outputs"]
+        except (OSError, ValueError, KeyError) as error:
+            raise TddpError(f"{path}: not a readable lwr model file ({error})") from error
+        if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
+            raise TddpError(
+                f"{path}: expected a {FILE_FORMAT} file of version "
+                f"{FILE_VERSION}, got {meta.get('format')!r} {meta.get('version')!r}"
+            )
+        config = cls.Config.model_validate(meta["config"])
+        model_ = cls(config, _context_from_json(meta.get("context")))
+        if model_.input_dim is None and meta.get("input_dim") is not None:
+            model_._set_dims(meta["input_dim"], meta["output_dim"])
+        if len(inputs):
+            model_.update(inputs, outputs)
+        return model_
+
+
+def _grow(array: np.ndarray, rows: int) -> np.ndarray:
+    out = np.zeros((rows,) + array.shape[1:])
+    out[: len(array)] = array
+    return out
+
+
+def _context_to_json(context: Any) -> dict | None:
+    if not isinstance(context, ProcessContext):
+        return None
+    fields = asdict(context)
+    for key in ("input_bounds", "output_bounds"):
+        fields[key] = [
+            [None if math.isnan(v) else v for v in row]
+            for row in np.asarray(fields[key], float).reshape(-1, 2).tolist()
+        ]
+    for key in ("inputs", "input_names", "output_names"):
+        fields[key] = list(fields[key])
+    return fields
+
+
+def _context_from_json(fields: dict | None) -> ProcessContext | None:
+    if fields is None:
+        return None
+    values = dict(fields)
+    for key in ("inputs", "input_names", "output_names"):
+        values[key] = tuple(values[key])
+    for key in ("input_bounds", "output_bounds"):
+        values[key] = np.array(
+            [[np.nan if v is None else v for v in row] for row in values[key]], dtype=float
+        ).reshape(-1, 2)
+    return ProcessContext(**values)
