@@ -389,7 +389,7 @@ class Database:
             )
         elif code in (sqlite3.SQLITE_CANTOPEN, sqlite3.SQLITE_PERM, sqlite3.SQLITE_AUTH):
             advice = (
-                f"cannot open {path} while {action}: check that its directory exists and is "
+                f"cannot open {path} ({action}): check that its directory exists and is "
                 f"writable (SQLite keeps {name}-wal and {name}-shm beside it)."
             )
         elif code in (sqlite3.SQLITE_NOTADB, sqlite3.SQLITE_CORRUPT):
