@@ -14,6 +14,7 @@ from tddp.core.errors import (
     ValidationError,
 )
 from tddp.core.graph import ProcessContext, StageContext
+from tddp.core.learning import Result, learn
 from tddp.core.protocols import Environment, Model, Planner, Reward
 from tddp.core.registry import (
     PluginConfig,
@@ -34,9 +35,36 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Database",
-    "DatabaseError", "Environment", "Evaluation", "Plan", "Problem", "Task",
-    "function_model", "function_reward", "load_task", "EpisodeFailure", "EvaluationSpec", "GraphError", "Model",
-    "Planner", "PluginConfig", "PluginError", "Process", "ProcessContext", "Reward", "Stage",
-    "StageContext", "TaskSpec", "TddpError", "ValidationError", "environment", "executor",
-    "make", "model", "planner", "reward",
+    "DatabaseError",
+    "Environment",
+    "environment",
+    "EpisodeFailure",
+    "Evaluation",
+    "EvaluationSpec",
+    "executor",
+    "function_model",
+    "function_reward",
+    "GraphError",
+    "learn",
+    "load_task",
+    "make",
+    "Model",
+    "model",
+    "Plan",
+    "Planner",
+    "planner",
+    "PluginConfig",
+    "PluginError",
+    "Problem",
+    "Process",
+    "ProcessContext",
+    "Result",
+    "reward",
+    "Reward",
+    "Stage",
+    "StageContext",
+    "Task",
+    "TaskSpec",
+    "TddpError",
+    "ValidationError",
 ]

@@ -157,6 +157,76 @@ def plan(
     )
 
 
+@app.command()
+def learn(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    episodes: int = typer.Option(..., "--episodes", "-n", help="Episodes in the run."),
+    db: Path = typer.Option(..., "--db", help="Episode database; resumed when it exists."),
+    seed: int = typer.Option(0, help="Root seed of the run."),
+    reuse_db: bool = typer.Option(
+        False, "--reuse-db", help="Use a database written by another task definition."
+    ),
+    warm_start: list[Path] = typer.Option(
+        None,
+        "--warm-start",
+        help="Train the models first on this database's samples (may be repeated).",
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    plugins: list[str] = PluginsOption,
+):
+    """On-line learning: plan, act, observe, learn; resumes a database it finds."""
+    from tddp.core.learning import learn as run
+
+    try:
+        task = _load(path, plugins)
+        result = run(
+            task,
+            episodes,
+            db,
+            seed,
+            reuse=reuse_db,
+            warm=warm_start or None,
+            progress=False if quiet else None,
+        )
+    except TddpError as error:
+        _fail(error)
+    rewards = result.rewards
+    failed = sum(e.status == "failed" for e in result.episodes)
+    summary = f"{db}: {len(result.episodes)} episodes run, {result.skipped} already done"
+    if failed:
+        summary += f", {failed} failed"
+    if rewards:
+        tail = rewards[-10:]
+        summary += f"; reward of the last {len(tail)}: mean {sum(tail) / len(tail):.4g}"
+    print(summary)
+
+
+@app.command()
+def export(
+    db: Path = typer.Argument(..., help="Episode database."),
+    csv: Path | None = typer.Option(None, "--csv", help="Directory for CSV files."),
+    json_path: Path | None = typer.Option(None, "--json", help="JSON file to write."),
+):
+    """Export an episode database to CSV files and/or JSON."""
+    from tddp.core.database import Database
+
+    if csv is None and json_path is None:
+        _fail(TddpError("give --csv DIR and/or --json FILE"))
+    try:
+        if not db.exists():
+            raise TddpError(f"{db}: no such database")
+        with Database(db, readonly=True) as database:
+            written = []
+            if csv is not None:
+                written += database.export_csv(csv)
+            if json_path is not None:
+                written.append(database.export_json(json_path))
+    except TddpError as error:
+        _fail(error)
+    for path in written:
+        print(path)
+
+
 def main() -> None:
     """Console entry point."""
     try:

@@ -1,0 +1,297 @@
+"""The on-line learning loop: plan, act, observe, learn (Sec. II-G, IV-B).
+
+Every episode's seed is derived from the root seed and the episode's index (numpy
+``SeedSequence(seed, spawn_key=(index,))``), and models are rebuilt from the database
+on resume in episode order, so a resumed run gives exactly what an uninterrupted run
+gives. Each finished episode is committed atomically; an episode interrupted midway is
+redone from its start.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from tddp.core.database import Database
+from tddp.core.errors import EpisodeFailure, TddpError
+from tddp.core.task import Task
+
+log = logging.getLogger("tddp.learn")
+
+
+@dataclass
+class EpisodeResult:
+    index: int
+    seed: int
+    status: str
+    total_reward: float | None
+    reason: str | None = None
+    seconds: float = 0.0
+    plan_seconds: float = 0.0
+
+
+@dataclass
+class Result:
+    """What :func:`learn` did: one :class:`EpisodeResult` per episode index run now."""
+
+    episodes: list[EpisodeResult] = field(default_factory=list)
+    skipped: int = 0  # already in the database
+    database: str = ""
+
+    @property
+    def rewards(self) -> list[float]:
+        return [e.total_reward for e in self.episodes if e.total_reward is not None]
+
+
+def episode_seeds(seed: int, index: int) -> tuple[int, np.random.SeedSequence]:
+    """(environment seed, planner seed sequence) of episode ``index`` of a run."""
+    sequence = np.random.SeedSequence(seed, spawn_key=(index,))
+    env_seed = int(sequence.generate_state(1, dtype=np.uint32)[0])
+    return env_seed, sequence.spawn(1)[0]
+
+
+def open_database(
+    task: Task, database: Database | str | Path, reuse: bool = False, must_exist: bool = False
+) -> Database:
+    if isinstance(database, Database):
+        return database
+    path = Path(database)
+    if must_exist and not path.exists():
+        raise TddpError(f"{path}: no such database")
+    if not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    return Database(path, task_name=task.name, task_hash=task.hash, reuse=reuse)
+
+
+def _action_stages(task: Task, inputs) -> list[str]:
+    return [s for s in inputs if task.graph.stages[s].action_dim]
+
+
+def warm_start(task: Task, database: Database) -> int:
+    """Add every process sample of ``database`` to the task's learned models; returns count."""
+    added = 0
+    for process in task.graph.processes:
+        if not process.model.learned:
+            continue
+        inputs, outputs = database.samples(
+            list(process.inputs), process.output, _action_stages(task, process.inputs)
+        )
+        if len(inputs) == 0:
+            continue
+        ctx = process.context
+        if inputs.shape[1] != ctx.input_dim or outputs.shape[1] != ctx.output_dim:
+            raise TddpError(
+                f"{database.path}: samples of process {ctx.name} have {inputs.shape[1]} inputs "
+                f"and {outputs.shape[1]} outputs; this task expects {ctx.input_dim} and "
+                f"{ctx.output_dim}"
+            )
+        process.model.update(inputs, outputs)
+        added += len(inputs)
+    return added
+
+
+def _stage_rewards(task: Task, states: Mapping[str, np.ndarray]) -> dict[str, float]:
+    out = {}
+    for name, state in states.items():
+        reward = task.graph.stages[name].reward
+        if reward is not None:
+            out[name] = float(np.asarray(reward.value(state[None]), float).reshape(-1)[0])
+    return out
+
+
+def run_episode(
+    task: Task,
+    env,
+    database: Database | None,
+    index: int,
+    seed: int,
+    planner=None,
+    episode_id: int | None = None,
+) -> EpisodeResult:
+    """One episode: at each stage with an action, plan from the observed states and act."""
+    env_seed, planner_seed = episode_seeds(seed, index)
+    rng = np.random.default_rng(planner_seed)
+    began = time.perf_counter()
+    graph = task.graph
+    states: dict[str, np.ndarray] = {}
+    actions: dict[str, np.ndarray] = {}
+    plan_seconds = 0.0
+    status, reason = "done", None
+    try:
+        states.update(_checked(env.reset(env_seed), graph, "reset"))
+        while True:
+            pending = [
+                s
+                for s in graph.order
+                if s in states and graph.stages[s].action_dim and s not in actions
+            ]
+            if not pending:
+                break
+            stage = pending[0]
+            others = {s: v for s, v in states.items() if s != stage}
+            plan = task.plan(
+                stage, states[stage], database=database, observed=others, rng=rng, planner=planner
+            )
+            plan_seconds += plan.seconds
+            action = task.action_vector(stage, plan.actions[stage])
+            if database is not None and episode_id is not None:
+                value = plan.value if math.isfinite(plan.value) else float("nan")
+                database.record_plan(
+                    episode_id, stage, plan.planner or "?", value, plan.seconds, plan.iterations
+                )
+            actions[stage] = action
+            states.update(_checked(env.step(stage, action), graph, f"step({stage})"))
+        missing = [s for s in graph.order if s not in states]
+        if missing:
+            raise EpisodeFailure(f"the episode ended without observing {missing}")
+    except EpisodeFailure as failure:
+        status, reason = "failed", failure.reason
+    rewards = _stage_rewards(task, states)
+    total = float(sum(rewards.values())) if status == "done" else None
+    if database is not None and episode_id is not None:
+        for name in graph.order:
+            if name in states:
+                database.record_observation(
+                    episode_id, name, states[name], actions.get(name), rewards.get(name)
+                )
+        database.finish_episode(episode_id, status, reason=reason, total_reward=total)
+    for process in graph.processes:
+        if (
+            process.model.learned
+            and process.output in states
+            and all(
+                s in states and (not graph.stages[s].action_dim or s in actions)
+                for s in process.inputs
+            )
+        ):
+            x = np.concatenate(
+                [states[s] for s in process.inputs]
+                + [actions[s] for s in _action_stages(task, process.inputs)]
+            )
+            process.model.update(x[None], states[process.output][None])
+    return EpisodeResult(
+        index, env_seed, status, total, reason, time.perf_counter() - began, plan_seconds
+    )
+
+
+def _checked(observed, graph, where: str) -> dict[str, np.ndarray]:
+    out = {}
+    for name, state in dict(observed).items():
+        info = graph.check_stage(name)
+        vector = np.asarray(state, float).reshape(-1)
+        if vector.shape != (info.dim,):
+            raise EpisodeFailure(
+                f"{where} returned {vector.size} values for stage {name!r}, "
+                f"which has {info.dim} ({', '.join(info.context.state_names)})"
+            )
+        if not np.all(np.isfinite(vector)):
+            raise EpisodeFailure(
+                f"{where} observed a non-finite state of stage {name!r}: {vector.tolist()}"
+            )
+        out[name] = vector
+    return out
+
+
+def learn(
+    task: Task,
+    episodes: int,
+    database: Database | str | Path,
+    seed: int = 0,
+    *,
+    reuse: bool = False,
+    warm: list[Database | str | Path] | None = None,
+    planner=None,
+    progress: bool | None = None,
+    callback: Callable[[EpisodeResult], None] | None = None,
+) -> Result:
+    """Run episodes ``0 .. episodes-1`` of a run, skipping those already in ``database``.
+
+    Args:
+        warm: databases whose samples train the models before this run's own (the
+            paper's Fig. 7 plans with models learned beforehand).
+        progress: ``True`` a rich progress bar, ``False`` nothing, ``None`` (default) the
+            bar when stderr is a terminal and plain log lines otherwise.
+    """
+    if episodes < 0:
+        raise TddpError(f"episodes must be >= 0, got {episodes}")
+    db = open_database(task, database, reuse=reuse)
+    for other in warm or []:
+        other_db = open_database(task, other, reuse=True, must_exist=True)
+        warm_start(task, other_db)
+    warm_start(task, db)
+    finished = db.done_indices()
+    todo = [i for i in range(episodes) if i not in finished]
+    result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", database)))
+    if not todo:
+        return result
+    env = task.environment()
+    planner = planner or task.planner()
+    recent = [row.total_reward for row in db.episodes("done")][-10:]
+    mode = (
+        ("bar" if sys.stderr.isatty() else "log")
+        if progress is None
+        else ("bar" if progress else "none")
+    )
+    bar = _Progress(episodes, result.skipped, mode)
+    try:
+        with bar:
+            for index in todo:
+                env_seed = episode_seeds(seed, index)[0]
+                episode_id = db.begin_episode(index, env_seed)
+                outcome = run_episode(task, env, db, index, seed, planner, episode_id)
+                result.episodes.append(outcome)
+                if outcome.total_reward is not None:
+                    recent = (recent + [outcome.total_reward])[-10:]
+                bar.advance(outcome, float(np.mean(recent)) if recent else float("nan"))
+                if callback is not None:
+                    callback(outcome)
+    finally:
+        env.close()
+    return result
+
+
+class _Progress:
+    """A rich progress bar on a terminal; plain log lines otherwise."""
+
+    def __init__(self, total: int, done: int, mode: str):
+        self.total, self.done, self.mode = total, done, mode
+        self._progress = None
+
+    def __enter__(self):
+        if self.mode == "bar":
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+            self._progress = Progress(
+                TextColumn("episode"),
+                MofNCompleteColumn(),
+                BarColumn(),
+                TextColumn("{task.fields[status]}"),
+                transient=False,
+            )
+            self._progress.__enter__()
+            self._task = self._progress.add_task(
+                "learn", total=self.total, completed=self.done, status=""
+            )
+        return self
+
+    def advance(self, outcome: EpisodeResult, average: float) -> None:
+        reward = "failed" if outcome.total_reward is None else f"{outcome.total_reward:.4g}"
+        text = f"reward {reward}  avg10 {average:.4g}"
+        if self._progress is not None:
+            self._progress.update(self._task, advance=1, status=text)
+        elif self.mode == "log":
+            line = f"episode {outcome.index + 1}/{self.total}  {text}  ({outcome.seconds:.2f} s)"
+            if outcome.reason:
+                line += f"  failed: {outcome.reason}"
+            print(line, file=sys.stderr, flush=True)
+
+    def __exit__(self, *exc):
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
