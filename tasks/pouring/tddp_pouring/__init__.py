@@ -6,7 +6,9 @@ Importing the package registers the ``pouring`` environment. Without tddp instal
 
 import os
 
-# Headless unless the user picked a GL backend (the pictures command does for frames).
+# Headless unless the user picked a GL backend (the pictures command probes EGL/OSMesa in
+# a subprocess when none was picked).
+USER_GL = os.environ.get("MUJOCO_GL")
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 from tddp_pouring.stages import (  # noqa: E402

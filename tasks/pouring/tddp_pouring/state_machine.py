@@ -14,7 +14,8 @@ Phases, one control tick = 0.025 s in the g = 1 m/s^2 world, rates as in the ODE
    off towards the pre-pour point on contact. Ends when the target amount is received,
    too much is spilled, the source stays empty at the maximum angle, or at the time
    limit; observe x3.
-5. ``return``: tip back at dtheta per tick, let the balls settle; observe x4.
+5. ``return``: tip back at dtheta per tick while lifting at 0.1 m/s, let the balls
+   settle; observe x4.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ class Skill:
     shift_speed: float = 0.1  # m/s
     height_speed: float = 0.06  # m/s
     target_amount: float = 0.3
-    spill_limit: int = 5  # balls
+    spill_limit: int = 10  # balls (the later dplD14 setting; 5 stops on stray bounces)
     pour_time_limit: float = 15.0  # s of flow control
     empty_patience: float = 2.0  # s at theta_max without flow
     settle_end: float = 1.5  # s after tipping back
@@ -59,7 +60,7 @@ class Skill:
 @dataclass
 class EpisodeResult:
     """Everything one episode observed. ``classes`` (T, N) and ``positions`` (T, N, 3) are
-    per tick (empty unless recorded); ``phases`` maps phase name -> first tick index."""
+    per tick (empty unless recorded), as are ``times`` and ``qpos``; ``phases`` maps phase name -> first tick index."""
 
     seed: int
     actions: dict[str, np.ndarray]
@@ -68,6 +69,7 @@ class EpisodeResult:
     classes: np.ndarray
     positions: np.ndarray
     times: np.ndarray
+    qpos: np.ndarray  # (T, nq), for replaying frames
     phases: dict[str, int]
     counts: dict[str, int]
     end_reason: str
@@ -248,8 +250,10 @@ class PouringEpisode:
 
         # return: tip back, let the balls land
         self._mark("return")
-        while self._targets[2] > 0.0:
+        lift = sk.shift_speed * scene.CONTROL_TIMESTEP
+        while self._targets[2] > 0.0:  # lift as well, so the upright source clears the floor
             self._targets[2] = max(0.0, self._targets[2] - sk.dtheta_max)
+            self._targets[1] = min(self._targets[1] + lift, max(pre_z, scene.PIVOT_START[1]))
             self._tick()
         for _ in range(self._ticks(sk.settle_end)):
             self._tick()
@@ -290,6 +294,7 @@ class PouringEpisode:
             classes=classes,
             positions=positions,
             times=np.array(task.history_time),
+            qpos=np.array(task.history_qpos).reshape(len(task.history_time), -1),
             phases=dict(self._phases),
             counts=dict(self._counts),
             end_reason=self._end_reason,

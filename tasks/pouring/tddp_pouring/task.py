@@ -48,6 +48,7 @@ class PouringTask(base.Task):
         self.history_classes: list[np.ndarray] = []
         self.history_positions: list[np.ndarray] = []
         self.history_time: list[float] = []
+        self.history_qpos: list[np.ndarray] = []
 
     def before_step(self, action, physics) -> None:
         physics.set_targets(*action)
@@ -95,6 +96,7 @@ class PouringTask(base.Task):
             self.history_classes.append(classes)
             self.history_positions.append(positions.astype(np.float32))
             self.history_time.append(float(physics.data.time))
+            self.history_qpos.append(physics.data.qpos.copy())
 
     def counts(self) -> dict[str, int]:
         c = self.classes
