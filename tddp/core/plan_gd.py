@@ -53,7 +53,7 @@ class PlanGDOptions:
     step: float = 0.03
     initial_step: float = 0.2
     shrink: float = 0.5
-    tries: int = 8
+    tries: int = 12
     adadelta_rho: float = 0.95
     adadelta_epsilon: float = 1e-3
     max_iterations: int = 40
@@ -68,11 +68,14 @@ class PlanGDOptions:
         if unknown:
             raise TddpError(f"unknown criteria {unknown}; expected entries of {list(CRITERIA)}")
         if not self.criteria or self.criteria[-1] == "ref":
-            raise TddpError("the criteria list must end with an evaluation criterion "
-                            "('evaluation', 'sum' or 'ucb'), not 'ref'")
+            raise TddpError(
+                "the criteria list must end with an evaluation criterion "
+                "('evaluation', 'sum' or 'ucb'), not 'ref'"
+            )
         if self.step_rule not in STEP_RULES:
-            raise TddpError(f"unknown step_rule {self.step_rule!r}; expected one of "
-                            f"{list(STEP_RULES)}")
+            raise TddpError(
+                f"unknown step_rule {self.step_rule!r}; expected one of {list(STEP_RULES)}"
+            )
 
     @property
     def active_criteria(self) -> tuple[str, ...]:
@@ -127,17 +130,22 @@ class AdaDelta:
     def steps(self, where: slice, gradients: np.ndarray) -> np.ndarray:
         """Ascent steps (C, A) for candidate gradients (C, A), without committing."""
         square = self.rho * self.square_gradient[where] + (1 - self.rho) * gradients**2
-        return np.sqrt(self.square_step[where] + self.epsilon) / np.sqrt(
-            square + self.epsilon) * gradients
+        return (
+            np.sqrt(self.square_step[where] + self.epsilon)
+            / np.sqrt(square + self.epsilon)
+            * gradients
+        )
 
     def commit(self, where: slice, gradient: np.ndarray, step: np.ndarray) -> None:
-        self.square_gradient[where] = (self.rho * self.square_gradient[where]
-                                       + (1 - self.rho) * gradient**2)
+        self.square_gradient[where] = (
+            self.rho * self.square_gradient[where] + (1 - self.rho) * gradient**2
+        )
         self.square_step[where] = self.rho * self.square_step[where] + (1 - self.rho) * step**2
 
 
-def reference_directions(problem, point: Point, stage: str, search: ReferenceSearch,
-                         count: int) -> np.ndarray:
+def reference_directions(
+    problem, point: Point, stage: str, search: ReferenceSearch, count: int
+) -> np.ndarray:
     """Σ_p ∂F̃_{A,p}ᵀ 2W(x*_{o,i} − x̄_o) for the ``count`` best references i (count, A)."""
     graph = problem.graph
     directions = np.zeros((count, graph.stages[stage].action_dim))
@@ -153,8 +161,14 @@ def reference_directions(problem, point: Point, stage: str, search: ReferenceSea
     return directions
 
 
-def step_gd(problem, criterion: Criterion, point: Point, options: PlanGDOptions,
-            search: ReferenceSearch | None = None, adadelta: AdaDelta | None = None):
+def step_gd(
+    problem,
+    criterion: Criterion,
+    point: Point,
+    options: PlanGDOptions,
+    search: ReferenceSearch | None = None,
+    adadelta: AdaDelta | None = None,
+):
     """Alg. 1: one backward sweep over the action stages. Returns (Point, evaluations)."""
     side = np.diff(problem.bounds, axis=1)[:, 0]
     if options.step_rule == "fixed":
@@ -175,10 +189,10 @@ def step_gd(problem, criterion: Criterion, point: Point, options: PlanGDOptions,
             scaled_steps = adadelta.steps(where, gradients)
         else:
             norm = np.linalg.norm(gradients, axis=1, keepdims=True)
-            scaled_steps = np.where(norm > 1e-15, gradients / np.where(norm > 1e-15, norm, 1),
-                                    0.0)
+            scaled_steps = np.where(norm > 1e-15, gradients / np.where(norm > 1e-15, norm, 1), 0.0)
             scaled_steps = (sizes[:, None, None] * scaled_steps[None]).reshape(
-                -1, gradients.shape[1])
+                -1, gradients.shape[1]
+            )
         candidates = np.repeat(point.actions[None, :], len(scaled_steps), axis=0)
         candidates[:, where] += scaled_steps * side[where]
         candidates = problem.clip(candidates)
@@ -201,10 +215,15 @@ class PlanGDResult:
     history: list[dict[str, Any]] = field(default_factory=list)
 
 
-def plan_gd(problem, criteria: list[tuple[str, Criterion]], initial: np.ndarray,
-            options: PlanGDOptions, rng: np.random.Generator,
-            search: ReferenceSearch | None = None,
-            evaluation: Criterion | None = None) -> PlanGDResult:
+def plan_gd(
+    problem,
+    criteria: list[tuple[str, Criterion]],
+    initial: np.ndarray,
+    options: PlanGDOptions,
+    rng: np.random.Generator,
+    search: ReferenceSearch | None = None,
+    evaluation: Criterion | None = None,
+) -> PlanGDResult:
     """Alg. 2 from ``initial`` (K,), over ``criteria`` [(name, criterion)]."""
     evaluation = evaluation or problem.criterion
     side = np.diff(problem.bounds, axis=1)[:, 0]
@@ -214,8 +233,11 @@ def plan_gd(problem, criteria: list[tuple[str, Criterion]], initial: np.ndarray,
     iterations, evaluations = 0, 1
     history = []
     for j, (name, criterion) in enumerate(criteria):
-        adadelta = (AdaDelta.start(problem.dim, options.adadelta_rho, options.adadelta_epsilon)
-                    if options.step_rule == "adadelta" else None)
+        adadelta = (
+            AdaDelta.start(problem.dim, options.adadelta_rho, options.adadelta_epsilon)
+            if options.step_rule == "adadelta"
+            else None
+        )
         point = evaluate_point(problem, actions, criterion)
         evaluations += 1
         start_value, steps = point.value, 0
@@ -231,13 +253,23 @@ def plan_gd(problem, criteria: list[tuple[str, Criterion]], initial: np.ndarray,
                 break
         iterations += steps
         actions = point.actions
-        value = (point.value if criterion is evaluation else
-                 float(problem.evaluate(actions[None], evaluation, gradient=False).value[0]))
+        value = (
+            point.value
+            if criterion is evaluation
+            else float(problem.evaluate(actions[None], evaluation, gradient=False).value[0])
+        )
         evaluations += criterion is not evaluation
         if value > best_value:
             best, best_value = actions.copy(), value
-        history.append({"criterion": name, "iterations": steps, "start": start_value,
-                        "end": point.value, "evaluation": value})
+        history.append(
+            {
+                "criterion": name,
+                "iterations": steps,
+                "start": start_value,
+                "end": point.value,
+                "evaluation": value,
+            }
+        )
         following = criteria[j + 1][0] if j + 1 < len(criteria) else None
         if following == name and options.restart_noise > 0:  # line C
             actions = problem.clip(best + rng.normal(0.0, options.restart_noise * side))
@@ -246,8 +278,9 @@ def plan_gd(problem, criteria: list[tuple[str, Criterion]], initial: np.ndarray,
     return PlanGDResult(best, best_value, iterations, evaluations, history)
 
 
-def database_actions(problem, database, episodes: int = 10,
-                     min_reward: float | None = None) -> np.ndarray:
+def database_actions(
+    problem, database, episodes: int = 10, min_reward: float | None = None
+) -> np.ndarray:
     """Past action sequences from the plan's stage on (M, K), clipped to the bounds."""
     if database is None or problem.dim == 0:
         return np.zeros((0, problem.dim))
@@ -265,9 +298,16 @@ def database_actions(problem, database, episodes: int = 10,
     return problem.clip(np.array(rows))
 
 
-def initial_guess(problem, criterion: Criterion, rng: np.random.Generator, database=None,
-                  episodes: int = 10, min_reward: float | None = None, samples: int = 20,
-                  extra: np.ndarray | None = None):
+def initial_guess(
+    problem,
+    criterion: Criterion,
+    rng: np.random.Generator,
+    database=None,
+    episodes: int = 10,
+    min_reward: float | None = None,
+    samples: int = 20,
+    extra: np.ndarray | None = None,
+):
     """The best of database action sequences and random samples under ``criterion``.
 
     Random samples fill up to ``samples`` candidates (at least one). Returns
@@ -282,8 +322,10 @@ def initial_guess(problem, criterion: Criterion, rng: np.random.Generator, datab
     candidates = np.concatenate(parts, axis=0)
     values = problem.evaluate(candidates, criterion, gradient=False).value
     best = int(np.argmax(values))
-    return candidates[best].copy(), {"database_candidates": len(from_db),
-                                     "from_database": bool(best < len(from_db))}
+    return candidates[best].copy(), {
+        "database_candidates": len(from_db),
+        "from_database": bool(best < len(from_db)),
+    }
 
 
 def make_criteria(problem, names: tuple[str, ...], search: ReferenceSearch | None):
@@ -306,16 +348,22 @@ def make_criteria(problem, names: tuple[str, ...], search: ReferenceSearch | Non
     return out
 
 
-def update_references(problem, search: ReferenceSearch, options: PlanGDOptions, database,
-                      rng: np.random.Generator, probe: np.ndarray) -> None:
+def update_references(
+    problem,
+    search: ReferenceSearch,
+    options: PlanGDOptions,
+    database,
+    rng: np.random.Generator,
+    probe: np.ndarray,
+) -> None:
     """Sec. II-G first half: replace search points, then StepGDRef ``reference_rounds``×.
 
     ``probe`` (M, K) are action samples whose predicted means widen the stages' boxes.
     """
     stages = [problem.stage, *problem.graph.descendants(problem.stage)]
-    samples, observed = database_samples(database, problem.graph, stages,
-                                         keep=options.database_points,
-                                         min_reward=None)
+    samples, observed = database_samples(
+        database, problem.graph, stages, keep=options.database_points, min_reward=None
+    )
     rollout = problem.evaluate(probe, gradient=False).rollout
     for name in problem.graph.descendants(problem.stage):
         predicted = rollout.means[name]
@@ -323,11 +371,14 @@ def update_references(problem, search: ReferenceSearch, options: PlanGDOptions, 
             predicted = np.concatenate([observed[name], predicted], axis=0)
         observed[name] = predicted
     for name, (mean, _) in problem.belief.items():
-        observed[name] = np.concatenate([observed.get(name, np.zeros((0, len(mean)))),
-                                         np.asarray(mean, float).reshape(1, -1)], axis=0)
+        observed[name] = np.concatenate(
+            [observed.get(name, np.zeros((0, len(mean)))), np.asarray(mean, float).reshape(1, -1)],
+            axis=0,
+        )
     search.grow_boxes({s: v for s, v in observed.items() if s in problem.graph.stages})
-    pinned = {s: np.asarray(m, float).reshape(-1) for s, (m, _) in problem.belief.items()
-              if s in stages}
+    pinned = {
+        s: np.asarray(m, float).reshape(-1) for s, (m, _) in problem.belief.items() if s in stages
+    }
     search.prepare(stages, pinned, rng)
     search.rank()
     search.replace(samples, rng, options.database_points, options.random_points)
@@ -335,8 +386,9 @@ def update_references(problem, search: ReferenceSearch, options: PlanGDOptions, 
         step_gd_ref(search)
 
 
-def exploration_noise(problem, actions: np.ndarray, variance: float, options: PlanGDOptions,
-                      rng: np.random.Generator):
+def exploration_noise(
+    problem, actions: np.ndarray, variance: float, options: PlanGDOptions, rng: np.random.Generator
+):
     """Sec. II-G: zero-mean Gaussian noise, std = min(c·√Σvar[R_n], cap) × action range."""
     scale = min(options.noise_coefficient * np.sqrt(max(variance, 0.0)), options.noise_cap)
     side = np.diff(problem.bounds, axis=1)[:, 0]
@@ -344,8 +396,13 @@ def exploration_noise(problem, actions: np.ndarray, variance: float, options: Pl
     return problem.clip(actions + noise), scale
 
 
-def select_actions(problem, options: PlanGDOptions, rng: np.random.Generator,
-                   search: ReferenceSearch | None = None, database=None):
+def select_actions(
+    problem,
+    options: PlanGDOptions,
+    rng: np.random.Generator,
+    search: ReferenceSearch | None = None,
+    database=None,
+):
     """The complete action selection. Returns (actions (K,), J, info dict)."""
     names = options.active_criteria
     probe = problem.random(rng, max(options.init_samples, 1))
@@ -357,18 +414,33 @@ def select_actions(problem, options: PlanGDOptions, rng: np.random.Generator,
         search = None
     criteria = make_criteria(problem, names, search)
     initial, guess_info = initial_guess(
-        problem, criteria[0][1], rng, database if options.database_init else None,
-        options.init_episodes, options.init_min_reward, options.init_samples, extra=probe)
+        problem,
+        criteria[0][1],
+        rng,
+        database if options.database_init else None,
+        options.init_episodes,
+        options.init_min_reward,
+        options.init_samples,
+        extra=probe,
+    )
     result = plan_gd(problem, criteria, initial, options, rng, search)
     actions, value = result.actions, result.value
-    info: dict[str, Any] = {"criteria": list(names), "evaluations": result.evaluations,
-                            "history": result.history, **guess_info}
+    info: dict[str, Any] = {
+        "criteria": list(names),
+        "evaluations": result.evaluations,
+        "history": result.history,
+        **guess_info,
+    }
     if options.noise:
         final = problem.evaluate(actions[None], gradient=False)
         variance = float(sum(v[0] for v in final.variance.values()))
         noisy, scale = exploration_noise(problem, actions, variance, options, rng)
-        info.update(noise_scale=scale, noise=(noisy - actions).tolist(), planned=actions.tolist(),
-                    planned_value=value)
+        info.update(
+            noise_scale=scale,
+            noise=(noisy - actions).tolist(),
+            planned=actions.tolist(),
+            planned_value=value,
+        )
         actions = noisy
         value = float(problem.evaluate(actions[None], gradient=False).value[0])
     return actions, value, result.iterations, info

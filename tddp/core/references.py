@@ -89,8 +89,15 @@ class ReferenceSearch:
         tries: line-search step sizes tried per update (all in one batched call).
     """
 
-    def __init__(self, graph: Graph, points: int = 6, weight: float = 1.0, step: float = 0.05,
-                 shrink: float = 0.5, tries: int = 5):
+    def __init__(
+        self,
+        graph: Graph,
+        points: int = 6,
+        weight: float = 1.0,
+        step: float = 0.05,
+        shrink: float = 0.5,
+        tries: int = 5,
+    ):
         self.graph = graph
         self.count = int(points)
         self.weight = float(weight)
@@ -111,8 +118,9 @@ class ReferenceSearch:
             box = _box_from(states)
             if name in self.boxes:
                 old = self.boxes[name]
-                box = np.stack([np.minimum(old[:, 0], box[:, 0]),
-                                np.maximum(old[:, 1], box[:, 1])], axis=1)
+                box = np.stack(
+                    [np.minimum(old[:, 0], box[:, 0]), np.maximum(old[:, 1], box[:, 1])], axis=1
+                )
             declared = self.graph.stages[name].context.state_bounds
             finite = np.all(np.isfinite(declared), axis=1)
             box[finite] = declared[finite]
@@ -139,8 +147,9 @@ class ReferenceSearch:
         actions = rng.uniform(bounds[:, 0], bounds[:, 1], size=(count, info.action_dim))
         return states, actions
 
-    def prepare(self, stages: list[str], pinned: Mapping[str, np.ndarray],
-                rng: np.random.Generator) -> None:
+    def prepare(
+        self, stages: list[str], pinned: Mapping[str, np.ndarray], rng: np.random.Generator
+    ) -> None:
         """Use ``stages`` (the planned stage and those after it); known states are pinned."""
         self.stages = list(stages)
         self.pinned = {s: np.asarray(x, float) for s, x in pinned.items()}
@@ -151,8 +160,13 @@ class ReferenceSearch:
             if name in self.pinned:
                 self.points[name].states[:] = self.pinned[name]
 
-    def replace(self, samples: Mapping[str, list[tuple[np.ndarray, np.ndarray | None]]],
-                rng: np.random.Generator, database_points: int = 3, random_points: int = 1) -> None:
+    def replace(
+        self,
+        samples: Mapping[str, list[tuple[np.ndarray, np.ndarray | None]]],
+        rng: np.random.Generator,
+        database_points: int = 3,
+        random_points: int = 1,
+    ) -> None:
         """Replace the worst points: the last ``random_points`` by random ones, the
         ``database_points`` before them by ``samples[stage]`` ((x, a) pairs, best first)."""
         for name in self.stages:
@@ -171,7 +185,9 @@ class ReferenceSearch:
                 if info.action_dim:
                     refs.actions[last] = (
                         rng.uniform(info.action_bounds[:, 0], info.action_bounds[:, 1])
-                        if a is None else a)
+                        if a is None
+                        else a
+                    )
             if name in self.pinned:
                 refs.states[:] = self.pinned[name]
 
@@ -181,8 +197,9 @@ class ReferenceSearch:
 
     def criterion(self, stages: list[str]) -> ReferenceCriterion:
         """The ``ref`` criterion with the best point of each of ``stages``."""
-        return ReferenceCriterion({s: self.best(s) for s in stages},
-                                  {s: self.weight_matrix(s) for s in stages})
+        return ReferenceCriterion(
+            {s: self.best(s) for s in stages}, {s: self.weight_matrix(s) for s in stages}
+        )
 
     # -- the objective of Eq. 12 and its gradients (Eq. 13, 14) ------------------------
     def _consumers(self, name: str):
@@ -195,15 +212,24 @@ class ReferenceSearch:
         count = states.shape[0]
         parts = []
         for other in process.inputs:
-            parts.append(states if other == name else np.broadcast_to(
-                self.points[other].states[0], (count, self.graph.stages[other].dim)))
+            parts.append(
+                states
+                if other == name
+                else np.broadcast_to(
+                    self.points[other].states[0], (count, self.graph.stages[other].dim)
+                )
+            )
         for other in process.action_slices:
-            parts.append(actions if other == name else np.broadcast_to(
-                self.points[other].actions[0], (count, self.graph.stages[other].action_dim)))
+            parts.append(
+                actions
+                if other == name
+                else np.broadcast_to(
+                    self.points[other].actions[0], (count, self.graph.stages[other].action_dim)
+                )
+            )
         return np.concatenate(parts, axis=1)
 
-    def objective(self, name: str, states: np.ndarray, actions: np.ndarray,
-                  gradient: bool = False):
+    def objective(self, name: str, states: np.ndarray, actions: np.ndarray, gradient: bool = False):
         """L_s at points (M, D), (M, A) -> (M,); with ``gradient``, also ∂L/∂x* (M, D)
         and ∂L/∂a* (M, A) (Eq. 13, 14)."""
         info = self.graph.stages[name]
@@ -250,12 +276,14 @@ class ReferenceSearch:
         low = box[:, 0] - 0.5 * (BOX_MARGIN - 1.0) * x_side
         high = box[:, 1] + 0.5 * (BOX_MARGIN - 1.0) * x_side
         states = np.clip(refs.states + tries * dx, low, high)  # (T, P, D)
-        actions = np.clip(refs.actions + tries * da, info.action_bounds[:, 0],
-                          info.action_bounds[:, 1])
+        actions = np.clip(
+            refs.actions + tries * da, info.action_bounds[:, 0], info.action_bounds[:, 1]
+        )
         total = len(self.steps) * self.count
         flat_states = states.reshape(total, info.dim)
         flat_actions = np.broadcast_to(actions, states.shape[:2] + (info.action_dim,)).reshape(
-            total, info.action_dim)
+            total, info.action_dim
+        )
         values = self.objective(name, flat_states, flat_actions).reshape(len(self.steps), -1)
         best = np.argmax(values, axis=0)
         better = values[best, np.arange(self.count)] > score
@@ -265,8 +293,11 @@ class ReferenceSearch:
         refs.actions = np.where(better[:, None], actions[best, points], refs.actions)
         refs.scores = np.where(better, values[best, points], score)
         order = np.argsort(-refs.scores, kind="stable")
-        refs.states, refs.actions, refs.scores = (refs.states[order], refs.actions[order],
-                                                  refs.scores[order])
+        refs.states, refs.actions, refs.scores = (
+            refs.states[order],
+            refs.actions[order],
+            refs.scores[order],
+        )
 
     def rank(self) -> None:
         """Score and sort every stage's points without moving them (last stage first)."""
@@ -274,8 +305,11 @@ class ReferenceSearch:
             refs = self.points[name]
             refs.scores = self.objective(name, refs.states, refs.actions)
             order = np.argsort(-refs.scores, kind="stable")
-            refs.states, refs.actions, refs.scores = (refs.states[order], refs.actions[order],
-                                                      refs.scores[order])
+            refs.states, refs.actions, refs.scores = (
+                refs.states[order],
+                refs.actions[order],
+                refs.scores[order],
+            )
 
 
 def step_gd_ref(search: ReferenceSearch) -> None:
@@ -284,8 +318,14 @@ def step_gd_ref(search: ReferenceSearch) -> None:
         search._update_stage(name)
 
 
-def database_samples(database, graph: Graph, stages: list[str], episodes: int = 10,
-                     keep: int = 3, min_reward: float | None = None):
+def database_samples(
+    database,
+    graph: Graph,
+    stages: list[str],
+    episodes: int = 10,
+    keep: int = 3,
+    min_reward: float | None = None,
+):
     """(x, a) of each stage from the ``keep`` best of the ``episodes`` best episodes,
     best first; also every observed state per stage (for the boxes)."""
     samples: dict[str, list] = {s: [] for s in stages}

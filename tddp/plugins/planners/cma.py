@@ -25,39 +25,49 @@ class CMAPlanner(Planner):
 
     class Config(PluginConfig):
         population: int | None = Field(
-            default=None, ge=2, description="Population size (default pycma's 4+3·ln K).")
-        budget: int = Field(default=300, ge=1,
-                            description="Most J evaluations (the authors' maxfevals).")
-        sigma: float = Field(default=0.5, gt=0,
-                             description="Initial step, as a fraction of each action range.")
-        diagonal: bool = Field(default=False,
-                               description="Diagonal covariance only (pycma CMA_diagonal).")
-        database_init: bool = Field(default=True,
-                                    description="Start from the best past action sequence.")
-        init_episodes: int = Field(default=10, ge=0,
-                                   description="Best episodes read for the start.")
+            default=None, ge=2, description="Population size (default pycma's 4+3·ln K)."
+        )
+        budget: int = Field(
+            default=300, ge=1, description="Most J evaluations (the authors' maxfevals)."
+        )
+        sigma: float = Field(
+            default=0.5, gt=0, description="Initial step, as a fraction of each action range."
+        )
+        diagonal: bool = Field(
+            default=False, description="Diagonal covariance only (pycma CMA_diagonal)."
+        )
+        database_init: bool = Field(
+            default=True, description="Start from the best past action sequence."
+        )
+        init_episodes: int = Field(
+            default=10, ge=0, description="Best episodes read for the start."
+        )
         init_min_reward: float | None = Field(
-            default=None, description="Only episodes with at least this reward.")
-        tolerance: float = Field(default=1e-8, ge=0,
-                                 description="pycma tolfun: stop when J varies less.")
+            default=None, description="Only episodes with at least this reward."
+        )
+        tolerance: float = Field(
+            default=1e-8, ge=0, description="pycma tolfun: stop when J varies less."
+        )
 
     def plan(self, problem, stage, belief, database, rng):
         config = self.config
         low, side = problem.bounds[:, 0], np.diff(problem.bounds, axis=1)[:, 0]
         if not problem.ready:
-            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True,
-                                   planner="cma")
+            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="cma")
         start = problem.random(rng, 1)
         from_database = False
         if config.database_init:
-            past = database_actions(problem, database, config.init_episodes,
-                                    config.init_min_reward)
+            past = database_actions(problem, database, config.init_episodes, config.init_min_reward)
             if len(past):
                 values = problem.evaluate(past, gradient=False).value
                 start, from_database = past[[int(np.argmax(values))]], True
-        x0 = (start[0] - low) / side
+        # pycma's handling of 1-D problems with bounds fails; a 2nd, ignored coordinate
+        # keeps the same search.
+        width = max(problem.dim, 2)
+        x0 = np.full(width, 0.5)
+        x0[: problem.dim] = (start[0] - low) / side
         options = {
-            "bounds": [[0.0] * problem.dim, [1.0] * problem.dim],
+            "bounds": [[0.0] * width, [1.0] * width],
             "maxfevals": config.budget,
             "seed": int(rng.integers(1, 2**31 - 1)),
             "verbose": -9,
@@ -66,20 +76,28 @@ class CMAPlanner(Planner):
         }
         if config.population is not None:
             options["popsize"] = config.population
-        best_u, best_value, evaluations, iterations = x0, -np.inf, 0, 0
+        best_u, best_value, evaluations, iterations = x0[: problem.dim], -np.inf, 0, 0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             search = cma.CMAEvolutionStrategy(x0, config.sigma, options)
             while not search.stop():
-                population = np.clip(np.array(search.ask()), 0.0, 1.0)
+                asked = search.ask()
+                population = np.clip(np.array(asked)[:, : problem.dim], 0.0, 1.0)
                 values = problem.evaluate(low + population * side, gradient=False).value
-                search.tell(list(population), list(-values))  # pycma minimises
+                search.tell(asked, list(-values))  # pycma minimises
                 evaluations += len(population)
                 iterations += 1
                 i = int(np.argmax(values))
                 if values[i] > best_value:
                     best_u, best_value = population[i], float(values[i])
-        return problem.to_plan(low + best_u * side, best_value, iterations=iterations,
-                               planner="cma",
-                               info={"evaluations": evaluations, "from_database": from_database,
-                                     "stop": {k: str(v) for k, v in search.stop().items()}})
+        return problem.to_plan(
+            low + best_u * side,
+            best_value,
+            iterations=iterations,
+            planner="cma",
+            info={
+                "evaluations": evaluations,
+                "from_database": from_database,
+                "stop": {k: str(v) for k, v in search.stop().items()},
+            },
+        )

@@ -1,0 +1,256 @@
+"""StepGD / PlanGD on linear-quadratic graphs whose optimum is known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import branch_merge_task, chain_task, linear_block, stage_block
+from scipy.optimize import lsq_linear
+
+import tddp
+from tddp.core.plan_gd import (
+    PlanGDOptions,
+    evaluate_point,
+    initial_guess,
+    make_criteria,
+    plan_gd,
+    reference_directions,
+    step_gd,
+)
+from tddp.core.references import ReferenceSearch
+
+
+def closed_form_optimum(task, stage, state):
+    """Linear models and quadratic rewards: x̄_s = M_s a + m_s is affine and the covariances
+    do not depend on a, so max J is a bounded linear least-squares problem."""
+    problem = task.problem(stage, task.belief(stage, state))
+    base = np.vstack([np.zeros(problem.dim), np.eye(problem.dim)])
+    rollout = problem.evaluate(base, gradient=False).rollout
+    rows, rhs = [], []
+    for name in rollout.stages:
+        reward = task.graph.stages[name].reward
+        if reward is None:
+            continue
+        means = rollout.means[name]
+        root = np.sqrt(reward.weight)[:, None]
+        rows.append(root * (means[1:] - means[0]).T)
+        rhs.append(root[:, 0] * (reward.target - means[0]))
+    solution = lsq_linear(
+        np.vstack(rows),
+        np.concatenate(rhs),
+        bounds=(problem.bounds[:, 0], problem.bounds[:, 1]),
+        tol=1e-12,
+    )
+    value = problem.evaluate(solution.x[None], gradient=False).value[0]
+    return problem, solution.x, float(value)
+
+
+def two_branch_task(seed=0):
+    """root -> left and root -> right, both rewarded; left has its own action -> leaf."""
+    rng = np.random.default_rng(seed)
+    return {
+        "name": "two-branch",
+        "stages": {
+            "root": stage_block(rng, "root", 2, 2, reward=False, bounded=True),
+            "left": stage_block(rng, "left", 2, 1),
+            "right": stage_block(rng, "right", 2, 0),
+            "leaf": stage_block(rng, "leaf", 1, 0),
+        },
+        "processes": [
+            {"from": ["root"], "to": "left", "model": linear_block(rng, 2, 2, 2)},
+            {"from": ["root"], "to": "right", "model": linear_block(rng, 2, 2, 2)},
+            {"from": ["left"], "to": "leaf", "model": linear_block(rng, 1, 2, 1)},
+        ],
+        "evaluation": {"kind": "sum"},
+        "planner": {"plugin": "random"},
+    }
+
+
+def widen_actions(spec, low=-4.0, high=4.0):
+    for stage in spec["stages"].values():
+        for name in stage.get("action", {}):
+            stage["action"][name] = [low, high]
+    return spec
+
+
+PLANNERS = [{"plugin": "gd"}, {"plugin": "cma", "budget": 3000}]
+
+
+@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+@pytest.mark.parametrize("n_stages,seed", [(3, 1), (6, 4), (10, 2), (10, 7)])
+def test_lq_chain_reaches_the_closed_form_optimum(planner, n_stages, seed):
+    task = tddp.load_task(widen_actions(chain_task(seed=seed, n_stages=n_stages)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    problem, optimum, best = closed_form_optimum(task, "s0", state)
+    assert problem.dim > 0
+    assert np.all(np.abs(optimum) < 3.9), "the optimum should be interior here"
+    assert any(not task.graph.stages[s].action_dim for s in task.stages[:-1])
+    plan = task.plan("s0", state, seed=seed, planner=task.planner(planner))
+    assert plan.value == pytest.approx(best, abs=1e-3)
+    assert plan.value <= best + 1e-9
+
+
+@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+def test_optimum_on_a_bound(planner):
+    task = tddp.load_task(
+        {
+            "name": "bound",
+            "stages": {
+                "a": {"state": {"p": [-1, 1]}, "action": {"u": [-0.5, 0.5], "v": [-1, 1]}},
+                "b": {
+                    "state": {"p": None, "q": None},
+                    "reward": {"plugin": "quadratic", "target": {"p": 2.0, "q": 0.3}},
+                },
+            },
+            "processes": [
+                {
+                    "from": ["a"],
+                    "to": "b",
+                    "model": {
+                        "plugin": "linear",
+                        "A": [[1.0], [0.0]],
+                        "B": [[1.0, 0.0], [0.0, 1.0]],
+                    },
+                }
+            ],
+        }
+    )
+    problem, optimum, best = closed_form_optimum(task, "a", [0.0])
+    np.testing.assert_allclose(optimum, [0.5, 0.3], atol=1e-9)
+    plan = task.plan("a", {"p": 0.0}, seed=0, planner=task.planner(planner))
+    assert plan.actions["a"]["u"] == pytest.approx(0.5, abs=1e-6)
+    assert plan.value == pytest.approx(best, abs=1e-3)
+
+
+@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+@pytest.mark.parametrize("build", [two_branch_task, branch_merge_task], ids=["branch", "merge"])
+def test_branches_and_merges(planner, build):
+    task = tddp.load_task(build(seed=5))
+    state = np.zeros(task.graph.stages["root"].dim)
+    _, _, best = closed_form_optimum(task, "root", state)
+    plan = task.plan("root", state, seed=1, planner=task.planner(planner))
+    assert plan.value == pytest.approx(best, abs=1e-3)
+
+
+def test_step_gd_tries_every_candidate_in_one_batch_and_never_gets_worse():
+    task = tddp.load_task(branch_merge_task(seed=2))
+    problem = task.problem("root", task.belief("root", [0.1, -0.2]))
+    options = PlanGDOptions(tries=4)
+    search = ReferenceSearch(task.graph)
+    rng = np.random.default_rng(0)
+    search.prepare(["root", *task.graph.descendants("root")], {}, rng)
+    criterion = problem.criterion
+    point = evaluate_point(problem, problem.random(rng, 1)[0], criterion)
+    calls = []
+    original = problem.evaluate
+
+    def counting(flat, *args, **kwargs):
+        calls.append(len(flat))
+        return original(flat, *args, **kwargs)
+
+    problem.evaluate = counting
+    new, evaluations = step_gd(problem, criterion, point, options, search)
+    # One call per action stage, each with (1 gradient + 2 references) × 4 step sizes.
+    assert calls == [12] * len(problem.plan_stages)
+    assert evaluations == 12 * len(problem.plan_stages)
+    assert new.value > point.value
+    again, _ = step_gd(problem, criterion, new, options, search)
+    assert again.value >= new.value
+
+
+def test_reference_directions_are_the_value_function_gradient():
+    task = tddp.load_task(branch_merge_task(seed=3))
+    problem = task.problem("root", task.belief("root", [0.0, 0.0]))
+    rng = np.random.default_rng(1)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["root", *task.graph.descendants("root")], {}, rng)
+    point = evaluate_point(problem, problem.random(rng, 1)[0], problem.criterion)
+    directions = reference_directions(problem, point, "root", search, 2)
+    # ∂E[V_o]/∂a over the outputs of the processes root feeds, with the rank-i reference.
+    for rank in range(2):
+        outputs = {p.output for p in task.graph.consumers["root"]}
+        from tddp.core.references import ReferenceCriterion
+
+        criterion = ReferenceCriterion(
+            {o: search.best(o, rank) for o in outputs},
+            {o: search.weight_matrix(o) for o in outputs},
+        )
+
+        def one_step(a, criterion=criterion):
+            # Only the processes out of root: later stages' terms are left out.
+            return problem.evaluate(a[None], criterion, gradient=False).value[0]
+
+        actions = point.actions.copy()
+        where = problem.slices["root"]
+        numeric = np.zeros(where.stop - where.start)
+        for i in range(numeric.size):
+            e = np.zeros(problem.dim)
+            e[where.start + i] = 1e-6
+            numeric[i] = (one_step(actions + e) - one_step(actions - e)) / 2e-6
+        np.testing.assert_allclose(directions[rank], numeric, rtol=1e-5, atol=1e-7)
+
+
+def test_initial_guess_prefers_a_good_database_sequence():
+    task = tddp.load_task(widen_actions(chain_task(seed=0, n_stages=6)))
+    problem, optimum, _ = closed_form_optimum(task, "s0", [0.3] * task.graph.stages["s0"].dim)
+
+    class Store:
+        def best_episodes(self, k, min_reward=None):
+            return [type("Row", (), {"id": 7})()]
+
+        def actions_from(self, episode, stages):
+            return problem.split(optimum)
+
+        def observations(self, episode):
+            return {}
+
+    rng = np.random.default_rng(0)
+    guess, info = initial_guess(problem, problem.criterion, rng, Store(), samples=5)
+    np.testing.assert_allclose(guess, optimum)
+    assert info == {"database_candidates": 1, "from_database": True}
+    guess, info = initial_guess(problem, problem.criterion, rng, None, samples=5)
+    assert info["database_candidates"] == 0 and not np.allclose(guess, optimum)
+
+
+def test_plan_gd_runs_the_criteria_in_order_and_keeps_the_best():
+    task = tddp.load_task(chain_task(seed=4, n_stages=5))
+    state = [0.0] * task.graph.stages["s0"].dim
+    problem = task.problem("s0", task.belief("s0", state))
+    rng = np.random.default_rng(2)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["s0", *task.graph.descendants("s0")], {"s0": np.zeros(len(state))}, rng)
+    options = PlanGDOptions()
+    criteria = make_criteria(problem, options.criteria, search)
+    assert [name for name, _ in criteria] == list(options.criteria)
+    assert criteria[0][1] is criteria[1][1] and criteria[2][1] is problem.criterion
+    start = problem.random(rng, 1)[0]
+    result = plan_gd(problem, criteria, start, options, rng, search)
+    assert [h["criterion"] for h in result.history] == list(options.criteria)
+    values = [h["evaluation"] for h in result.history]
+    assert result.value == pytest.approx(max(values + [result.value]))
+    first = problem.evaluate(start[None], gradient=False).value[0]
+    assert result.value >= first
+    assert np.all(result.actions >= problem.bounds[:, 0])
+    assert np.all(result.actions <= problem.bounds[:, 1])
+
+
+@pytest.mark.parametrize("bad", [("sum", "ref"), ("nope",), ()])
+def test_options_reject_bad_criteria(bad):
+    with pytest.raises(tddp.TddpError):
+        PlanGDOptions(criteria=bad)
+
+
+def test_options_reject_unknown_step_rule():
+    with pytest.raises(tddp.TddpError, match="step_rule"):
+        PlanGDOptions(step_rule="newton")
+
+
+@pytest.mark.parametrize("rule", ["fixed", "adadelta"])
+def test_other_step_rules_improve_from_random(rule):
+    task = tddp.load_task(chain_task(seed=1, n_stages=6))
+    state = [0.3] * task.graph.stages["s0"].dim
+    problem, _, best = closed_form_optimum(task, "s0", state)
+    plan = task.plan("s0", state, seed=0, planner=task.planner({"plugin": "gd", "step_rule": rule}))
+    start = problem.evaluate(problem.random(np.random.default_rng(0), 50), gradient=False)
+    assert plan.value > start.value.max()
+    assert plan.value == pytest.approx(best, abs=0.05)
