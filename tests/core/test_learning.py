@@ -101,20 +101,20 @@ def done_count(db):
 
 
 def test_sigkill_at_three_points_then_resume_equals_uninterrupted_run(tmp_path):
-    task = flaky_task(tmp_path, delay=0.02)
+    task = flaky_task(tmp_path, delay=0.1)
     episodes = 14
     reference = tmp_path / "reference.sqlite"
     assert run_cli(task, reference, episodes).wait(timeout=300) == 0
 
     killed = tmp_path / "killed.sqlite"
-    for point in (2, 6, 10):
+    for k, point in enumerate((2, 6, 10)):
         process = run_cli(task, killed, episodes)
         deadline = time.monotonic() + 120
         while done_count(killed) < point and time.monotonic() < deadline:
             if process.poll() is not None:
                 break
             time.sleep(0.005)
-        time.sleep(0.013 * point)  # land at different places inside an episode
+        time.sleep(0.035 * k)  # land at different places inside an episode
         os.kill(process.pid, signal.SIGKILL)
         process.wait()
         assert done_count(killed) < episodes
