@@ -60,7 +60,8 @@ class Skill:
 @dataclass
 class EpisodeResult:
     """Everything one episode observed. ``classes`` (T, N) and ``positions`` (T, N, 3) are
-    per tick (empty unless recorded), as are ``times`` and ``qpos``; ``phases`` maps phase name -> first tick index."""
+    per tick (empty unless recorded), as are ``times`` and ``qpos``; ``phases`` maps each
+    phase name to its first tick index."""
 
     seed: int
     actions: dict[str, np.ndarray]

@@ -39,21 +39,28 @@ def test_different_seeds_give_different_receiver_positions(episode):
     assert np.array_equal(episode.reset(3)["x0"], positions[3])
 
 
-@pytest.mark.parametrize("decomposition", ["st5", "st3"])
-def test_environment_protocol(decomposition):
-    env = make(decomposition=decomposition)
-    assert isinstance(env, tddp.Environment)
-    dims = STAGE_DIMS[decomposition]
-    first = env.reset(7)
-    assert list(first) == ["x0"]
-    second = env.step("x0", np.array([0.3]))
-    assert list(second) == ["x1"]
-    rest = env.step("x1", np.array([-0.15, 0.4]))
-    assert sorted(rest) == [s for s in sorted(dims) if s not in ("x0", "x1")]
-    for stage, state in {**first, **second, **rest}.items():
-        assert state.shape == (len(dims[stage]),), stage
-        assert state.dtype == float and np.all(np.isfinite(state)), stage
-    env.close()
+def test_environment_protocol():
+    """St5 and St3 on fresh instances: stage keys, shapes, finiteness, and agreement."""
+    observed = {}
+    for decomposition in ("st5", "st3"):
+        env = make(decomposition=decomposition)
+        assert isinstance(env, tddp.Environment)
+        dims = STAGE_DIMS[decomposition]
+        first = env.reset(7)
+        assert list(first) == ["x0"]
+        second = env.step("x0", np.array([0.3]))
+        assert list(second) == ["x1"]
+        rest = env.step("x1", np.array([-0.15, 0.4]))
+        assert sorted(rest) == [s for s in sorted(dims) if s not in ("x0", "x1")]
+        observed[decomposition] = {**first, **second, **rest}
+        for stage, state in observed[decomposition].items():
+            assert state.shape == (len(dims[stage]),), stage
+            assert state.dtype == float and np.all(np.isfinite(state)), stage
+        env.close()
+    # same seed and actions on two fresh scenes: St3 is exactly St5 combined
+    expected = stages.decompose(observed["st5"], "st3")
+    for stage, state in observed["st3"].items():
+        assert np.array_equal(state, expected[stage]), stage
 
 
 def test_st4_and_st3_are_the_st5_stages_combined(low_over):
