@@ -52,6 +52,9 @@ class CMAPlanner(Planner):
     def plan(self, problem, stage, belief, database, rng):
         config = self.config
         low, side = problem.bounds[:, 0], np.diff(problem.bounds, axis=1)[:, 0]
+        if problem.dim == 0:  # nothing left to choose
+            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
+            return problem.to_plan(np.zeros(0), value, planner="cma")
         if not problem.ready:
             return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="cma")
         start = problem.random(rng, 1)
@@ -80,7 +83,7 @@ class CMAPlanner(Planner):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             search = cma.CMAEvolutionStrategy(x0, config.sigma, options)
-            while not search.stop():
+            while not search.stop() and evaluations + search.popsize <= config.budget:
                 asked = search.ask()
                 population = np.clip(np.array(asked)[:, : problem.dim], 0.0, 1.0)
                 values = problem.evaluate(low + population * side, gradient=False).value

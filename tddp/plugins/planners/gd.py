@@ -146,6 +146,9 @@ class GradientPlanner(Planner):
         )
 
     def plan(self, problem, stage, belief, database, rng):
+        if problem.dim == 0:  # nothing left to choose
+            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
+            return problem.to_plan(np.zeros(0), value, planner="gd")
         if not problem.ready:
             return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="gd")
         if self.options.references and (
