@@ -1,0 +1,40 @@
+"""The documentation's examples run, and the task-file reference covers the schema."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import yaml
+
+import tddp
+from tddp.core.schema import field_docs
+
+DOCS = Path(__file__).parents[2] / "docs"
+ROOT = Path(__file__).parents[2]
+
+
+def blocks(path: Path, language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def test_writing_a_plugin_example_runs():
+    code = blocks(DOCS / "writing-a-plugin.md", "python")
+    assert code
+    for block in code:
+        exec(compile(block, "writing-a-plugin.md", "exec"), {"__name__": "docs_example"})
+
+
+def test_task_file_example_is_the_shipped_example_and_valid():
+    example = [b for b in blocks(DOCS / "task-files.md", "yaml") if b.startswith("name:")]
+    assert len(example) == 1
+    shipped = yaml.safe_load((ROOT / "examples" / "tasks" / "toy-chain.yaml").read_text())
+    assert yaml.safe_load(example[0]) == shipped
+    task = tddp.load_task(yaml.safe_load(example[0]))
+    assert task.name == "toy-chain"
+
+
+def test_task_file_reference_lists_every_schema_field():
+    text = (DOCS / "task-files.md").read_text()
+    missing = [field for field in field_docs() if f"`{field}`" not in text]
+    assert not missing, f"docs/task-files.md does not describe {missing}"
