@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
+import re
 
 import numpy as np
 import pydantic
@@ -92,10 +93,7 @@ def test_bad_actions_are_rejected(stage, action, message):
     env.reset(0)
     with pytest.raises(
         tddp.TddpError,
-        match=message.replace("[", r"\[")
-        .replace("(", r"\(")
-        .replace(")", r"\)")
-        .replace("]", r"\]"),
+        match=re.escape(message),
     ):
         env.step(stage, action)
 
