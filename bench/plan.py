@@ -1,0 +1,218 @@
+"""Planners on an LWR chain shaped like the pouring decomposition (Sec. IV-A).
+
+    python bench/plan.py [--seeds 20] [--samples 90 30]
+
+States 2-D, 3-D, 5-D, 4-D, 2-D; actions 1-D at the first stage, 2-D at the second, none
+after. The true processes are fixed smooth nonlinear functions; LWR models are learned
+from 90 (Model-1) and 30 (Model-2) random episodes of them, which also fill the database.
+For every condition × seed the plan is made on the learned models and its actions are
+scored on the true functions; the true optimum is found by a dense grid plus local
+refinement. Reports plan time (median, min, max) and true J (mean, min, max).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _table import report  # noqa: E402
+
+import tddp  # noqa: E402
+
+START = np.array([0.3, 0.6])
+A0_BOUNDS = [(0.0, 1.0)]
+A1_BOUNDS = [(-1.0, 1.0), (0.0, 1.0)]
+
+
+# -- the true processes (vectorised over a batch) ---------------------------------------
+def f0(x, a):  # x0 (2) + a0 (1) -> x1 (3): receiver position moves with the grasp height
+    h = a[:, 0]
+    return np.stack([x[:, 0] + 0.1 * np.sin(3 * h), x[:, 1] - 0.1 * h**2, h], axis=1)
+
+
+def f1(x, a):  # x1 (3) + a1 (2) -> x2 (5): relative pouring position, receiver motion
+    px, pz = a[:, 0], a[:, 1]
+    return np.stack([
+        np.tanh(0.5 * px * x[:, 2]),
+        0.3 * pz**2 - 0.1 * x[:, 1],
+        0.5 * np.sin(px),
+        px - x[:, 0],
+        pz - 0.5 * x[:, 2],
+    ], axis=1)
+
+
+def f2(x, a):  # x2 (5) -> x3 (4): flow position, width and height
+    return np.stack([
+        x[:, 3] + 0.2 * x[:, 0],
+        x[:, 4] * (1 + x[:, 1]),
+        x[:, 2] ** 2 + 0.05,
+        x[:, 4] - 0.1 * x[:, 0],
+    ], axis=1)
+
+
+def f3(x, a):  # x3 (4) -> x4 (2): amount received, minus the spill
+    flow = np.exp(-(x[:, 0] ** 2 + (x[:, 1] - 0.2) ** 2) / 0.2)
+    return np.stack([flow, -x[:, 2] - 0.5 * (x[:, 3] - 0.1) ** 2], axis=1)
+
+
+TRUE = [f0, f1, f2, f3]
+MOVE_WEIGHT = 0.5  # penalty on the receiver motion at x2 (as the paper's reward)
+
+
+def true_reward(x2, x4):
+    return x4[:, 0] + x4[:, 1] - MOVE_WEIGHT * (x2[:, 0] ** 2 + x2[:, 1] ** 2)
+
+
+def true_rollout(x0, a0, a1):
+    x1 = f0(x0, a0)
+    x2 = f1(x1, a1)
+    x3 = f2(x2, None)
+    x4 = f3(x3, None)
+    return [x0, x1, x2, x3, x4]
+
+
+def true_j(x0, actions):
+    """True J for actions (B, 3) = [a0, a1] from start state x0 (2,)."""
+    actions = np.atleast_2d(actions)
+    xs = true_rollout(np.broadcast_to(x0, (len(actions), 2)), actions[:, :1], actions[:, 1:])
+    return true_reward(xs[2], xs[4])
+
+
+def true_optimum(x0):
+    grid = np.stack(np.meshgrid(np.linspace(0, 1, 41), np.linspace(-1, 1, 81),
+                                np.linspace(0, 1, 41), indexing="ij"), -1).reshape(-1, 3)
+    values = true_j(x0, grid)
+    best = grid[np.argmax(values)]
+    bounds = A0_BOUNDS + A1_BOUNDS
+    result = minimize(lambda a: -true_j(x0, a)[0], best, bounds=bounds, method="L-BFGS-B")
+    return result.x, float(-result.fun)
+
+
+# -- the task on learned models ------------------------------------------------------------
+def task_spec(expectation: bool) -> dict:
+    lwr = {"plugin": "lwr", "expectation": expectation}
+    return {
+        "name": "pouring-like",
+        "stages": {
+            "x0": {"state": {"rx": [0, 1], "ry": [0, 1]}, "action": {"h": list(A0_BOUNDS[0])}},
+            "x1": {"state": {"rx": None, "ry": None, "h": None},
+                   "action": {"px": list(A1_BOUNDS[0]), "pz": list(A1_BOUNDS[1])}},
+            "x2": {"state": {"dx": None, "dy": None, "v": None, "ox": None, "oz": None},
+                   "reward": {"plugin": "quadratic", "weight": {"dx": MOVE_WEIGHT,
+                                                                "dy": MOVE_WEIGHT}}},
+            "x3": {"state": {"fx": None, "fy": None, "w": None, "z": None}},
+            "x4": {"state": {"amount": None, "spill": None},
+                   "reward": {"plugin": "linear", "weight": {"amount": 1.0, "spill": 1.0}}},
+        },
+        "processes": [
+            {"from": ["x0"], "to": "x1", "model": lwr},
+            {"from": ["x1"], "to": "x2", "model": lwr},
+            {"from": ["x2"], "to": "x3", "model": lwr},
+            {"from": ["x3"], "to": "x4", "model": lwr},
+        ],
+    }
+
+
+class Episodes:
+    """The training episodes as a database (best_episodes / observations / actions_from)."""
+
+    def __init__(self, states, actions, rewards):
+        self.states, self.actions, self.rewards = states, actions, rewards
+
+    def best_episodes(self, k, min_reward=None):
+        order = np.argsort(-self.rewards, kind="stable")
+        rows = [type("Row", (), {"id": int(i), "total_reward": float(self.rewards[i])})()
+                for i in order if min_reward is None or self.rewards[i] >= min_reward]
+        return rows[:k]
+
+    def observations(self, episode):
+        out = {}
+        for n, name in enumerate(["x0", "x1", "x2", "x3", "x4"]):
+            obs = type("Observation", (), {})()
+            obs.state = self.states[n][episode]
+            obs.action = self.actions.get(name, [None] * (episode + 1))[episode]
+            out[name] = obs
+        return out
+
+    def actions_from(self, episode, stages):
+        recorded = self.observations(episode)
+        return {s: recorded[s].action for s in stages if recorded[s].action is not None}
+
+
+def learned_task(samples: int, expectation: bool, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(0, 1, (samples, 2))
+    a0 = rng.uniform(0, 1, (samples, 1))
+    a1 = np.stack([rng.uniform(-1, 1, samples), rng.uniform(0, 1, samples)], 1)
+    xs = true_rollout(x0, a0, a1)
+    xs = [xs[0]] + [x + rng.normal(0, 0.005, x.shape) for x in xs[1:]]  # sensor noise
+    task = tddp.load_task(task_spec(expectation))
+    inputs = [np.hstack([xs[0], a0]), np.hstack([xs[1], a1]), xs[2], xs[3]]
+    for process, x_in, x_out in zip(task.graph.processes, inputs, xs[1:], strict=True):
+        process.model.update(x_in, x_out)
+    database = Episodes(xs, {"x0": a0, "x1": a1}, true_reward(xs[2], xs[4]))
+    return task, database
+
+
+CONDITIONS = {
+    "Grad/Full": ({"plugin": "gd"}, True),
+    "Grad/Light": ({"plugin": "gd", "criteria": ["ref", "evaluation"]}, True),
+    "Grad/NoLWRex": ({"plugin": "gd"}, False),
+    "Grad/NoDBInit": ({"plugin": "gd", "database_init": False}, True),
+    "Grad/NoRef": ({"plugin": "gd", "references": False}, True),
+    "Grad/Single": ({"plugin": "gd", "criteria": ["evaluation"]}, True),
+    "CMA/DBInit": ({"plugin": "cma"}, True),
+    "CMA/NoDBInit": ({"plugin": "cma", "database_init": False}, True),
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--samples", type=int, nargs="+", default=[90, 30])
+    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
+    parser.add_argument("--extra", default="{}", help="JSON options added to every gd block")
+    args = parser.parse_args(argv)
+    import json
+
+    extra = json.loads(args.extra)
+    _, optimum = true_optimum(START)
+    rows, raw = [], {}
+    for samples in args.samples:
+        model_name = {90: "Model-1", 30: "Model-2"}.get(samples, f"{samples} samples")
+        tasks = {flag: learned_task(samples, flag) for flag in (True, False)}
+        for name in args.conditions:
+            block, expectation = CONDITIONS[name]
+            if block["plugin"] == "gd":
+                block = {**block, **extra}
+            task, database = tasks[expectation]
+            times, values, predicted = [], [], []
+            for seed in range(args.seeds):
+                planner = task.planner(block)  # fresh: references start anew per trial
+                began = time.perf_counter()
+                plan = task.plan("x0", START, database=database, seed=seed, planner=planner)
+                times.append(time.perf_counter() - began)
+                values.append(float(true_j(START, plan.vector)[0]))
+                predicted.append(plan.value)
+            times, values = np.array(times), np.array(values)
+            rows.append([model_name, name, np.median(times), times.min(), times.max(),
+                         values.mean(), values.min(), values.max(), np.mean(predicted)])
+            raw[f"{model_name} {name}"] = {"seconds": times.tolist(), "true_j": values.tolist()}
+            print(f"  {model_name} {name}: {np.median(times):.3f} s, J {values.mean():.4f}",
+                  file=sys.stderr)
+    columns = ["models", "condition", "median s", "min s", "max s", "mean true J",
+               "min true J", "max true J", "mean predicted J"]
+    report("plan", columns, rows, {"true_optimum": optimum, "seeds": args.seeds,
+                                   "start": START.tolist(), "runs": raw})
+    print(f"true optimum J = {optimum:.4f}")
+
+
+if __name__ == "__main__":
+    main()
