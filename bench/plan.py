@@ -39,22 +39,28 @@ def f0(x, a):  # x0 (2) + a0 (1) -> x1 (3): receiver position moves with the gra
 
 def f1(x, a):  # x1 (3) + a1 (2) -> x2 (5): relative pouring position, receiver motion
     px, pz = a[:, 0], a[:, 1]
-    return np.stack([
-        np.tanh(0.5 * px * x[:, 2]),
-        0.3 * pz**2 - 0.1 * x[:, 1],
-        0.5 * np.sin(px),
-        px - x[:, 0],
-        pz - 0.5 * x[:, 2],
-    ], axis=1)
+    return np.stack(
+        [
+            np.tanh(0.5 * px * x[:, 2]),
+            0.3 * pz**2 - 0.1 * x[:, 1],
+            0.5 * np.sin(px),
+            px - x[:, 0],
+            pz - 0.5 * x[:, 2],
+        ],
+        axis=1,
+    )
 
 
 def f2(x, a):  # x2 (5) -> x3 (4): flow position, width and height
-    return np.stack([
-        x[:, 3] + 0.2 * x[:, 0],
-        x[:, 4] * (1 + x[:, 1]),
-        x[:, 2] ** 2 + 0.05,
-        x[:, 4] - 0.1 * x[:, 0],
-    ], axis=1)
+    return np.stack(
+        [
+            x[:, 3] + 0.2 * x[:, 0],
+            x[:, 4] * (1 + x[:, 1]),
+            x[:, 2] ** 2 + 0.05,
+            x[:, 4] - 0.1 * x[:, 0],
+        ],
+        axis=1,
+    )
 
 
 def f3(x, a):  # x3 (4) -> x4 (2): amount received, minus the spill
@@ -86,8 +92,12 @@ def true_j(x0, actions):
 
 
 def true_optimum(x0):
-    grid = np.stack(np.meshgrid(np.linspace(0, 1, 41), np.linspace(-1, 1, 81),
-                                np.linspace(0, 1, 41), indexing="ij"), -1).reshape(-1, 3)
+    grid = np.stack(
+        np.meshgrid(
+            np.linspace(0, 1, 41), np.linspace(-1, 1, 81), np.linspace(0, 1, 41), indexing="ij"
+        ),
+        -1,
+    ).reshape(-1, 3)
     values = true_j(x0, grid)
     best = grid[np.argmax(values)]
     bounds = A0_BOUNDS + A1_BOUNDS
@@ -102,14 +112,19 @@ def task_spec(expectation: bool) -> dict:
         "name": "pouring-like",
         "stages": {
             "x0": {"state": {"rx": [0, 1], "ry": [0, 1]}, "action": {"h": list(A0_BOUNDS[0])}},
-            "x1": {"state": {"rx": None, "ry": None, "h": None},
-                   "action": {"px": list(A1_BOUNDS[0]), "pz": list(A1_BOUNDS[1])}},
-            "x2": {"state": {"dx": None, "dy": None, "v": None, "ox": None, "oz": None},
-                   "reward": {"plugin": "quadratic", "weight": {"dx": MOVE_WEIGHT,
-                                                                "dy": MOVE_WEIGHT}}},
+            "x1": {
+                "state": {"rx": None, "ry": None, "h": None},
+                "action": {"px": list(A1_BOUNDS[0]), "pz": list(A1_BOUNDS[1])},
+            },
+            "x2": {
+                "state": {"dx": None, "dy": None, "v": None, "ox": None, "oz": None},
+                "reward": {"plugin": "quadratic", "weight": {"dx": MOVE_WEIGHT, "dy": MOVE_WEIGHT}},
+            },
             "x3": {"state": {"fx": None, "fy": None, "w": None, "z": None}},
-            "x4": {"state": {"amount": None, "spill": None},
-                   "reward": {"plugin": "linear", "weight": {"amount": 1.0, "spill": 1.0}}},
+            "x4": {
+                "state": {"amount": None, "spill": None},
+                "reward": {"plugin": "linear", "weight": {"amount": 1.0, "spill": 1.0}},
+            },
         },
         "processes": [
             {"from": ["x0"], "to": "x1", "model": lwr},
@@ -128,8 +143,11 @@ class Episodes:
 
     def best_episodes(self, k, min_reward=None):
         order = np.argsort(-self.rewards, kind="stable")
-        rows = [type("Row", (), {"id": int(i), "total_reward": float(self.rewards[i])})()
-                for i in order if min_reward is None or self.rewards[i] >= min_reward]
+        rows = [
+            type("Row", (), {"id": int(i), "total_reward": float(self.rewards[i])})()
+            for i in order
+            if min_reward is None or self.rewards[i] >= min_reward
+        ]
         return rows[:k]
 
     def observations(self, episode):
@@ -202,15 +220,41 @@ def main(argv=None):
                 values.append(float(true_j(START, plan.vector)[0]))
                 predicted.append(plan.value)
             times, values = np.array(times), np.array(values)
-            rows.append([model_name, name, np.median(times), times.min(), times.max(),
-                         values.mean(), values.min(), values.max(), np.mean(predicted)])
+            rows.append(
+                [
+                    model_name,
+                    name,
+                    np.median(times),
+                    times.min(),
+                    times.max(),
+                    values.mean(),
+                    values.min(),
+                    values.max(),
+                    np.mean(predicted),
+                ]
+            )
             raw[f"{model_name} {name}"] = {"seconds": times.tolist(), "true_j": values.tolist()}
-            print(f"  {model_name} {name}: {np.median(times):.3f} s, J {values.mean():.4f}",
-                  file=sys.stderr)
-    columns = ["models", "condition", "median s", "min s", "max s", "mean true J",
-               "min true J", "max true J", "mean predicted J"]
-    report("plan", columns, rows, {"true_optimum": optimum, "seeds": args.seeds,
-                                   "start": START.tolist(), "runs": raw})
+            print(
+                f"  {model_name} {name}: {np.median(times):.3f} s, J {values.mean():.4f}",
+                file=sys.stderr,
+            )
+    columns = [
+        "models",
+        "condition",
+        "median s",
+        "min s",
+        "max s",
+        "mean true J",
+        "min true J",
+        "max true J",
+        "mean predicted J",
+    ]
+    report(
+        "plan",
+        columns,
+        rows,
+        {"true_optimum": optimum, "seeds": args.seeds, "start": START.tolist(), "runs": raw},
+    )
     print(f"true optimum J = {optimum:.4f}")
 
 

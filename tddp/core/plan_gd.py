@@ -30,6 +30,8 @@ from tddp.core.references import ReferenceSearch, database_samples, step_gd_ref
 
 CRITERIA = ("ref", "sum", "ucb", "evaluation")
 STEP_RULES = ("linesearch", "fixed", "adadelta")
+#: The line search gives up below this step (fraction of the action range).
+MIN_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,7 @@ class PlanGDOptions:
     step: float = 0.03
     initial_step: float = 0.2
     shrink: float = 0.5
-    tries: int = 12
+    tries: int = 4
     adadelta_rho: float = 0.95
     adadelta_epsilon: float = 1e-3
     max_iterations: int = 40
@@ -168,8 +170,13 @@ def step_gd(
     options: PlanGDOptions,
     search: ReferenceSearch | None = None,
     adadelta: AdaDelta | None = None,
+    scales: dict[str, float] | None = None,
 ):
-    """Alg. 1: one backward sweep over the action stages. Returns (Point, evaluations)."""
+    """Alg. 1: one backward sweep over the action stages. Returns (Point, evaluations).
+
+    With the line search, ``scales`` (stage -> last accepted step) is updated in place:
+    the next sweep tries that step ×1/shrink, ×1, ×shrink, ... (``tries`` sizes).
+    """
     side = np.diff(problem.bounds, axis=1)[:, 0]
     if options.step_rule == "fixed":
         sizes = np.array([options.step])
@@ -181,6 +188,9 @@ def step_gd(
     evaluations = 0
     for stage in reversed(problem.plan_stages):
         where = problem.slices[stage]
+        if options.step_rule == "linesearch" and scales is not None:
+            first = min(scales.get(stage, options.initial_step) / options.shrink, 1.0)
+            sizes = first * options.shrink ** np.arange(options.tries)
         directions = [point.gradient[stage][None, :]]
         if ref_count:
             directions.append(reference_directions(problem, point, stage, search, ref_count))
@@ -199,7 +209,12 @@ def step_gd(
         result = problem.evaluate(candidates, criterion)
         evaluations += len(candidates)
         best = int(np.argmax(result.value))
-        if result.value[best] > point.value:
+        improved = result.value[best] > point.value
+        if scales is not None and options.step_rule == "linesearch":
+            scales[stage] = (
+                sizes[best // len(gradients)] if improved else (sizes[-1] * options.shrink)
+            )
+        if improved:
             if adadelta is not None:
                 adadelta.commit(where, gradients[best], scaled_steps[best])
             point = _point(candidates, result, best)
@@ -241,12 +256,15 @@ def plan_gd(
         point = evaluate_point(problem, actions, criterion)
         evaluations += 1
         start_value, steps = point.value, 0
+        scales = {s: options.initial_step for s in problem.plan_stages}
         for _ in range(options.max_iterations):
-            new, count = step_gd(problem, criterion, point, options, search, adadelta)
+            new, count = step_gd(problem, criterion, point, options, search, adadelta, scales)
             evaluations += count
             steps += 1
             improved = new.value - point.value
             if improved <= 0:
+                if options.step_rule == "linesearch" and max(scales.values()) > MIN_STEP:
+                    continue  # retry with the smaller steps
                 break
             point = new
             if improved < options.tolerance * (1.0 + abs(point.value)):

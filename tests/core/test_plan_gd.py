@@ -74,9 +74,14 @@ def widen_actions(spec, low=-4.0, high=4.0):
 
 
 PLANNERS = [{"plugin": "gd"}, {"plugin": "cma", "budget": 3000}]
+#: Run to convergence: some chains are ill-conditioned for a first-order method.
+CONVERGED = [
+    {"plugin": "gd", "max_iterations": 200, "tolerance": 0.0},
+    {"plugin": "cma", "budget": 3000},
+]
 
 
-@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+@pytest.mark.parametrize("planner", CONVERGED, ids=["gd", "cma"])
 @pytest.mark.parametrize("n_stages,seed", [(3, 1), (6, 4), (10, 2), (10, 7)])
 def test_lq_chain_reaches_the_closed_form_optimum(planner, n_stages, seed):
     task = tddp.load_task(widen_actions(chain_task(seed=seed, n_stages=n_stages)))
