@@ -49,7 +49,7 @@ from tddp.plugins.models.lwr_numerics import (
 FILE_FORMAT = "tddp-lwr"
 FILE_VERSION = 1
 #: Width bands per factor of two in c for the KD trees of large memories.
-BANDS_PER_OCTAVE = 2
+BANDS_PER_OCTAVE = 4
 #: A width band with fewer samples than this gets no tree; its samples are always weighed.
 BAND_TREE_MIN = 64
 
@@ -100,7 +100,7 @@ class LWRModel(Model):
             "tr(W)(1 − D/M); 'effective' its weighted counterpart, unbiased for local fits.",
         )
         prune_threshold: float = Field(
-            1e-6,
+            1e-4,
             gt=0,
             lt=1,
             description="With KD trees, drop samples whose weight is "
@@ -242,14 +242,13 @@ class LWRModel(Model):
         else:
             variance = np.zeros_like(queries)
         if self._count >= self.config.tree_min_samples:
-            weights = self._tree_weights(queries, variance)
+            weights, weights_sq = self._tree_weights(queries, variance)
         else:
             weights = self._dense_weights(queries, variance)
+            weights_sq = np.square(weights)
         count = self._count
         sums = weights @ self._features[:count]
-        sums_sq = (
-            weights.multiply(weights) if sparse.issparse(weights) else np.square(weights)
-        ) @ self._features[:count, : self._layout.size_squared]
+        sums_sq = weights_sq @ self._features_sq[:count]
         prediction, slopes, error_cov = local_fit(
             np.asarray(sums),
             np.asarray(sums_sq),
@@ -262,60 +261,77 @@ class LWRModel(Model):
         )
         jacobian = slopes / self._scale  # dỹ/dξ · dξ/dx
         out_mean = prediction + self._output_ref
-        propagated = jacobian @ cov @ np.transpose(jacobian, (0, 2, 1))
-        out_cov = 0.5 * (propagated + np.transpose(propagated, (0, 2, 1))) + error_cov
-        return out_mean, out_cov, jacobian
+        if cov.any():  # Eq. 19: J Σ Jᵀ + Q
+            propagated = jacobian @ cov @ np.swapaxes(jacobian, 1, 2)
+            error_cov += 0.5 * (propagated + np.swapaxes(propagated, 1, 2))
+        return out_mean, error_cov, jacobian
 
     def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
         count = self._count
-        shared = bool((variance == variance[0]).all())
         bound = float(np.square(queries).sum(axis=1).max()) + self._coord_bound
         exponents = query_exponents(
-            queries, variance, self._xi[:count], self._width_sq[:count], shared, bound
+            queries,
+            variance,
+            self._xi[:count],
+            self._width_sq[:count],
+            self._inverse_width_sq,
+            self._square_norms,
+            bound,
         )
         exponents -= exponents.min(axis=1, keepdims=True)
         exponents *= -0.5
         return np.exp(exponents, out=exponents)
 
     def _tree_weights(self, queries: np.ndarray, variance: np.ndarray):
-        """Sparse (B, M) weights: only samples that can reach ``prune_threshold``."""
-        bands, loose = self._trees()
+        """Sparse (B, M) weights and squared weights of the samples that can reach
+        ``prune_threshold`` times the query's largest weight; the rest are dropped."""
+        everything, bands, loose = self._trees()
         batch = len(queries)
         xi, width_sq = self._xi[: self._count], self._width_sq[: self._count]
         every = np.arange(batch)
-        # Any sample's exponent bounds the smallest one from above.
-        best = np.full(batch, np.inf)
-        for tree, index, _ in bands:
-            _, nearest = tree.query(queries, k=1)
-            cand = index[nearest]
-            best = np.minimum(best, paired_exponents(queries, variance, xi, width_sq, every, cand))
+        # Any sample's exponent bounds the smallest one from above; the nearest few are tight.
+        near = min(4, self._count)
+        _, nearest = everything.query(queries, k=near)
+        nearest = nearest.reshape(batch, near)
+        best = paired_exponents(
+            queries, variance, xi, width_sq, np.repeat(every, near), nearest.ravel()
+        )
+        best = best.reshape(batch, near).min(axis=1)
         rows, cols = [], []
         if len(loose):
             rows.append(np.repeat(every, len(loose)))
             cols.append(np.tile(loose, batch))
-            loose_e = paired_exponents(queries, variance, xi, width_sq, rows[0], cols[0])
-            best = np.minimum(best, loose_e.reshape(batch, -1).min(axis=1))
         # w_k ≥ τ w_max implies |ξ_q − ξ_k|² ≤ (c_k² + max σ²)(e_best + 2 ln 1/τ).
         reach = best + 2.0 * math.log(1.0 / self.config.prune_threshold)
         max_var = variance.max(axis=1)
         for tree, index, band_width_sq in bands:
             radius = np.sqrt((band_width_sq + max_var) * reach)
             found = tree.query_ball_point(queries, radius, return_sorted=False)
-            lengths = np.fromiter(map(len, found), dtype=np.intp, count=batch)
-            if lengths.sum() == 0:
-                continue
-            flat = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if f])
+            if batch == 1:
+                flat = np.asarray(found[0], dtype=np.intp)
+                lengths = np.array([len(flat)])
+            else:
+                lengths = np.fromiter(map(len, found), dtype=np.intp, count=batch)
+                flat = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if f] or [[]])
             rows.append(np.repeat(every, lengths))
-            cols.append(index[flat])
+            cols.append(index[flat.astype(np.intp)])
         rows = np.concatenate(rows)
         cols = np.concatenate(cols)
         exponents = paired_exponents(queries, variance, xi, width_sq, rows, cols)
         smallest = np.full(batch, np.inf)
         np.minimum.at(smallest, rows, exponents)
-        weights = np.exp(-0.5 * (exponents - smallest[rows]))
-        keep = weights >= self.config.prune_threshold
-        return sparse.csr_array(
-            (weights[keep], (rows[keep], cols[keep])), shape=(batch, self._count)
+        exponents -= smallest[rows]
+        keep = exponents <= 2.0 * math.log(1.0 / self.config.prune_threshold)
+        rows, cols = rows[keep], cols[keep]
+        weights = np.exp(-0.5 * exponents[keep])
+        order = np.argsort(rows, kind="stable")
+        indptr = np.zeros(batch + 1, dtype=np.intp)
+        np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
+        cols, weights = cols[order], weights[order]
+        shape = (batch, self._count)
+        return (
+            sparse.csr_array((weights, cols, indptr), shape=shape),
+            sparse.csr_array((np.square(weights), cols, indptr), shape=shape),
         )
 
     # -- derived state -------------------------------------------------------------
@@ -372,11 +388,13 @@ class LWRModel(Model):
             self._nearest_sq = np.empty(capacity)
             self._width_sq = np.empty(capacity)
             self._features = np.empty((capacity, self._layout.size))
+            self._features_sq = np.empty((capacity, self._layout.size_squared))
         elif len(self._xi) < capacity:
             self._xi = _grow(self._xi, capacity)
             self._nearest_sq = _grow(self._nearest_sq, capacity)
             self._width_sq = _grow(self._width_sq, capacity)
             self._features = _grow(self._features, capacity)
+            self._features_sq = _grow(self._features_sq, capacity)
         self._xi[old:count] = (x[old:] - centre) / scale
         xi = self._xi[:count]
         self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
@@ -386,8 +404,11 @@ class LWRModel(Model):
         self._features[old:count] = self._layout.features(
             xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
         )
+        self._features_sq[old:count] = self._layout.features_squared(xi[old:])
         self._features[:old, self._layout.width] = self._width_sq[:old]
-        self._coord_bound = float(np.square(xi).sum(axis=1).max())
+        self._square_norms = np.square(xi).sum(axis=1)
+        self._coord_bound = float(self._square_norms.max())
+        self._inverse_width_sq = 1.0 / self._width_sq[:count]
         self._derived = count
         self._tree_state = None
 
@@ -407,7 +428,7 @@ class LWRModel(Model):
                 else:
                     loose.append(members)
             loose = np.sort(np.concatenate(loose)) if loose else np.zeros(0, dtype=np.intp)
-            self._tree_state = (bands, loose)
+            self._tree_state = (cKDTree(self._xi[: self._count]), bands, loose)
         return self._tree_state
 
     def _where(self) -> str:

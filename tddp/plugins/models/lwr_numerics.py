@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 #: Largest number of (query, sample, dimension) elements held at once by chunked loops.
-CHUNK_ELEMENTS = 1 << 18
+CHUNK_ELEMENTS = 1 << 16
 #: Above this many pairs, nearest neighbours of a batch of new samples come from a tree.
 EXACT_PAIRS_LIMIT = 1 << 24
 
@@ -90,17 +90,32 @@ def query_exponents(
     query_var: np.ndarray,
     points: np.ndarray,
     width_sq: np.ndarray,
-    shared: bool,
+    inverse_width_sq: np.ndarray,
+    square_norms: np.ndarray,
     coord_bound: float,
 ) -> np.ndarray:
     """e_qk = Σ_d (ξ_qd − ξ_kd)² / (c_k² + σ_qd²) for all queries and samples -> (B, M).
 
-    ``query_var`` (B, D) is zero without the expectation improvement. ``shared`` says every
-    query has the same variances, which allows matrix products; they are used only when
-    ``coord_bound`` (max |ξ|² over queries and samples) keeps the rounding error small.
+    ``query_var`` (B, D) is zero without the expectation improvement. Where every query
+    has the same variances, |q − p|² is expanded into matrix products; that is done only
+    when ``coord_bound`` (max |ξ|² over queries and samples) keeps the rounding small.
     """
     batch = len(queries)
-    inverse = 1.0 / (width_sq[:, None] + query_var[0][None, :]) if shared else None
+    first = query_var[0]
+    shared = batch == 1 or bool((query_var == first).all())
+    if shared and not first.any():
+        # Isotropic kernels: |q − p|² / c² from one BLAS product.
+        if coord_bound * inverse_width_sq.max() * 1e-16 < 1e-9:
+            out = queries @ points.T
+            out *= -2.0
+            out += square_norms[None, :]
+            out += np.square(queries).sum(axis=1)[:, None]
+            np.maximum(out, 0.0, out=out)
+        else:
+            out = squared_distances(queries, points)
+        out *= inverse_width_sq[None, :]
+        return out
+    inverse = 1.0 / (width_sq[:, None] + first[None, :]) if shared else None
     if shared and batch > 4 and coord_bound * inverse.max() * 1e-16 < 1e-9:
         # (q − p)ᵀ R (q − p) expanded: three BLAS products instead of B·M·D operations.
         weighted = points * inverse  # (M, D)
@@ -108,17 +123,28 @@ def query_exponents(
         out -= 2.0 * (queries @ weighted.T)
         out += np.einsum("md,md->m", points, weighted)[None, :]
         return np.maximum(out, 0.0, out=out)
-    out = np.empty((batch, len(points)))
-    chunk = max(1, CHUNK_ELEMENTS // max(1, points.size))
-    for start in range(0, batch, chunk):
-        stop = min(batch, start + chunk)
-        diff = queries[start:stop, None, :] - points[None, :, :]
+    if batch <= 8:
+        diff = queries[:, None, :] - points[None, :, :]
         np.square(diff, out=diff)
         if shared:
-            out[start:stop] = np.einsum("bmd,md->bm", diff, inverse)
+            diff *= inverse[None]
         else:
-            diff /= width_sq[None, :, None] + query_var[start:stop, None, :]
-            out[start:stop] = diff.sum(axis=2)
+            diff /= width_sq[None, :, None] + query_var[:, None, :]
+        return diff @ np.ones(points.shape[1])
+    # One (chunk, M) plane per input dimension keeps the temporaries in cache.
+    out = np.zeros((batch, len(points)))
+    chunk = max(1, CHUNK_ELEMENTS // max(1, len(points)))
+    for start in range(0, batch, chunk):
+        stop = min(batch, start + chunk)
+        acc = out[start:stop]
+        for d in range(queries.shape[1]):
+            term = queries[start:stop, d, None] - points[None, :, d]
+            np.square(term, out=term)
+            if shared:
+                term *= inverse[None, :, d]
+            else:
+                term /= width_sq[None, :] + query_var[start:stop, d, None]
+            acc += term
     return out
 
 
@@ -140,40 +166,37 @@ def paired_exponents(
 class FeatureLayout:
     """Columns of the per-sample feature rows whose weighted sums give the local fit.
 
-    Φ_k = [1, ξ_k, upper(ξ_k ξ_kᵀ), c_k², ỹ_k, ξ_k ⊗ ỹ_k, upper(ỹ_k ỹ_kᵀ)] and
-    Φ²_k = [1, ξ_k, upper(ξ_k ξ_kᵀ)] (summed with squared weights, for the degrees of
-    freedom of the error covariance).
+    With z_k = [ξ_k, ỹ_k] (D + D_out), Φ_k = [1, z_k, upper(z_k z_kᵀ), c_k²]; the first
+    ``size_squared`` columns [1, ξ_k, upper(ξ_k ξ_kᵀ)] of Φ'_k = [1, ξ_k, upper(ξ_k ξ_kᵀ)]
+    are summed with squared weights, for the degrees of freedom of the error covariance.
     """
 
     def __init__(self, input_dim: int, output_dim: int):
         d, o = input_dim, output_dim
         self.input_dim, self.output_dim = d, o
+        joint = d + o
+        self.upper = np.triu_indices(joint)
+        self.moment = slice(1, 1 + joint)
+        self.scatter = _symmetric_index(joint, 1 + joint)
+        self.width = 1 + joint + len(self.upper[0])
+        self.size = self.width + 1
         self.upper_in = np.triu_indices(d)
-        self.upper_out = np.triu_indices(o)
-        n_in, n_out = len(self.upper_in[0]), len(self.upper_out[0])
-        self.s1 = slice(1, 1 + d)
-        start = 1 + d
-        self.s2 = _symmetric_index(d, start)
-        start += n_in
-        self.width = start
-        start += 1
-        self.sy = slice(start, start + o)
-        start += o
-        self.sxy = (start + np.arange(d * o)).reshape(d, o)
-        start += d * o
-        self.syy = _symmetric_index(o, start)
-        self.size = start + n_out
-        self.size_squared = 1 + d + n_in
+        self.scatter_in = _symmetric_index(d, 1 + d)
+        self.size_squared = 1 + d + len(self.upper_in[0])
+        self.diag_in = np.arange(d)
+        self.diag_out = np.arange(o)
 
     def features(self, xi: np.ndarray, width_sq: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Φ for samples ξ (n, D), c² (n,), ỹ (n, D_out) -> (n, size)."""
         n = len(xi)
-        outer_in = (xi[:, :, None] * xi[:, None, :])[:, self.upper_in[0], self.upper_in[1]]
-        outer_out = (y[:, :, None] * y[:, None, :])[:, self.upper_out[0], self.upper_out[1]]
-        cross = (xi[:, :, None] * y[:, None, :]).reshape(n, -1)
-        return np.concatenate(
-            [np.ones((n, 1)), xi, outer_in, width_sq[:, None], y, cross, outer_out], axis=1
-        )
+        z = np.concatenate([xi, y], axis=1)
+        outer = (z[:, :, None] * z[:, None, :])[:, self.upper[0], self.upper[1]]
+        return np.concatenate([np.ones((n, 1)), z, outer, width_sq[:, None]], axis=1)
+
+    def features_squared(self, xi: np.ndarray) -> np.ndarray:
+        """Φ' for samples ξ (n, D) -> (n, size_squared)."""
+        outer = (xi[:, :, None] * xi[:, None, :])[:, self.upper_in[0], self.upper_in[1]]
+        return np.concatenate([np.ones((len(xi), 1)), xi, outer], axis=1)
 
 
 def _symmetric_index(dim: int, start: int) -> np.ndarray:
@@ -185,19 +208,12 @@ def _symmetric_index(dim: int, start: int) -> np.ndarray:
     return index
 
 
-def local_fit(
-    sums: np.ndarray,
-    sums_sq: np.ndarray,
-    layout: FeatureLayout,
-    queries: np.ndarray,
-    query_var: np.ndarray,
-    ridge: float,
-    count: int,
-    error_dof: str,
-):
+def local_fit(sums: np.ndarray, sums_sq: np.ndarray, layout: FeatureLayout,
+              queries: np.ndarray, query_var: np.ndarray, ridge: float,
+              count: int, error_dof: str):
     """The weighted local linear fit (Eq. 15–17) at B queries from the weighted sums.
 
-    ``sums`` = W Φ (B, size) and ``sums_sq`` = W² Φ² (B, size_squared) with the weights
+    ``sums`` = W Φ (B, size) and ``sums_sq`` = W² Φ' (B, size_squared) with the weights
     scaled so that each query's largest is 1. Returns the prediction ỹ (B, D_out), the
     slopes dỹ/dξ (B, D_out, D) and the error covariance Q (B, D_out, D_out).
 
@@ -206,37 +222,33 @@ def local_fit(
     units of the kernel's mean width h (per dimension), so λ is dimensionless.
     """
     d = layout.input_dim
+    diag = layout.diag_in
     s0 = sums[:, 0]
-    s1 = sums[:, layout.s1]
-    s2 = sums[:, layout.s2]
-    sy = sums[:, layout.sy]
-    sxy = sums[:, layout.sxy]
-    syy = sums[:, layout.syy]
     inv_s0 = 1.0 / s0
-    mean_in = s1 * inv_s0[:, None]  # weighted mean of ξ
-    mean_out = sy * inv_s0[:, None]
-    gram = s2 - s1[:, :, None] * mean_in[:, None, :]
-    cross = sxy - s1[:, :, None] * mean_out[:, None, :]  # (B, D, D_out)
-    out_scatter = syy - sy[:, :, None] * mean_out[:, None, :]
+    moment = sums[:, layout.moment]  # Σ w z
+    mean = moment * inv_s0[:, None]  # weighted means of ξ and ỹ
+    # Weighted scatter of z about its weighted mean: [[G, C], [Cᵀ, C_yy]].
+    scatter = sums[:, layout.scatter]
+    scatter -= moment[:, :, None] * mean[:, None, :]
+    gram, cross, out_scatter = scatter[:, :d, :d], scatter[:, :d, d:], scatter[:, d:, d:]
+    mean_in, mean_out = mean[:, :d], mean[:, d:]
     width_sq = sums[:, layout.width] * inv_s0  # Σ w c² / Σ w
-    penalty = ridge * s0[:, None] * (width_sq[:, None] + query_var)  # λ Σw h² (B, D)
+    penalty = (ridge * s0)[:, None] * (width_sq[:, None] + query_var)  # λ Σw h² (B, D)
     system = gram.copy()
-    diag = np.arange(d)
     system[:, diag, diag] += penalty
-    # Jacobi scaling keeps the solve well conditioned whatever the units.
+    # Jacobi scaling keeps the inverse accurate whatever the units.
     scale = 1.0 / np.sqrt(system[:, diag, diag])
-    scaled = system * scale[:, :, None] * scale[:, None, :]
-    inverse = _inverse_spd(scaled) * scale[:, :, None] * scale[:, None, :]
+    outer_scale = scale[:, :, None] * scale[:, None, :]
+    inverse = _inverse_spd(system * outer_scale)
+    inverse *= outer_scale
     slopes = inverse @ cross  # (B, D, D_out)
-    offset = queries - mean_in
-    prediction = mean_out + np.einsum("bd,bdo->bo", offset, slopes)
+    offset = (queries - mean_in)[:, None, :]
+    prediction = mean_out + (offset @ slopes)[:, 0, :]
     # Weighted residual scatter Σ w (ỹ − ŷ)(ỹ − ŷ)ᵀ = C_yy − Cᵀ A⁻¹ C − βᵀ Λ β.
-    residual = (
-        out_scatter
-        - np.einsum("bdo,bdp->bop", cross, slopes)
-        - np.einsum("bdo,bd,bdp->bop", slopes, penalty, slopes)
-    )
-    residual = 0.5 * (residual + np.transpose(residual, (0, 2, 1)))
+    slopes_t = np.swapaxes(slopes, 1, 2)
+    residual = out_scatter - slopes_t @ cross - slopes_t @ (penalty[:, :, None] * slopes)
+    residual += np.swapaxes(residual, 1, 2)
+    residual *= 0.5
     floor = 1e-4 * s0
     if error_dof == "paper":
         params = d + 1
@@ -245,25 +257,23 @@ def local_fit(
         # E[Σ w r rᵀ] = σ² (tr W − 2 tr(W H) + tr(Hᵀ W H)): Eq. 17's tr(W)(1 − D/M)
         # with D/M replaced by its weighted counterpart (equal to it when W = I, λ = 0).
         t0 = sums_sq[:, 0]
-        t1 = sums_sq[:, layout.s1]
-        t2 = sums_sq[:, layout.s2]
-        gram_sq = (
-            t2
-            - t1[:, :, None] * mean_in[:, None, :]
-            - mean_in[:, :, None] * t1[:, None, :]
-            + t0[:, None, None] * mean_in[:, :, None] * mean_in[:, None, :]
-        )
+        t1 = sums_sq[:, 1 : 1 + d]
+        gram_sq = sums_sq[:, layout.scatter_in]
+        centred = t1 - 0.5 * t0[:, None] * mean_in
+        gram_sq -= centred[:, :, None] * mean_in[:, None, :]
+        gram_sq -= mean_in[:, :, None] * centred[:, None, :]
         product = inverse @ gram_sq
-        trace = np.einsum("bii->b", product)
-        trace_penalty = np.einsum("bij,bj,bji->b", inverse, penalty, product)
+        trace = product[:, diag, diag].sum(axis=1)
+        trace_penalty = ((inverse * penalty[:, None, :]) * np.swapaxes(product, 1, 2)).sum(
+            axis=(1, 2))
         dof = s0 - t0 * inv_s0 - trace - trace_penalty
     dof = np.maximum(dof, floor)
     # Rounding in the sums is of order eps·Σ w ỹ²; a jitter of that size keeps Q PSD.
-    jitter = 64.0 * np.finfo(float).eps * np.einsum("bii->b", syy[:, :, :]) / dof
-    error_cov = residual / dof[:, None, None]
-    out_dim = layout.output_dim
-    error_cov[:, np.arange(out_dim), np.arange(out_dim)] += jitter[:, None]
-    return prediction, np.transpose(slopes, (0, 2, 1)), error_cov
+    total = sums[:, layout.scatter[d:, d:][layout.diag_out, layout.diag_out]].sum(axis=1)
+    residual /= dof[:, None, None]
+    residual[:, layout.diag_out, layout.diag_out] += (64.0 * np.finfo(float).eps * total
+                                                      / dof)[:, None]
+    return prediction, slopes_t, residual
 
 
 def _inverse_spd(matrices: np.ndarray) -> np.ndarray:
