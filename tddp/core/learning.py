@@ -114,8 +114,17 @@ def run_episode(
     seed: int,
     planner=None,
     episode_id: int | None = None,
+    *,
+    update: bool = True,
+    record: Database | None = None,
 ) -> EpisodeResult:
-    """One episode: at each stage with an action, plan from the observed states and act."""
+    """One episode: at each stage with an action, plan from the observed states and act.
+
+    The planner reads ``database``; the episode is written to ``record`` (default
+    ``database``). ``update=False`` leaves the models as they are (test episodes of an
+    off-line experiment, planned with models learned beforehand).
+    """
+    record = database if record is None else record
     env_seed, planner_seed = episode_seeds(seed, index)
     rng = np.random.default_rng(planner_seed)
     began = time.perf_counter()
@@ -141,9 +150,9 @@ def run_episode(
             )
             plan_seconds += plan.seconds
             action = task.action_vector(stage, plan.actions[stage])
-            if database is not None and episode_id is not None:
+            if record is not None and episode_id is not None:
                 value = plan.value if math.isfinite(plan.value) else float("nan")
-                database.record_plan(
+                record.record_plan(
                     episode_id, stage, plan.planner or "?", value, plan.seconds, plan.iterations
                 )
             actions[stage] = action
@@ -155,16 +164,17 @@ def run_episode(
         status, reason = "failed", failure.reason
     rewards = _stage_rewards(task, states)
     total = float(sum(rewards.values())) if status == "done" else None
-    if database is not None and episode_id is not None:
+    if record is not None and episode_id is not None:
         for name in graph.order:
             if name in states:
-                database.record_observation(
+                record.record_observation(
                     episode_id, name, states[name], actions.get(name), rewards.get(name)
                 )
-        database.finish_episode(episode_id, status, reason=reason, total_reward=total)
+        record.finish_episode(episode_id, status, reason=reason, total_reward=total)
     for process in graph.processes:
         if (
-            process.model.learned
+            update
+            and process.model.learned
             and process.output in states
             and all(
                 s in states and (not graph.stages[s].action_dim or s in actions)
