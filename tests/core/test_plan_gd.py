@@ -73,7 +73,7 @@ def widen_actions(spec, low=-4.0, high=4.0):
     return spec
 
 
-PLANNERS = [{"plugin": "gd"}, {"plugin": "cma", "budget": 3000}]
+PLANNERS = [{"plugin": "gd", "step_rule": "linesearch"}, {"plugin": "cma", "budget": 3000}]
 #: Run to convergence: some chains are ill-conditioned for a first-order method.
 CONVERGED = [
     {"plugin": "gd", "max_iterations": 200, "tolerance": 0.0},
