@@ -77,7 +77,7 @@ def check_model(
     report = ModelReport(batch=batch, input_dim=dim, output_dim=-1)
 
     results = []
-    for label, c in zip(("zero input covariance", "given input covariance"), covs):
+    for label, c in zip(("zero input covariance", "given input covariance"), covs, strict=True):
         x_before, c_before = x.copy(), c.copy()
         result = _predict(model, name, x, c, label)
         if not (np.array_equal(x, x_before) and np.array_equal(c, c_before)):
@@ -102,21 +102,21 @@ def check_model(
     report.checks += ["shapes", "finite", "symmetric", "positive semi-definite"]
 
     again = _predict(model, name, x, covs[1], "repeated call")
-    for a, b, what in zip(again, results[1], ("mean", "cov", "jacobian")):
+    for a, b, what in zip(again, results[1], ("mean", "cov", "jacobian"), strict=True):
         if not np.allclose(a, b, rtol=batch_rtol, atol=0.0):
             _fail(f"{name}: a repeated call gave a different {what}")
     report.checks.append("deterministic")
 
     for row in sorted({0, batch - 1}):
         single = _predict(model, name, x[row : row + 1], covs[1][row : row + 1], "one row")
-        for a, b, what in zip(single, results[1], ("mean", "cov", "jacobian")):
+        for a, b, what in zip(single, results[1], ("mean", "cov", "jacobian"), strict=True):
             scale = np.abs(b[row]).max() + 1e-300
             if np.abs(a[0] - b[row]).max() > batch_rtol * scale + 1e-12:
                 _fail(f"{name}: row {row} predicted alone differs from the batch ({what})")
     report.checks.append("batch-consistent")
 
     if getattr(type(model), "exact_jacobian", False):
-        for label, c, result in zip(("zero", "given"), covs, results):
+        for label, c, result in zip(("zero", "given"), covs, results, strict=True):
             error = _jacobian_error(model, name, x, c, result[2], step)
             report.jacobian_error = max(report.jacobian_error or 0.0, error)
             if error > jacobian_rtol:

@@ -40,8 +40,13 @@ def curves(points: int = 201, draws: int = 20000, seed: int = 0) -> dict[str, np
     second = (step(grid + window) - 2.0 * step(grid) + step(grid - window)) / window**2
     taylor = step(grid) + 0.5 * second * VARIANCE
     train_x = rng.uniform(-1.0, 1.0, SAMPLES)
-    curves_out = {"x": grid, "sampling": sampling, "taylor": taylor,
-                  "train_x": train_x, "train_y": step(train_x)}
+    curves_out = {
+        "x": grid,
+        "sampling": sampling,
+        "taylor": taylor,
+        "train_x": train_x,
+        "train_y": step(train_x),
+    }
     for name, expectation in (("lwr", True), ("lwr_noex", False)):
         model = LWRModel(LWRModel.Config(expectation=expectation))
         model.update(train_x[:, None], step(train_x)[:, None])
@@ -63,12 +68,26 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     ax.plot(c["x"], c["lwr_point"], color="0.6", lw=1, label="LWR prediction f(x̄)")
     ax.plot(c["x"], c["sampling"], color="k", lw=2.5, label="E[f] sampling")
-    ax.plot(c["x"], c["taylor"], "--", color="tab:orange",
-            label=f"E[f] Taylor, window √0.02 (MAE {mae['taylor']:.3f})")
-    ax.plot(c["x"], c["lwr"], color="tab:blue",
-            label=f"E[f] LWR with query variance (MAE {mae['lwr']:.3f})")
-    ax.plot(c["x"], c["lwr_noex"], ":", color="tab:green",
-            label=f"E[f] LWR without it, NoLWRex (MAE {mae['lwr_noex']:.3f})")
+    ax.plot(
+        c["x"],
+        c["taylor"],
+        "--",
+        color="tab:orange",
+        label=f"E[f] Taylor, window √0.02 (MAE {mae['taylor']:.3f})",
+    )
+    ax.plot(
+        c["x"],
+        c["lwr"],
+        color="tab:blue",
+        label=f"E[f] LWR with query variance (MAE {mae['lwr']:.3f})",
+    )
+    ax.plot(
+        c["x"],
+        c["lwr_noex"],
+        ":",
+        color="tab:green",
+        label=f"E[f] LWR without it, NoLWRex (MAE {mae['lwr_noex']:.3f})",
+    )
     ax.plot(c["train_x"], c["train_y"], "o", ms=3, color="tab:red", label="50 samples")
     ax.set_xlabel("x̄  (x ~ N(x̄, 0.02))")
     ax.set_ylabel("f, E[f]")

@@ -152,6 +152,12 @@ class LWRModel(Model):
         self._refresh()
         return np.sqrt(self._width_sq[: self._count])
 
+    @property
+    def input_scale(self) -> np.ndarray:
+        """Per-dimension input scale (D_in,): ξ = (x − centre) / scale."""
+        self._refresh()
+        return self._scale.copy()
+
     def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` (or one sample as 1-D).
 

@@ -208,9 +208,16 @@ def _symmetric_index(dim: int, start: int) -> np.ndarray:
     return index
 
 
-def local_fit(sums: np.ndarray, sums_sq: np.ndarray, layout: FeatureLayout,
-              queries: np.ndarray, query_var: np.ndarray, ridge: float,
-              count: int, error_dof: str):
+def local_fit(
+    sums: np.ndarray,
+    sums_sq: np.ndarray,
+    layout: FeatureLayout,
+    queries: np.ndarray,
+    query_var: np.ndarray,
+    ridge: float,
+    count: int,
+    error_dof: str,
+):
     """The weighted local linear fit (Eq. 15–17) at B queries from the weighted sums.
 
     ``sums`` = W Φ (B, size) and ``sums_sq`` = W² Φ' (B, size_squared) with the weights
@@ -265,14 +272,16 @@ def local_fit(sums: np.ndarray, sums_sq: np.ndarray, layout: FeatureLayout,
         product = inverse @ gram_sq
         trace = product[:, diag, diag].sum(axis=1)
         trace_penalty = ((inverse * penalty[:, None, :]) * np.swapaxes(product, 1, 2)).sum(
-            axis=(1, 2))
+            axis=(1, 2)
+        )
         dof = s0 - t0 * inv_s0 - trace - trace_penalty
     dof = np.maximum(dof, floor)
     # Rounding in the sums is of order eps·Σ w ỹ²; a jitter of that size keeps Q PSD.
     total = sums[:, layout.scatter[d:, d:][layout.diag_out, layout.diag_out]].sum(axis=1)
     residual /= dof[:, None, None]
-    residual[:, layout.diag_out, layout.diag_out] += (64.0 * np.finfo(float).eps * total
-                                                      / dof)[:, None]
+    residual[:, layout.diag_out, layout.diag_out] += (64.0 * np.finfo(float).eps * total / dof)[
+        :, None
+    ]
     return prediction, slopes_t, residual
 
 
