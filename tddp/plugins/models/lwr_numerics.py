@@ -12,6 +12,8 @@ from scipy.spatial import cKDTree
 
 #: Largest number of (query, sample, dimension) elements held at once by chunked loops.
 CHUNK_ELEMENTS = 1 << 16
+#: Relative size of the rounding in the weighted sums, added to Q's diagonal.
+JITTER = 64.0 * np.finfo(float).eps
 #: Above this many pairs, nearest neighbours of a batch of new samples come from a tree.
 EXACT_PAIRS_LIMIT = 1 << 24
 
@@ -183,8 +185,7 @@ class FeatureLayout:
         self.upper_in = np.triu_indices(d)
         self.scatter_in = _symmetric_index(d, 1 + d)
         self.size_squared = 1 + d + len(self.upper_in[0])
-        self.diag_in = np.arange(d)
-        self.diag_out = np.arange(o)
+        self.out_diag_columns = self.scatter[d + np.arange(o), d + np.arange(o)]
 
     def features(self, xi: np.ndarray, width_sq: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Φ for samples ξ (n, D), c² (n,), ỹ (n, D_out) -> (n, size)."""
@@ -229,7 +230,6 @@ def local_fit(
     units of the kernel's mean width h (per dimension), so λ is dimensionless.
     """
     d = layout.input_dim
-    diag = layout.diag_in
     s0 = sums[:, 0]
     inv_s0 = 1.0 / s0
     moment = sums[:, layout.moment]  # Σ w z
@@ -242,9 +242,10 @@ def local_fit(
     width_sq = sums[:, layout.width] * inv_s0  # Σ w c² / Σ w
     penalty = (ridge * s0)[:, None] * (width_sq[:, None] + query_var)  # λ Σw h² (B, D)
     system = gram.copy()
-    system[:, diag, diag] += penalty
+    system_diag = system.reshape(len(s0), -1)[:, :: d + 1]  # a writable view
+    system_diag += penalty
     # Jacobi scaling keeps the inverse accurate whatever the units.
-    scale = 1.0 / np.sqrt(system[:, diag, diag])
+    scale = 1.0 / np.sqrt(system_diag)
     outer_scale = scale[:, :, None] * scale[:, None, :]
     inverse = _inverse_spd(system * outer_scale)
     inverse *= outer_scale
@@ -253,7 +254,7 @@ def local_fit(
     prediction = mean_out + (offset @ slopes)[:, 0, :]
     # Weighted residual scatter Σ w (ỹ − ŷ)(ỹ − ŷ)ᵀ = C_yy − Cᵀ A⁻¹ C − βᵀ Λ β.
     slopes_t = np.swapaxes(slopes, 1, 2)
-    residual = out_scatter - slopes_t @ cross - slopes_t @ (penalty[:, :, None] * slopes)
+    residual = out_scatter - slopes_t @ (cross + penalty[:, :, None] * slopes)
     residual += np.swapaxes(residual, 1, 2)
     residual *= 0.5
     floor = 1e-4 * s0
@@ -263,25 +264,23 @@ def local_fit(
     else:
         # E[Σ w r rᵀ] = σ² (tr W − 2 tr(W H) + tr(Hᵀ W H)): Eq. 17's tr(W)(1 − D/M)
         # with D/M replaced by its weighted counterpart (equal to it when W = I, λ = 0).
+        # With A = G + Λ and G'' = Σ w² v vᵀ: dof = Σw − Σw²/Σw − tr(K G''), where
+        # K = A⁻¹ + A⁻¹ Λ A⁻¹; G'' is expanded about the weighted mean m.
         t0 = sums_sq[:, 0]
-        t1 = sums_sq[:, 1 : 1 + d]
-        gram_sq = sums_sq[:, layout.scatter_in]
-        centred = t1 - 0.5 * t0[:, None] * mean_in
-        gram_sq -= centred[:, :, None] * mean_in[:, None, :]
-        gram_sq -= mean_in[:, :, None] * centred[:, None, :]
-        product = inverse @ gram_sq
-        trace = product[:, diag, diag].sum(axis=1)
-        trace_penalty = ((inverse * penalty[:, None, :]) * np.swapaxes(product, 1, 2)).sum(
-            axis=(1, 2)
-        )
-        dof = s0 - t0 * inv_s0 - trace - trace_penalty
+        t1 = sums_sq[:, 1 : 1 + d, None]
+        kernel = inverse + (inverse * penalty[:, None, :]) @ inverse
+        k_mean = kernel @ mean_in[:, :, None]
+        traces = (kernel * sums_sq[:, layout.scatter_in]).sum(axis=(1, 2))
+        traces += (mean_in[:, None, :] @ (t0[:, None, None] * k_mean - 2.0 * (kernel @ t1)))[
+            :, 0, 0
+        ]
+        dof = s0 - t0 * inv_s0 - traces
     dof = np.maximum(dof, floor)
     # Rounding in the sums is of order eps·Σ w ỹ²; a jitter of that size keeps Q PSD.
-    total = sums[:, layout.scatter[d:, d:][layout.diag_out, layout.diag_out]].sum(axis=1)
+    total = sums[:, layout.out_diag_columns].sum(axis=1)
     residual /= dof[:, None, None]
-    residual[:, layout.diag_out, layout.diag_out] += (64.0 * np.finfo(float).eps * total / dof)[
-        :, None
-    ]
+    o = layout.output_dim
+    residual.reshape(len(s0), -1)[:, :: o + 1] += (JITTER * total / dof)[:, None]
     return prediction, slopes_t, residual
 
 
