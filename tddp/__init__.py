@@ -27,6 +27,7 @@ from tddp.core.registry import (
 )
 from tddp.core.schema import Evaluation as EvaluationSpec
 from tddp.core.schema import Process, Stage, TaskSpec
+from tddp.core.suites import suite
 from tddp.core.task import Evaluation, Plan, Problem, Task, load_task
 from tddp.plugins.models.function import function_model
 from tddp.plugins.rewards.function import function_reward
@@ -63,6 +64,7 @@ __all__ = [
     "Reward",
     "Stage",
     "StageContext",
+    "suite",
     "Task",
     "TaskSpec",
     "TddpError",

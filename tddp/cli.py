@@ -190,15 +190,23 @@ def learn(
         )
     except TddpError as error:
         _fail(error)
-    rewards = result.rewards
     failed = sum(e.status == "failed" for e in result.episodes)
     summary = f"{db}: {len(result.episodes)} episodes run, {result.skipped} already done"
     if failed:
         summary += f", {failed} failed"
-    if rewards:
-        tail = rewards[-10:]
-        summary += f"; reward of the last {len(tail)}: mean {sum(tail) / len(tail):.4g}"
     print(summary)
+    rewards, _ = _rewards(db)
+    if rewards and not quiet:
+        table = Table("episodes", "mean reward", "min", "max", title="learning curve")
+        for start in range(0, len(rewards), 10):
+            block = rewards[start : start + 10]
+            table.add_row(
+                f"{start + 1}-{start + len(block)}",
+                _mean(block),
+                f"{min(block):.4g}",
+                f"{max(block):.4g}",
+            )
+        console.print(table)
 
 
 @app.command()
@@ -225,6 +233,102 @@ def export(
         _fail(error)
     for path in written:
         print(path)
+
+
+suite_app = typer.Typer(no_args_is_help=True, help="Bundled suites of task variants.")
+app.add_typer(suite_app, name="suite")
+
+
+@suite_app.command("list")
+def suite_list(plugins: list[str] = PluginsOption):
+    """List every suite and its variants."""
+    from tddp.core import suites
+
+    try:
+        _load_plugins(plugins)
+        table = Table("suite", "variant", "task", "from")
+        for name, origin in suites.suites().items():
+            for variant, task in suites.variants(name).items():
+                label = Path(task).name if isinstance(task, str | Path) else task.get("name", "")
+                table.add_row(name, variant, label, origin)
+    except TddpError as error:
+        _fail(error)
+    console.print(table)
+
+
+@suite_app.command("run")
+def suite_run(
+    name: str = typer.Argument(..., help="Suite name, e.g. pouring."),
+    variant: list[str] = typer.Argument(None, help="Variants to run (default: all)."),
+    episodes: int = typer.Option(20, "--episodes", "-n", help="Episodes per variant."),
+    out: Path = typer.Option(
+        Path("runs/suite"),
+        "--out",
+        help="Folder for the databases (one per variant; resumed when present).",
+    ),
+    seed: int = typer.Option(0, help="Root seed of every run."),
+    plugins: list[str] = PluginsOption,
+):
+    """A short learning run of each variant, then a summary table."""
+    import time
+
+    from tddp.core import suites
+    from tddp.core.learning import learn as run
+    from tddp.core.task import load_task
+
+    rows = []
+    try:
+        _load_plugins(plugins)
+        available = suites.variants(name)
+        chosen = variant or list(available)
+        unknown = [v for v in chosen if v not in available]
+        if unknown:
+            raise TddpError(
+                f"suite {name!r} has no variant {unknown[0]!r} (variants: {', '.join(available)})"
+            )
+        for key in chosen:
+            task = load_task(available[key])
+            began = time.perf_counter()
+            print(f"{name}/{key}: {episodes} episodes", file=sys.stderr)
+            run(task, episodes, out / name / f"{key}.sqlite", seed, progress=None)
+            rows.append((key, _rewards(out / name / f"{key}.sqlite"), time.perf_counter() - began))
+    except TddpError as error:
+        _fail(error)
+    table = Table(
+        "variant",
+        "episodes",
+        "first 10 mean",
+        "last 10 mean",
+        "best",
+        "failed",
+        "seconds",
+        title=f"suite {name}, seed {seed}",
+    )
+    for key, (rewards, failed), seconds in rows:
+        first, last = rewards[:10], rewards[-10:]
+        table.add_row(
+            key,
+            str(len(rewards) + failed),
+            _mean(first),
+            _mean(last),
+            f"{max(rewards):.4g}" if rewards else "-",
+            str(failed),
+            f"{seconds:.1f}",
+        )
+    console.print(table)
+
+
+def _rewards(path: Path) -> tuple[list[float], int]:
+    from tddp.core.database import Database
+
+    with Database(path, readonly=True) as database:
+        rows = database.episodes()
+    rewards = [r.total_reward for r in rows if r.status == "done" and r.total_reward is not None]
+    return rewards, sum(r.status == "failed" for r in rows)
+
+
+def _mean(values: list[float]) -> str:
+    return f"{sum(values) / len(values):.4g}" if values else "-"
 
 
 def main() -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -34,7 +35,7 @@ import numpy as np
 
 from tddp.core.errors import DatabaseError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SQLITE_HEADER = b"SQLite format 3\x00"
 STATUSES = ("running", "done", "failed")
 FINISHED = ("done", "failed")
@@ -80,8 +81,14 @@ _SCHEMA = (
         iterations INTEGER
     )""",
     "CREATE INDEX plans_by_episode ON plans (episode)",
+    """CREATE TABLE states (
+        episode INTEGER NOT NULL REFERENCES episodes (id) ON DELETE CASCADE,
+        name    TEXT NOT NULL,
+        data    BLOB NOT NULL,
+        PRIMARY KEY (episode, name)
+    )""",
 )
-_TABLES = {"meta", "episodes", "observations", "plans"}
+_TABLES = {"meta", "episodes", "observations", "plans", "states"}
 _EPISODE_COLUMNS = (
     "id, episode_index, task_name, task_hash, seed, status, reason, total_reward, started, ended"
 )
@@ -132,6 +139,8 @@ class _Buffer:
     observations: dict[str, tuple] = field(default_factory=dict)
     # (stage, planner, value, seconds, iterations)
     plans: list[tuple] = field(default_factory=list)
+    # name -> npz bytes of a component's state after the episode (e.g. a planner's)
+    states: dict[str, bytes] = field(default_factory=dict)
 
 
 def _encode(name: str, value: Any) -> tuple[int, bytes]:
@@ -464,7 +473,7 @@ class Database:
         return episode
 
     def _delete_episode(self, episode: int) -> None:
-        for table in ("observations", "plans"):
+        for table in ("observations", "plans", "states"):
             self._db.execute(f"DELETE FROM {table} WHERE episode = ?", (episode,))
         self._db.execute("DELETE FROM episodes WHERE id = ?", (episode,))
         self._buffers.pop(episode, None)
@@ -520,6 +529,31 @@ class Database:
             )
         )
 
+    def record_state(self, episode: int, name: str, arrays: dict[str, np.ndarray]) -> None:
+        """Buffer the state of a component (arrays by key) as it is after this episode.
+
+        Written with the episode by :meth:`finish_episode`; :meth:`latest_state` returns the
+        one of the last finished episode, so a resumed run continues exactly where the
+        uninterrupted one would be (planners keep reference states across episodes).
+        """
+        buffer = self._buffer(episode, f"record the state {name!r}")
+        stream = io.BytesIO()
+        np.savez(stream, **{key: np.asarray(value) for key, value in arrays.items()})
+        buffer.states[str(name)] = stream.getvalue()
+
+    def latest_state(self, name: str) -> dict[str, np.ndarray] | None:
+        """The state ``name`` recorded with the finished episode of the highest index."""
+        rows = self._query(
+            "SELECT s.data FROM states s JOIN episodes e ON e.id = s.episode "
+            "WHERE s.name = ? AND e.status IN ('done', 'failed') "
+            "ORDER BY e.episode_index DESC LIMIT 1",
+            (str(name),),
+        )
+        if not rows:
+            return None
+        with np.load(io.BytesIO(rows[0][0]), allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+
     def finish_episode(
         self,
         episode: int,
@@ -545,6 +579,10 @@ class Database:
                 )
             self._insert_observations(connection, episode, buffer)
             self._insert_plans(connection, episode, buffer)
+            connection.executemany(
+                "INSERT INTO states (episode, name, data) VALUES (?, ?, ?)",
+                [(episode, name, data) for name, data in buffer.states.items()],
+            )
             connection.execute(
                 "UPDATE episodes SET status = ?, reason = ?, total_reward = ?, ended = ? "
                 "WHERE id = ?",

@@ -165,6 +165,9 @@ def run_episode(
     rewards = _stage_rewards(task, states)
     total = float(sum(rewards.values())) if status == "done" else None
     if record is not None and episode_id is not None:
+        carried = getattr(planner if planner is not None else task.planner(), "state", None)
+        if carried is not None:
+            record.record_state(episode_id, "planner", carried())
         for name in graph.order:
             if name in states:
                 record.record_observation(
@@ -243,6 +246,9 @@ def learn(
         return result
     env = task.environment()
     planner = planner or task.planner()
+    carried = db.latest_state("planner")
+    if carried is not None and hasattr(planner, "restore"):
+        planner.restore(carried)
     recent = [row.total_reward for row in db.episodes("done")][-10:]
     mode = (
         ("bar" if sys.stderr.isatty() else "log")

@@ -107,6 +107,14 @@ class Planner:
     def plan(self, problem, stage, belief, database, rng):
         raise NotImplementedError
 
+    def state(self) -> dict[str, np.ndarray]:
+        """What the planner carries from one plan to the next (e.g. reference states), as
+        arrays; the learning loop stores it with every episode so that resumed runs match."""
+        return {}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        """Take back a :meth:`state`."""
+
 
 def as_batch(array: Any, dim: int, what: str) -> np.ndarray:
     """``(dim,)`` or ``(B, dim)`` -> ``(B, dim)`` float array, with a clear error otherwise."""

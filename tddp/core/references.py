@@ -107,6 +107,34 @@ class ReferenceSearch:
         self.pinned: dict[str, np.ndarray] = {}
         self.stages: list[str] = []
 
+    # -- what carries over from one plan to the next ----------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """The points and boxes as arrays (keys ``kind|stage|field``), for persistence."""
+        out: dict[str, np.ndarray] = {}
+        for name, refs in self.points.items():
+            out[f"points|{name}|states"] = refs.states
+            out[f"points|{name}|actions"] = refs.actions
+            out[f"points|{name}|scores"] = refs.scores
+        for name, box in self.boxes.items():
+            out[f"boxes|{name}|box"] = box
+        return out
+
+    def restore(self, state: Mapping[str, np.ndarray]) -> None:
+        """Take back what :meth:`state` gave; stages the graph does not have are ignored."""
+        self.points, self.boxes = {}, {}
+        for key, value in state.items():
+            kind, name, part = key.split("|")
+            if name not in self.graph.stages:
+                continue
+            value = np.array(value, dtype=float)
+            if kind == "boxes":
+                self.boxes[name] = value
+            else:
+                refs = self.points.setdefault(
+                    name, ReferencePoints(np.zeros((0, 0)), np.zeros((0, 0)))
+                )
+                setattr(refs, part, value)
+
     # -- the box and W -----------------------------------------------------------------
     def grow_boxes(self, observed: Mapping[str, np.ndarray]) -> None:
         """Widen each stage's box to hold ``observed[stage]`` (M, D); declared bounds win."""

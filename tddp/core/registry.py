@@ -48,12 +48,13 @@ _entry_points_loaded = False
 _builtins_loaded = False
 
 
-def _origin_of(obj: Any) -> str:
+_current_origin: str | None = None
+
+
+def origin_of(obj: Any) -> str:
+    """Where a plugin being registered comes from: its entry point, file or module."""
     module = getattr(obj, "__module__", None) or "?"
     return _current_origin or module
-
-
-_current_origin: str | None = None
 
 
 def register(kind: str, name: str, factory: Any, origin: str | None = None) -> Any:
@@ -74,7 +75,7 @@ def register(kind: str, name: str, factory: Any, origin: str | None = None) -> A
         raise PluginError(
             f"duplicate {kind} plugin name {name!r}: already registered from {existing.origin}"
         )
-    _entries[kind][name] = Entry(kind, name, factory, origin or _origin_of(factory))
+    _entries[kind][name] = Entry(kind, name, factory, origin or origin_of(factory))
     return factory
 
 

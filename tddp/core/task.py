@@ -170,7 +170,7 @@ class Task:
     def hash(self) -> str:
         """SHA-256 of the canonical definition (what a database was written for)."""
         canonical = json.dumps(
-            self.spec.model_dump(mode="json", by_alias=True), sort_keys=True, default=repr
+            self.spec.model_dump(by_alias=True), sort_keys=True, default=_canonical
         )
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
@@ -303,6 +303,17 @@ class Task:
         if block is None:
             raise TddpError(f"task {self.name!r} has no environment block")
         return registry.make("environment", block, self)
+
+
+def _canonical(value: Any) -> Any:
+    """JSON for what a Python-built task may hold: callables by name, arrays as lists."""
+    if callable(value):
+        return f"{getattr(value, '__module__', '?')}.{getattr(value, '__qualname__', value)}"
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple | set):
+        return list(value)
+    return repr(value)
 
 
 def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:

@@ -589,3 +589,20 @@ def test_export_json(tmp_path):
         "simulator diverged",
         [],
     )
+
+
+def test_record_state_is_written_with_the_episode_and_latest_state_reads_the_last(tmp_path):
+    from tddp import Database
+
+    path = tmp_path / "states.sqlite"
+    with Database(path) as db:
+        assert db.latest_state("planner") is None
+        for index in range(3):
+            episode = db.begin_episode(index, seed=index)
+            db.record_state(episode, "planner", {"a|x0|states": np.full((2, 2), index)})
+            if index < 2:
+                db.finish_episode(episode, total_reward=0.0)
+        # the third episode is still running: its state is not visible
+        np.testing.assert_array_equal(
+            db.latest_state("planner")["a|x0|states"], np.full((2, 2), 1.0)
+        )

@@ -170,3 +170,22 @@ def test_warm_start_trains_models_before_the_run(tmp_path):
     result = tddp.learn(task, 5, tmp_path / "run.sqlite", seed=4, warm=[warm], progress=False)
     assert all(p.model.ready for p in task.graph.processes)
     assert np.mean(result.rewards) > -0.1
+
+
+def test_planner_state_is_restored_so_a_resumed_gd_run_equals_an_uninterrupted_one(tmp_path):
+    spec = yaml.safe_load(TASK.read_text())
+    spec["planner"] = {"plugin": "gd", "noise": True}
+
+    def rewards(path):
+        with tddp.Database(path, readonly=True) as db:
+            return [e.total_reward for e in db.episodes()]
+
+    tddp.learn(tddp.load_task(spec), 9, tmp_path / "whole.sqlite", seed=3, progress=False)
+    for episodes in (4, 7, 9):  # a fresh process would see exactly this: a new task object
+        tddp.learn(
+            tddp.load_task(spec), episodes, tmp_path / "parts.sqlite", seed=3, progress=False
+        )
+    assert rewards(tmp_path / "parts.sqlite") == rewards(tmp_path / "whole.sqlite")
+    with tddp.Database(tmp_path / "parts.sqlite", readonly=True) as db:
+        state = db.latest_state("planner")
+    assert state and any(key.startswith("points|") for key in state)

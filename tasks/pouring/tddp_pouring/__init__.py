@@ -31,7 +31,10 @@ try:
 except ImportError:  # plain-Python use
     pass
 else:
-    from tddp_pouring import environment  # noqa: E402, F401  (registers "pouring")
+    from tddp_pouring import (
+        environment,  # noqa: E402, F401  (registers "pouring")
+        suite,  # noqa: E402, F401  (registers the "pouring" suite)
+    )
 
 __all__ = [
     "ACTION_BOUNDS",

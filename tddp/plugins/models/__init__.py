@@ -1,4 +1,3 @@
 """Standard models."""
 
-from tddp.plugins.models import function, linear  # noqa: F401
-from tddp.plugins.models import lwr  # noqa: F401
+from tddp.plugins.models import function, linear, lwr  # noqa: F401

@@ -145,6 +145,14 @@ class GradientPlanner(Planner):
             graph, self.options.points, self.options.reference_weight, self.options.reference_step
         )
 
+    def state(self) -> dict[str, np.ndarray]:
+        """The reference states kept between plans (persisted by the learning loop)."""
+        return self.search.state() if self.search is not None else {}
+
+    def restore(self, state) -> None:
+        if self.search is not None:
+            self.search.restore(state)
+
     def plan(self, problem, stage, belief, database, rng):
         if problem.dim == 0:  # nothing left to choose
             value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]

@@ -1,0 +1,20 @@
+# St3 of Sec. IV-C: x2 is replaced by the total reward a_rcv − a_spill − (⟨Δx⟩² + ⟨Δy⟩² + ⟨v⟩²);
+# x3 and x4 are removed.
+name: pouring-st3
+description: Pouring 100 bouncing spheres; St3 decomposition of Sec. IV-C.
+stages:
+  x0:
+    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1]}
+    action: {h_g: [0.05, 0.45]}
+  x1:
+    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
+    action: {pour_x_rel: [-0.55, 0.35], pour_z: [0.25, 0.8]}
+  x2:
+    state: {total: null}
+    reward: {plugin: linear, weight: {total: 1.0}}
+processes:
+  - {from: [x0], to: x1, model: {plugin: lwr}}
+  - {from: [x1], to: x2, model: {plugin: lwr}}
+evaluation: {kind: sum}
+planner: {plugin: gd, noise: true}
+environment: {plugin: pouring, decomposition: st3, material: bouncy, receiver: default}

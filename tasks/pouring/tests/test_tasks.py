@@ -1,0 +1,52 @@
+"""The bundled task files, the suite, and an end-to-end learning run of St5."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tddp
+from tddp.core import suites
+
+TASKS = Path(__file__).parents[1]
+
+
+@pytest.mark.parametrize("name", ["st5", "st4", "st3"])
+def test_task_files_validate_and_match_the_environment(name):
+    task = tddp.load_task(TASKS / f"{name}.yaml")
+    env = task.environment()
+    try:
+        first = env.reset(0)
+        assert set(first) == {"x0"}
+        assert env.stage_dims[name] == {
+            s: task.graph.stages[s].context.state_names for s in task.graph.order
+        }
+    finally:
+        env.close()
+
+
+def test_suite_lists_every_variant_and_each_loads():
+    assert "pouring" in suites.suites()
+    variants = suites.variants("pouring")
+    assert set(variants) == {"st5", "st4", "st3", "st5-less-bouncy", "st5-wide", "st5-narrow"}
+    materials = set()
+    for task in variants.values():
+        loaded = tddp.load_task(task)
+        materials.add(loaded.spec.environment.get("material", "bouncy"))
+    assert materials == {"bouncy", "less_bouncy"}
+
+
+def test_unknown_suite_suggests_a_close_name():
+    with pytest.raises(tddp.PluginError, match="did you mean 'pouring'"):
+        suites.variants("poring")
+
+
+def test_st5_learns_from_scratch(tmp_path):
+    """README's main job, seeded: 40 episodes of St5 with LWR and gd. Measured (seed 0): the
+    first 10 episodes average −0.05 and the last 10 +0.31; we require +0.15 of the gap."""
+    task = tddp.load_task(TASKS / "st5.yaml")
+    result = tddp.learn(task, 40, tmp_path / "st5.sqlite", seed=0, progress=False)
+    rewards = np.array(result.rewards)
+    assert len(rewards) == 40
+    assert rewards[-10:].mean() > rewards[:10].mean() + 0.15, rewards
