@@ -1,0 +1,321 @@
+"""Loading an experiment file: every condition resolved into a checked task.
+
+A condition's overrides are deep-merged into the task: mappings merge key by key; a
+plugin block naming another plugin replaces the block; anything else (lists, numbers,
+strings, null) replaces the value. An error in a merged task names the experiment file
+where the condition set the field, and the task file elsewhere.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pydantic
+
+from tddp.core import registry
+from tddp.core.errors import PluginError, TddpError, ValidationError
+from tddp.core.loader import (
+    LineMap,
+    Location,
+    dotted,
+    pydantic_problems,
+    read_yaml,
+    require_mapping,
+)
+from tddp.core.schema import TaskSpec
+from tddp.core.task import Task
+from tddp.experiments.schema import Condition, ExperimentSpec, folder_name
+
+
+@dataclass
+class ResolvedCondition:
+    """A condition with its merged task (plain data, what a worker loads) and its folder."""
+
+    name: str
+    folder: str
+    task: dict[str, Any]
+    task_file: str
+    checked: Task | None = field(default=None, repr=False)
+
+    @property
+    def model_key(self) -> str:
+        """Which random-action databases this condition can share: same environment, stages."""
+        stages = {
+            name: [
+                sorted((block or {}).get("state") or {}),
+                sorted((block or {}).get("action") or {}),
+            ]
+            for name, block in (self.task.get("stages") or {}).items()
+        }
+        canonical = json.dumps(
+            {"environment": self.task.get("environment"), "stages": stages},
+            sort_keys=True,
+            default=repr,
+        )
+        return hashlib.sha256(canonical.encode()).hexdigest()[:10]
+
+
+@dataclass
+class Experiment:
+    """A loaded experiment file: its spec, its source text and the resolved conditions."""
+
+    spec: ExperimentSpec
+    path: Path
+    text: str
+    conditions: list[ResolvedCondition]
+    lines: LineMap
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def condition(self, name: str) -> ResolvedCondition:
+        for condition in self.conditions:
+            if condition.name == name:
+                return condition
+        raise TddpError(
+            f"no condition {name!r} in {self.path}; it has "
+            + ", ".join(repr(c.name) for c in self.conditions)
+        )
+
+
+class MergedLines(LineMap):
+    """Lines of a merged task: fields a condition set point into the experiment file."""
+
+    def __init__(self, task_lines: LineMap, experiment_lines: LineMap):
+        super().__init__(task_lines.source, task_lines.lines)
+        self.task_lines = task_lines
+        self.experiment_lines = experiment_lines
+        self.origins: dict[Location, Location] = {}  # task location -> experiment location
+
+    def _origin(self, loc: Location) -> tuple[Location, Location] | None:
+        loc = tuple(loc)
+        for cut in range(len(loc), 0, -1):
+            if loc[:cut] in self.origins:
+                return loc[:cut], self.origins[loc[:cut]]
+        return None
+
+    def line(self, loc: Location) -> int | None:
+        match = self._origin(loc)
+        if match is None:
+            return self.task_lines.line(loc)
+        prefix, origin = match
+        return self.experiment_lines.line(origin + tuple(loc)[len(prefix) :])
+
+    def message(self, loc: Location, text: str) -> str:
+        match = self._origin(loc)
+        if match is None:
+            return self.task_lines.message(loc, text)
+        prefix, origin = match
+        return self.experiment_lines.message(origin + tuple(loc)[len(prefix) :], text)
+
+
+def merge(base: Any, override: Any, task_loc: Location, origin: Location, origins: dict) -> Any:
+    """``override`` deep-merged into ``base`` (neither is changed); records what came from where."""
+    if isinstance(base, Mapping) and isinstance(override, Mapping):
+        replaced = "plugin" in override and override.get("plugin") != base.get("plugin")
+        if not replaced:
+            out = dict(base)
+            for key, value in override.items():
+                out[key] = merge(base.get(key), value, task_loc + (key,), origin + (key,), origins)
+            return out
+    origins[task_loc] = origin
+    return copy.deepcopy(override)
+
+
+def _resolve(
+    spec: ExperimentSpec,
+    name: str,
+    condition: Condition,
+    folder: Path,
+    lines: LineMap,
+    tasks: dict[str, tuple[Any, LineMap]],
+    problems: list[str],
+) -> ResolvedCondition | None:
+    where = ("conditions", name)
+    task_file = spec.task if condition.task is None else condition.task
+    task_loc = ("task",) if condition.task is None else where + ("task",)
+    path = (folder / task_file).resolve()
+    if str(path) not in tasks:
+        if not path.is_file():
+            problems.append(lines.message(task_loc, f"no such task file: {path}"))
+            return None
+        try:
+            data, task_lines = read_yaml(path)
+            data = require_mapping(data, task_lines)
+        except ValidationError as error:
+            problems.extend(error.problems)
+            return None
+        tasks[str(path)] = (data, task_lines)
+    data, task_lines = tasks[str(path)]
+    merged_lines = MergedLines(task_lines, lines)
+    origins = merged_lines.origins
+    merged: dict[str, Any] = copy.deepcopy(dict(data))
+    for key in ("planner", "evaluation", "environment"):
+        block = getattr(condition, key)
+        if block is not None:
+            merged[key] = merge(merged.get(key), block, (key,), where + (key,), origins)
+    for plugin, options in (condition.models or {}).items():
+        used = False
+        for index, process in enumerate(merged.get("processes") or []):
+            model = process.get("model") if isinstance(process, Mapping) else None
+            if isinstance(model, Mapping) and model.get("plugin") == plugin:
+                used = True
+                process = dict(process)
+                process["model"] = merge(
+                    model,
+                    options,
+                    ("processes", index, "model"),
+                    where + ("models", plugin),
+                    origins,
+                )
+                merged["processes"][index] = process
+        if not used:
+            problems.append(
+                lines.message(
+                    where + ("models", plugin),
+                    f"no process of {task_file} uses a {plugin!r} model",
+                )
+            )
+    if condition.override:
+        merged = merge(merged, condition.override, (), where + ("override",), origins)
+    try:
+        task_spec = TaskSpec.model_validate(merged)
+        checked = Task(task_spec, merged_lines, str(path))
+    except pydantic.ValidationError as error:
+        problems.extend(pydantic_problems(error, merged_lines))
+        return None
+    except ValidationError as error:
+        problems.extend(error.problems)
+        return None
+    return ResolvedCondition(name, folder_name(name), merged, str(path), checked)
+
+
+def _check_kind(spec: ExperimentSpec, lines: LineMap, problems: list[str]) -> None:
+    wanted, other = ("online", "offline") if spec.kind == "online" else ("offline", "online")
+    if getattr(spec, wanted) is None:
+        problems.append(lines.message(("kind",), f"kind {spec.kind} needs an `{wanted}` block"))
+    if getattr(spec, other) is not None:
+        problems.append(
+            lines.message((other,), f"kind {spec.kind} takes no `{other}` block; remove it")
+        )
+
+
+def check_executor(block: Mapping[str, Any], lines: LineMap, loc: Location = ("executor",)):
+    """The executor block's config, or a located :class:`ValidationError`."""
+    try:
+        return registry.config_of("executor", block)
+    except PluginError as error:
+        raise ValidationError(lines.message(loc + ("plugin",), str(error))) from None
+    except pydantic.ValidationError as error:
+        raise ValidationError(pydantic_problems(error, lines, loc)) from None
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """A checked :class:`Experiment` from a YAML file.
+
+    Raises :class:`ValidationError` whose ``problems`` name file, line and field, for the
+    experiment file and for every condition's merged task.
+    """
+    path = Path(path)
+    data, lines = read_yaml(path)
+    if not isinstance(data, Mapping):
+        raise ValidationError(
+            lines.message(
+                (),
+                "expected a mapping with 'name', 'task', 'kind', 'trials' and "
+                f"'conditions' at the top level, got {type(data).__name__}",
+            )
+        )
+    data = dict(data)
+    conditions = data.get("conditions")
+    if isinstance(conditions, Mapping):  # `Name:` alone means no overrides
+        data["conditions"] = {k: ({} if v is None else v) for k, v in conditions.items()}
+    try:
+        spec = ExperimentSpec.model_validate(data)
+    except pydantic.ValidationError as error:
+        raise ValidationError(pydantic_problems(error, lines), str(path)) from None
+    problems: list[str] = []
+    _check_kind(spec, lines, problems)
+    try:
+        check_executor(spec.executor, lines)
+    except ValidationError as error:
+        problems.extend(error.problems)
+    tasks: dict[str, tuple[Any, LineMap]] = {}
+    resolved = []
+    for name, condition in spec.conditions.items():
+        item = _resolve(spec, name, condition or Condition(), path.parent, lines, tasks, problems)
+        if item is not None:
+            resolved.append(item)
+    if spec.plots.surface is not None and not problems:
+        _check_surface(spec, resolved, lines, problems)
+    if problems:
+        raise ValidationError(problems, str(path))
+    text = path.read_text(encoding="utf-8")
+    return Experiment(spec, path, text, resolved, lines)
+
+
+def dimension(task: Task, stage: str, name: str) -> tuple[str, int]:
+    """``("state" | "action", index)`` of dimension ``name`` of ``stage``.
+
+    ``name`` may be written ``state:NAME`` or ``action:NAME`` where a state and an action
+    share a name.
+    """
+    info = task.graph.check_stage(stage)
+    states, actions = list(info.context.state_names), list(info.action_names)
+    kind, _, bare = name.partition(":") if ":" in name else ("", "", name)
+    if kind not in ("", "state", "action"):
+        raise TddpError(f"{name!r}: the prefix must be 'state:' or 'action:'")
+    found = []
+    if kind in ("", "state") and bare in states:
+        found.append(("state", states.index(bare)))
+    if kind in ("", "action") and bare in actions:
+        found.append(("action", actions.index(bare)))
+    if not found:
+        raise TddpError(
+            f"stage {stage!r} has no dimension {bare!r}; its state is {states}"
+            + (f" and its action {actions}" if actions else " and it has no action")
+        )
+    if len(found) > 1:
+        raise TddpError(
+            f"{bare!r} is a state and an action of {stage!r}: write state:{bare} or action:{bare}"
+        )
+    return found[0]
+
+
+def _check_surface(spec, resolved, lines, problems) -> None:
+    surface = spec.plots.surface
+    loc = ("plots", "surface")
+    names = [c.name for c in resolved]
+    for name in surface.conditions or []:
+        if name not in names:
+            problems.append(lines.message(loc + ("conditions",), f"no condition {name!r}"))
+    chosen = [c for c in resolved if surface.conditions is None or c.name in surface.conditions]
+    for condition in chosen:
+        task = condition.checked
+        try:
+            task.graph.check_stage(surface.stage)
+        except TddpError as error:
+            problems.append(lines.message(loc + ("stage",), f"{condition.name}: {error}"))
+            return
+        picked = []
+        for axis in ("x", "y"):
+            try:
+                picked.append(dimension(task, surface.stage, getattr(surface, axis)))
+            except TddpError as error:
+                problems.append(lines.message(loc + (axis,), f"{condition.name}: {error}"))
+        if len(picked) == 2 and picked[0] == picked[1]:
+            problems.append(lines.message(loc + ("y",), "x and y name the same dimension"))
+    if surface.trial >= spec.trials:
+        problems.append(
+            lines.message(loc + ("trial",), f"the experiment has trials 0..{spec.trials - 1}")
+        )
+
+
+__all__ = ["Experiment", "ResolvedCondition", "dimension", "dotted", "load_experiment", "merge"]

@@ -1,0 +1,117 @@
+"""``dask``: the workers of a ``distributed`` scheduler, or of a LocalCluster started here.
+
+Give ``address`` to run on an existing cluster (for example one from dask-jobqueue on a
+batch system); tddp and the task's plugins must be installed where its workers run.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from pydantic import Field
+
+from tddp.core.registry import executor
+from tddp.plugins.executors.base import (
+    SINGLE_THREAD,
+    Executor,
+    Outcome,
+    call,
+    default_workers,
+    missing_extra,
+)
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise missing_extra("dask.distributed", "dask") from None
+    return distributed
+
+
+@executor("dask")
+class DaskExecutor(Executor):
+    """Dask distributed: a scheduler's address, or a LocalCluster of worker processes."""
+
+    class Config(Executor.Config):
+        address: str | None = Field(
+            default=None,
+            description="Scheduler address (tcp://host:8786); none starts a LocalCluster.",
+        )
+        workers: int | None = Field(
+            default=None,
+            ge=1,
+            description="Worker processes of the LocalCluster (default: the cores); "
+            "with an address, the cluster's own workers are used.",
+        )
+
+    def __init__(self, config: Config, context: Any = None):
+        super().__init__(config, context)
+        self._client = None
+        self._cluster = None
+
+    @property
+    def workers(self) -> int:
+        if self._client is not None:
+            return max(1, sum(self._client.nthreads().values()))
+        return self.config.workers or default_workers()
+
+    def _connect(self):
+        if self._client is not None:
+            return self._client
+        distributed = _distributed()
+        if self.config.address is not None:
+            self._client = distributed.Client(self.config.address)
+        else:
+            saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
+            os.environ.update(SINGLE_THREAD)
+            try:
+                self._cluster = distributed.LocalCluster(
+                    n_workers=self.config.workers or default_workers(),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            finally:
+                for name, value in saved.items():
+                    if value is None:
+                        os.environ.pop(name, None)
+                    else:
+                        os.environ[name] = value
+            self._client = distributed.Client(self._cluster)
+        return self._client
+
+    def map(self, function: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Outcome]:
+        items = list(items)
+        if not items:
+            return
+        distributed = _distributed()
+        client = self._connect()
+        run = uuid.uuid4().hex[:8]
+        futures = [
+            client.submit(call, function, i, item, key=f"tddp-{run}-{i}", pure=False)
+            for i, item in enumerate(items)
+        ]
+        index_of = {future.key: i for i, future in enumerate(futures)}
+        try:
+            for future in distributed.as_completed(futures):
+                try:
+                    yield future.result()
+                except Exception as error:  # the worker was lost, or the result could not move
+                    yield Outcome(index_of[future.key], error=f"{type(error).__name__}: {error}")
+        finally:
+            for future in futures:
+                future.cancel()
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None

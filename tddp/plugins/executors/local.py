@@ -1,0 +1,113 @@
+"""``local``: a pool of worker processes on this machine (the default executor)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Literal
+
+from pydantic import Field
+
+from tddp.core.registry import executor
+from tddp.plugins.executors.base import (
+    SINGLE_THREAD,
+    Executor,
+    Outcome,
+    call,
+    default_workers,
+)
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit this worker when the process that started the pool is gone (e.g. SIGKILLed)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="tddp-parent-watch").start()
+
+
+@executor("local")
+class LocalExecutor(Executor):
+    """A process pool on this machine; workers = cores unless given."""
+
+    class Config(Executor.Config):
+        workers: int | None = Field(
+            default=None,
+            ge=0,
+            description="Worker processes (default: the cores this process may use); "
+            "0 runs every item in this process, one after the other.",
+        )
+        start_method: Literal["spawn", "forkserver", "fork"] = Field(
+            default="spawn",
+            description="How worker processes start; spawn gives each a fresh interpreter.",
+        )
+
+    def __init__(self, config: Config, context: Any = None):
+        super().__init__(config, context)
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def workers(self) -> int:
+        return default_workers() if self.config.workers is None else self.config.workers
+
+    def map(self, function: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Outcome]:
+        items = list(items)
+        if not items:
+            return
+        if self.workers == 0:
+            for index, item in enumerate(items):
+                yield call(function, index, item)
+            return
+        pool = self._start()
+        pending = {pool.submit(call, function, i, item): i for i, item in enumerate(items)}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    index = pending.pop(future)
+                    try:
+                        yield future.result()
+                    except BrokenProcessPool as error:
+                        self._pool = None  # a broken pool takes no more work
+                        yield Outcome(index, error=f"a worker process died: {error}")
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def _start(self) -> ProcessPoolExecutor:
+        """The pool, started on first use with every worker (kept until :meth:`close`)."""
+        if self._pool is not None:
+            return self._pool
+        context = multiprocessing.get_context(self.config.start_method)
+        saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
+        os.environ.update(SINGLE_THREAD)  # inherited by the workers started below
+        try:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=context,
+                initializer=_watch_parent,
+                initargs=(os.getpid(),),
+            )
+            # Start every worker now, while the environment is set.
+            for future in [self._pool.submit(os.getpid) for _ in range(self.workers)]:
+                future.result()
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+        return self._pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
