@@ -8,21 +8,30 @@ the unit cube (bounds [0, 1]); each query has its own diagonal input covariance 
 expectation improvement cannot share work between queries). The naive reference is a
 straightforward loop over samples per query, as in the authors' code, measured in the same
 run on the same data.
+
+BLAS runs on one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say otherwise):
+on a shared 2-core machine, multi-threaded matrix-vector products stall for milliseconds
+whenever the other core is busy, which swamps single-query timings.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
-import platform
-import time
-from pathlib import Path
+import os
 
-import numpy as np
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
-from tddp.core.graph import ProcessContext
-from tddp.plugins.models.lwr import LWRModel
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from tddp.core.graph import ProcessContext  # noqa: E402
+from tddp.plugins.models.lwr import LWRModel  # noqa: E402
 
 D_IN, D_OUT = 7, 5
 RESULTS = Path(__file__).resolve().parent / "results" / "lwr.json"
@@ -189,6 +198,8 @@ def main() -> None:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({
         "machine": {"python": platform.python_version(), "numpy": np.__version__,
+                    "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                    "load_average": os.getloadavg(),
                     "processor": platform.processor() or platform.machine()},
         "speed": rows, "growth": slopes, "input_scaling": scaling_rows,
     }, indent=2))  # fmt: skip

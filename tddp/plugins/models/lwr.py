@@ -241,9 +241,9 @@ class LWRModel(Model):
         if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
             raise TddpError(f"lwr predict{self._where()}: the query has a NaN or inf")
         self._refresh()
-        queries = (mean - self._centre) / self._scale
+        queries = (mean - self._centre) * self._inverse_scale
         if self.config.expectation:
-            variance = np.diagonal(cov, axis1=1, axis2=2) / np.square(self._scale)
+            variance = np.diagonal(cov, axis1=1, axis2=2) * self._inverse_scale_sq
             variance = np.maximum(variance, 0.0)
         else:
             variance = np.zeros_like(queries)
@@ -265,7 +265,7 @@ class LWRModel(Model):
             count,
             self.config.error_dof,
         )
-        jacobian = slopes / self._scale  # dỹ/dξ · dξ/dx
+        jacobian = slopes * self._inverse_scale  # dỹ/dξ · dξ/dx
         out_mean = prediction + self._output_ref
         if cov.any():  # Eq. 19: J Σ Jᵀ + Q
             propagated = jacobian @ cov @ np.swapaxes(jacobian, 1, 2)
@@ -274,7 +274,6 @@ class LWRModel(Model):
 
     def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
         count = self._count
-        bound = float(np.square(queries).sum(axis=1).max()) + self._coord_bound
         exponents = query_exponents(
             queries,
             variance,
@@ -282,7 +281,7 @@ class LWRModel(Model):
             self._width_sq[:count],
             self._inverse_width_sq,
             self._square_norms,
-            bound,
+            self._coord_bound,
         )
         exponents -= exponents.min(axis=1, keepdims=True)
         exponents *= -0.5
@@ -388,6 +387,8 @@ class LWRModel(Model):
         ):
             old = 0  # the scale moved: every coordinate and width is recomputed
         self._centre, self._scale = centre, scale
+        self._inverse_scale = 1.0 / scale
+        self._inverse_scale_sq = np.square(self._inverse_scale)
         capacity = len(self._inputs)
         if old == 0:
             self._xi = np.empty((capacity, self.input_dim))

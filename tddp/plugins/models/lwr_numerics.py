@@ -94,31 +94,41 @@ def query_exponents(
     width_sq: np.ndarray,
     inverse_width_sq: np.ndarray,
     square_norms: np.ndarray,
-    coord_bound: float,
+    sample_bound: float,
 ) -> np.ndarray:
     """e_qk = Σ_d (ξ_qd − ξ_kd)² / (c_k² + σ_qd²) for all queries and samples -> (B, M).
 
     ``query_var`` (B, D) is zero without the expectation improvement. Where every query
     has the same variances, |q − p|² is expanded into matrix products; that is done only
-    when ``coord_bound`` (max |ξ|² over queries and samples) keeps the rounding small.
+    when the coordinates' size (``sample_bound`` = max |ξ|² over the samples) keeps the
+    rounding small.
     """
     batch = len(queries)
     first = query_var[0]
+
+    def expansion_is_accurate(largest_inverse: float) -> bool:
+        bound = sample_bound + float(np.square(queries).sum(axis=1).max())
+        return bound * largest_inverse * 1e-16 < 1e-9
+
     shared = batch == 1 or bool((query_var == first).all())
     if shared and not first.any():
         # Isotropic kernels: |q − p|² / c² from one BLAS product.
-        if coord_bound * inverse_width_sq.max() * 1e-16 < 1e-9:
+        if batch > 4 and expansion_is_accurate(inverse_width_sq.max()):
             out = queries @ points.T
             out *= -2.0
             out += square_norms[None, :]
             out += np.square(queries).sum(axis=1)[:, None]
             np.maximum(out, 0.0, out=out)
+        elif batch <= 8:
+            diff = queries[:, None, :] - points[None, :, :]
+            np.square(diff, out=diff)
+            out = diff @ np.ones(points.shape[1])
         else:
             out = squared_distances(queries, points)
         out *= inverse_width_sq[None, :]
         return out
     inverse = 1.0 / (width_sq[:, None] + first[None, :]) if shared else None
-    if shared and batch > 4 and coord_bound * inverse.max() * 1e-16 < 1e-9:
+    if shared and batch > 4 and expansion_is_accurate(inverse.max()):
         # (q − p)ᵀ R (q − p) expanded: three BLAS products instead of B·M·D operations.
         weighted = points * inverse  # (M, D)
         out = np.square(queries) @ inverse.T
