@@ -331,6 +331,96 @@ def _mean(values: list[float]) -> str:
     return f"{sum(values) / len(values):.4g}" if values else "-"
 
 
+def _executor_block(name, workers, address, experiment) -> dict | None:
+    """The executor block: the experiment's own, with the command line's choices over it."""
+    if name is None and workers is None and address is None:
+        return None
+    block = dict(experiment.spec.executor)
+    if name is not None and name != block.get("plugin"):
+        block = {"plugin": name}
+    if workers is not None:
+        block["workers"] = workers
+    if address is not None:
+        block["address"] = address
+    return block
+
+
+@app.command()
+def experiment(
+    path: Path = typer.Argument(..., help="Experiment file (YAML)."),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help="Results folder (default runs/<experiment name>)."
+    ),
+    executor: str | None = typer.Option(
+        None, "--executor", "-e", help="Executor plugin: local, dask or ray."
+    ),
+    workers: int | None = typer.Option(None, "--workers", "-w", help="Parallel workers."),
+    address: str | None = typer.Option(
+        None, "--address", help="Scheduler or cluster address (dask, ray)."
+    ),
+    check: bool = typer.Option(False, "--check", help="Only validate the experiment file."),
+    plot: bool = typer.Option(True, help="Draw the figures into DIR/figures afterwards."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    plugins: list[str] = PluginsOption,
+):
+    """Run conditions × trials in parallel; resumes the trials a results folder lacks."""
+    from tddp.experiments import load_experiment, plot_results, run_experiment
+
+    try:
+        _load_plugins(plugins)
+        spec = load_experiment(path)
+        if check:
+            print(
+                f"{path}: valid {spec.spec.kind} experiment {spec.name!r} — "
+                f"{len(spec.conditions)} conditions × {spec.spec.trials} trials"
+            )
+            return
+        directory = out or Path("runs") / spec.name
+        report = run_experiment(
+            spec,
+            directory,
+            _executor_block(executor, workers, address, spec),
+            plugins=plugins,
+            progress=False if quiet else None,
+        )
+        written = plot_results(directory) if plot and not report.failed else []
+    except TddpError as error:
+        _fail(error)
+    print(
+        f"{report.directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
+        f"complete, {len(report.failed)} failed ({report.seconds:.1f} s)"
+    )
+    for condition, trial, error in report.failed:
+        last = error.strip().splitlines()[-1] if error.strip() else "?"
+        print(f"  {condition} #{trial}: {last}", file=sys.stderr)
+    for figure in written:
+        print(figure)
+    if report.failed:
+        raise typer.Exit(1)
+
+
+@app.command("plot")
+def plot_command(
+    directory: Path = typer.Argument(..., help="Results folder of `tddp experiment`."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Figure folder (DIR/figures)."),
+    stage: str | None = typer.Option(None, help="Surface: the stage J is estimated at."),
+    x: str | None = typer.Option(None, "--x", help="Surface: first dimension of the stage."),
+    y: str | None = typer.Option(None, "--y", help="Surface: second dimension."),
+    plugins: list[str] = PluginsOption,
+):
+    """Figures from a results folder: bars (off-line), learning curves, J surfaces."""
+    from tddp.experiments import plot_results
+
+    try:
+        _load_plugins(plugins)
+        surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
+        written = plot_results(directory, out, surface=surface or None)
+    except TddpError as error:
+        _fail(error)
+    for figure in written:
+        print(figure)
+
+
 def main() -> None:
     """Console entry point."""
     try:

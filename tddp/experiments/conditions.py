@@ -157,6 +157,23 @@ def _resolve(
     merged_lines = MergedLines(task_lines, lines)
     origins = merged_lines.origins
     merged: dict[str, Any] = copy.deepcopy(dict(data))
+    if spec.defaults is not None:
+        merged = _apply(merged, spec.defaults, ("defaults",), task_file, lines, origins, problems)
+    merged = _apply(merged, condition, where, task_file, lines, origins, problems)
+    try:
+        task_spec = TaskSpec.model_validate(merged)
+        checked = Task(task_spec, merged_lines, str(path))
+    except pydantic.ValidationError as error:
+        problems.extend(pydantic_problems(error, merged_lines))
+        return None
+    except ValidationError as error:
+        problems.extend(error.problems)
+        return None
+    return ResolvedCondition(name, folder_name(name), merged, str(path), checked)
+
+
+def _apply(merged, condition, where, task_file, lines, origins, problems) -> dict[str, Any]:
+    """``condition``'s overrides merged into the task data ``merged``."""
     for key in ("planner", "evaluation", "environment"):
         block = getattr(condition, key)
         if block is not None:
@@ -185,16 +202,7 @@ def _resolve(
             )
     if condition.override:
         merged = merge(merged, condition.override, (), where + ("override",), origins)
-    try:
-        task_spec = TaskSpec.model_validate(merged)
-        checked = Task(task_spec, merged_lines, str(path))
-    except pydantic.ValidationError as error:
-        problems.extend(pydantic_problems(error, merged_lines))
-        return None
-    except ValidationError as error:
-        problems.extend(error.problems)
-        return None
-    return ResolvedCondition(name, folder_name(name), merged, str(path), checked)
+    return merged
 
 
 def _check_kind(spec: ExperimentSpec, lines: LineMap, problems: list[str]) -> None:

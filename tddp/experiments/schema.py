@@ -111,6 +111,10 @@ class ExperimentSpec(Strict):
     seed: int = Field(default=0, ge=0, description="Root seed of every trial's seed.")
     online: Online | None = None
     offline: Offline | None = None
+    defaults: Condition | None = Field(
+        default=None,
+        description="Overrides applied to every condition before its own.",
+    )
     conditions: dict[str, Condition | None] = Field(min_length=1)
     executor: Block = Field(
         default_factory=lambda: {"plugin": "local"}, description="Executor plugin block."

@@ -1,0 +1,23 @@
+# Fig. 7 (Sec. IV-A): planning with models learned beforehand from random actions —
+# Model-1 from 90 episodes, Model-2 from 30 — under the ablations of our DDP and CMA-ES.
+# 20 trials: each plans and executes one episode from a random start state per model set.
+name: fig7
+description: Dynamic programming comparison with well-learned (Model-1) and not well-learned (Model-2) models.
+task: ../st5.yaml
+kind: offline
+trials: 20
+seed: 2015
+offline:
+  model_sets: {Model-1: 90, Model-2: 30}
+  test_episodes: 1
+defaults:
+  planner: {noise: false}        # planning quality: no exploration noise
+conditions:
+  Grad/Full:                                     # five criteria [ref, ref, J, J, J]
+  Grad/Light: {planner: {criteria: [ref, evaluation]}}
+  Grad/NoLWRex: {models: {lwr: {expectation: false}}}
+  Grad/NoDBInit: {planner: {database_init: false}}
+  Grad/NoRef: {planner: {references: false}}
+  Grad/Single: {planner: {criteria: [evaluation]}}
+  CMA/DBInit: {planner: {plugin: cma, database_init: true}}
+  CMA/NoDBInit: {planner: {plugin: cma, database_init: false}}

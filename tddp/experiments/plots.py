@@ -1,0 +1,362 @@
+"""Figures of a results folder (PNG and SVG), in the style of the paper's Fig. 7–10.
+
+* ``bars`` (off-line experiments, Fig. 7): per condition and model set, the mean, min and
+  max over all test episodes of (a) the reward and (b) the planning time per episode.
+* ``curves`` (on-line, Fig. 8/9): each trial's rewards smoothed by a trailing moving
+  average (10 episodes), then the mean over trials and a band of ± one standard error.
+* ``surface`` (Fig. 10): J estimated from one stage over two of its dimensions (state or
+  action), with the models rebuilt from a trial's database; every other dimension at the
+  median of the database's samples.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tddp.core.database import Database  # noqa: E402
+from tddp.core.errors import TddpError  # noqa: E402
+from tddp.core.learning import warm_start  # noqa: E402
+from tddp.core.task import load_task  # noqa: E402
+from tddp.experiments.conditions import dimension  # noqa: E402
+from tddp.experiments.run import RESULT  # noqa: E402
+
+FORMATS = ("png", "svg")
+
+
+def load_results(directory: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The resolved experiment and every complete trial's result, in condition order."""
+    directory = Path(directory)
+    meta = directory / "experiment.json"
+    if not meta.is_file():
+        raise TddpError(f"{directory}: not a results folder of `tddp experiment` (no {meta.name})")
+    experiment = json.loads(meta.read_text(encoding="utf-8"))
+    results = []
+    for condition in experiment["conditions"]:
+        folder = directory / "trials" / condition["folder"]
+        for path in sorted(folder.glob(f"*/{RESULT}"), key=lambda p: int(p.parent.name)):
+            results.append(json.loads(path.read_text(encoding="utf-8")))
+    if not results:
+        raise TddpError(f"{directory}: no complete trial yet (no trials/*/*/{RESULT})")
+    return experiment, results
+
+
+def _conditions(experiment, results) -> list[str]:
+    present = {r["condition"] for r in results}
+    return [c["name"] for c in experiment["conditions"] if c["name"] in present]
+
+
+# -- Fig. 7 ------------------------------------------------------------------------------
+def bars_figure(experiment, results) -> plt.Figure:
+    conditions = _conditions(experiment, results)
+    sets = list(experiment["offline"]["model_sets"])
+    figure, axes = plt.subplots(2, 1, figsize=(max(6.0, 1.1 * len(conditions) + 2), 7.5))
+    width = 0.8 / len(sets)
+    for row, (what, label) in enumerate(
+        (("reward", "reward"), ("plan_seconds", "planning time per episode [s]"))
+    ):
+        axis = axes[row]
+        for k, name in enumerate(sets):
+            means, lows, highs = [], [], []
+            for condition in conditions:
+                values = [
+                    e[what]
+                    for r in results
+                    if r["condition"] == condition
+                    for e in r["model_sets"][name]["episodes"]
+                    if e[what] is not None
+                ]
+                values = values or [np.nan]
+                means.append(np.mean(values))
+                lows.append(np.min(values))
+                highs.append(np.max(values))
+            where = np.arange(len(conditions)) + (k - (len(sets) - 1) / 2) * width
+            means, lows, highs = map(np.asarray, (means, lows, highs))
+            axis.bar(where, means, width, label=name, alpha=0.85)
+            axis.errorbar(
+                where,
+                means,
+                yerr=[means - lows, highs - means],
+                fmt="none",
+                ecolor="black",
+                capsize=3,
+                linewidth=1,
+            )
+        axis.set_xticks(np.arange(len(conditions)), conditions, rotation=30, ha="right")
+        axis.set_xlabel("condition")
+        axis.set_ylabel(label)
+        axis.grid(axis="y", alpha=0.3)
+        axis.legend(fontsize="small")
+    trials = max(r["trial"] for r in results) + 1
+    axes[0].set_title(f"(a) reward — mean, min and max over {trials} trials")
+    axes[1].set_title("(b) planning time — mean, min and max")
+    figure.suptitle(experiment["name"])
+    figure.tight_layout()
+    return figure
+
+
+# -- Fig. 8 / 9 --------------------------------------------------------------------------
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over the last ``window`` values, ignoring NaN (failed episodes)."""
+    values = np.asarray(values, float)
+    out = np.full(values.shape, np.nan)
+    for i in range(values.size):
+        part = values[max(0, i - window + 1) : i + 1]
+        part = part[np.isfinite(part)]
+        if part.size:
+            out[i] = part.mean()
+    return out
+
+
+def learning_curves(experiment, results, window: int = 10) -> dict[str, dict[str, np.ndarray]]:
+    """Per condition: ``episode``, ``mean``, ``stderr`` and ``trials`` of the smoothed rewards."""
+    out = {}
+    for condition in _conditions(experiment, results):
+        runs = []
+        for result in results:
+            if result["condition"] != condition:
+                continue
+            rewards = np.full(max(e["index"] for e in result["episodes"]) + 1, np.nan)
+            for e in result["episodes"]:
+                if e["reward"] is not None:
+                    rewards[e["index"]] = e["reward"]
+            runs.append(moving_average(rewards, window))
+        length = min(len(r) for r in runs)
+        stack = np.vstack([r[:length] for r in runs])
+        count = np.sum(np.isfinite(stack), axis=0)
+        mean = np.nanmean(stack, axis=0) if stack.size else stack
+        spread = (
+            np.nanstd(stack, axis=0, ddof=1) / np.sqrt(count) if len(runs) > 1 else np.zeros(length)
+        )
+        out[condition] = {
+            "episode": np.arange(1, length + 1),
+            "mean": mean,
+            "stderr": spread,
+            "trials": np.array(len(runs)),
+        }
+    return out
+
+
+def curves_figure(experiment, results, window: int = 10) -> plt.Figure:
+    curves = learning_curves(experiment, results, window)
+    figure, axis = plt.subplots(figsize=(7.5, 4.8))
+    for condition, curve in curves.items():
+        (line,) = axis.plot(
+            curve["episode"], curve["mean"], label=f"{condition} ({int(curve['trials'])} trials)"
+        )
+        axis.fill_between(
+            curve["episode"],
+            curve["mean"] - curve["stderr"],
+            curve["mean"] + curve["stderr"],
+            color=line.get_color(),
+            alpha=0.2,
+            linewidth=0,
+        )
+    axis.set_xlabel("episode")
+    axis.set_ylabel(f"reward (moving average over {window} episodes)")
+    axis.set_title(f"{experiment['name']}: mean over trials ± one standard error")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize="small")
+    figure.tight_layout()
+    return figure
+
+
+# -- Fig. 10 -----------------------------------------------------------------------------
+def _surface_database(directory: Path, result: Mapping[str, Any]) -> Path:
+    trial = directory / "trials"
+    for condition in trial.iterdir():
+        candidate = condition / str(result["trial"]) / RESULT
+        if (
+            candidate.is_file()
+            and json.loads(candidate.read_text())["condition"] == result["condition"]
+        ):
+            if result["kind"] == "online":
+                return candidate.parent / result["database"]
+            first = next(iter(result["model_sets"].values()))
+            return directory / first["database"]
+    raise TddpError(f"no database of {result['condition']} trial {result['trial']}")
+
+
+def estimate_surface(
+    result: Mapping[str, Any], database: Path, stage: str, x: str, y: str, grid: int = 25
+) -> dict[str, Any]:
+    """J from ``stage`` on a ``grid`` × ``grid`` mesh of dimensions ``x`` and ``y``.
+
+    The models are rebuilt from ``database``; every other dimension (of the stage's state,
+    its action, later actions and the other stages already observed) is held at the median
+    of the database's samples. Returns ``x``, ``y`` (grid,), ``value`` (grid, grid) with
+    ``value[j, i]`` at ``(x[i], y[j])``, and the samples' ``points`` (M, 2).
+    """
+    task = load_task(result["configuration"]["task"])
+    with Database(database, readonly=True) as db:
+        if warm_start(task, db) == 0:
+            raise TddpError(f"{database}: no samples to learn the models from")
+        observations = [db.observations(row.id) for row in db.episodes("done")]
+    graph = task.graph
+    picked = [dimension(task, stage, x), dimension(task, stage, y)]
+    seen = [o for o in observations if stage in o]
+    if not seen:
+        raise TddpError(f"{database}: no episode observed stage {stage!r}")
+    states = np.array([o[stage].state for o in seen])
+    problem_stages = graph.action_stages(stage)
+    actions = {
+        s: np.array([o[s].action for o in observations if s in o and o[s].action is not None])
+        for s in problem_stages
+    }
+    later = set(graph.descendants(stage)) | {stage}
+    ancestors = [s for s in graph.order[: list(graph.order).index(stage)] if s not in later]
+    observed = {
+        s: np.median(np.array([o[s].state for o in observations if s in o]), axis=0)
+        for s in ancestors
+        if any(s in o for o in observations)
+    }
+    base_state = np.median(states, axis=0)
+    base_actions = {s: np.median(a, axis=0) for s, a in actions.items() if len(a)}
+    info = graph.stages[stage]
+
+    def axis_values(kind: str, index: int) -> np.ndarray:
+        if kind == "action":
+            low, high = info.action_bounds[index]
+        else:
+            bounds = info.context.state_bounds[index]
+            low, high = (
+                (bounds[0], bounds[1])
+                if np.all(np.isfinite(bounds))
+                else (states[:, index].min(), states[:, index].max())
+            )
+            if high <= low:
+                low, high = low - 0.5, high + 0.5
+        return np.linspace(low, high, grid)
+
+    axes_values = [axis_values(*p) for p in picked]
+    value = np.full((grid, grid), np.nan)
+    mesh_x, mesh_y = np.meshgrid(*axes_values)  # (grid, grid): [j, i] = (x_i, y_j)
+    points = list(zip(mesh_x.ravel(), mesh_y.ravel(), strict=True))
+    state_axes = [k for k, (kind, _) in enumerate(picked) if kind == "state"]
+    # One belief per distinct state; every action variation in one batch.
+    groups: dict[tuple, list[int]] = {}
+    for n, point in enumerate(points):
+        groups.setdefault(tuple(point[k] for k in state_axes), []).append(n)
+    for key, members in groups.items():
+        state = base_state.copy()
+        for k, v in zip(state_axes, key, strict=True):
+            state[picked[k][1]] = v
+        problem = task.problem(stage, task.belief(stage, state, observed))
+        flat = np.tile(problem.join(base_actions), (len(members), 1)) if problem.dim else None
+        if flat is None:
+            flat = np.zeros((len(members), 0))
+        for k, (kind, index) in enumerate(picked):
+            if kind == "action":
+                column = problem.slices[stage].start + index
+                flat[:, column] = [points[n][k] for n in members]
+        values = problem.evaluate(flat, gradient=False).value
+        value.ravel()[members] = values
+    sample_points = np.column_stack(
+        [
+            states[:, index]
+            if kind == "state"
+            else np.array([o[stage].action[index] for o in seen if o[stage].action is not None])
+            for kind, index in picked
+        ]
+    )
+    return {"x": axes_values[0], "y": axes_values[1], "value": value, "points": sample_points}
+
+
+def _default_surface(task) -> dict[str, str] | None:
+    graph = task.graph
+    for stage in reversed(graph.order):
+        info = graph.stages[stage]
+        if info.action_dim and info.dim:
+            return {
+                "stage": stage,
+                "x": f"state:{info.context.state_names[0]}",
+                "y": f"action:{info.action_names[0]}",
+            }
+    return None
+
+
+def surface_figure(directory, experiment, results, surface=None) -> plt.Figure | None:
+    spec = dict(experiment.get("plots", {}).get("surface") or {})
+    spec.update(surface or {})
+    conditions = spec.get("conditions") or _conditions(experiment, results)
+    trial = spec.get("trial", 0)
+    chosen = [r for c in conditions for r in results if r["condition"] == c and r["trial"] == trial]
+    if not chosen:
+        chosen = [
+            next(r for r in results if r["condition"] == c)
+            for c in conditions
+            if any(r["condition"] == c for r in results)
+        ]
+    if not chosen:
+        return None
+    if "stage" not in spec or "x" not in spec or "y" not in spec:
+        default = _default_surface(load_task(chosen[0]["configuration"]["task"]))
+        if default is None:
+            return None
+        spec = {**default, **spec}
+    figure, axes = plt.subplots(1, len(chosen), figsize=(5.2 * len(chosen), 4.4), squeeze=False)
+    for axis, result in zip(axes[0], chosen, strict=True):
+        database = _surface_database(Path(directory), result)
+        data = estimate_surface(
+            result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid", 25)
+        )
+        mesh = axis.contourf(data["x"], data["y"], data["value"], levels=20, cmap="viridis")
+        axis.scatter(
+            data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",
+            linewidths=0.3, label="samples",
+        )  # fmt: skip
+        figure.colorbar(mesh, ax=axis, label=f"estimated J at {spec['stage']}")
+        axis.set_xlabel(spec["x"].split(":")[-1])
+        axis.set_ylabel(spec["y"].split(":")[-1])
+        axis.set_xlim(data["x"][0], data["x"][-1])
+        axis.set_ylim(data["y"][0], data["y"][-1])
+        axis.set_title(f"{result['condition']} (trial {result['trial']})", fontsize="medium")
+    figure.suptitle(f"{experiment['name']}: estimated J at {spec['stage']}")
+    figure.tight_layout()
+    return figure
+
+
+# -- everything --------------------------------------------------------------------------
+def draw(directory, surface: Mapping[str, Any] | None = None) -> dict[str, plt.Figure]:
+    """Every figure of a results folder, by name (``bars``, ``curves``, ``surface``)."""
+    experiment, results = load_results(directory)
+    window = experiment.get("plots", {}).get("window", 10)
+    figures = {}
+    if experiment["kind"] == "offline":
+        figures["bars"] = bars_figure(experiment, results)
+    else:
+        figures["curves"] = curves_figure(experiment, results, window)
+    figure = surface_figure(directory, experiment, results, surface)
+    if figure is not None:
+        figures["surface"] = figure
+    return figures
+
+
+def plot_results(
+    directory: str | Path, out: str | Path | None = None, surface: Mapping[str, Any] | None = None
+) -> list[Path]:
+    """Draw every figure into ``out`` (default ``DIR/figures``) as PNG and SVG; the paths."""
+    directory = Path(directory)
+    out = Path(out) if out is not None else directory / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    experiment = (
+        json.loads((directory / "experiment.json").read_text(encoding="utf-8"))
+        if (directory / "experiment.json").is_file()
+        else {"name": directory.name}
+    )
+    written = []
+    for name, figure in draw(directory, surface).items():
+        for suffix in FORMATS:
+            path = out / f"{experiment['name']}-{name}.{suffix}"
+            figure.savefig(path, dpi=120)
+            written.append(path)
+        plt.close(figure)
+    return written
