@@ -230,6 +230,15 @@ def test_tree_search_matches_exact_weights():
     pruned = trained(x, y, tree_min_samples=100)  # default threshold
     np.testing.assert_allclose(pruned.predict(q, cov)[0], exact.predict(q, cov)[0], atol=1e-3)
     check_model(pruned, q)
+    # Samples arriving one at a time after the trees were built.
+    for i in range(40):
+        x_new, y_new = x[i] * 0.5 + 0.25, y[i] * 0.5
+        exact.update(x_new, y_new)
+        tree.update(x_new, y_new)
+        if i % 13 == 0:
+            for a, b in zip(exact.predict(q, cov), tree.predict(q, cov), strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9)
+    assert len(tree._trees()[2]) >= 40  # the new samples were weighed outside the trees
 
 
 # -- readiness, validation, robustness ----------------------------------------------

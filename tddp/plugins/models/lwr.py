@@ -417,7 +417,16 @@ class LWRModel(Model):
         self._coord_bound = float(self._square_norms.max())
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
         self._derived = count
-        self._tree_state = None
+        if old == 0 or self._tree_state is None:
+            self._tree_state = None
+        else:
+            # Trees stay valid as new samples arrive: widths only shrink, so each band's
+            # largest width still bounds its members. New samples are weighed exactly
+            # until there are enough of them to rebuild.
+            everything, bands, loose = self._tree_state
+            loose = np.concatenate([loose, np.arange(old, count)])
+            stale = len(loose) > max(4 * BAND_TREE_MIN, count // 16)
+            self._tree_state = None if stale else (everything, bands, loose)
 
     def _trees(self):
         """KD trees over bands of similar kernel width, and the samples outside any tree."""
