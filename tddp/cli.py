@@ -235,6 +235,23 @@ def export(
         print(path)
 
 
+@app.command("new-task")
+def new_task(
+    name: str = typer.Argument(..., help="Task name; also the files' stem."),
+    directory: Path = typer.Option(Path("."), "--dir", "-d", help="Folder to write into."),
+):
+    """Write a commented task-file skeleton NAME.yaml and a plugin module NAME_plugins.py."""
+    from tddp.scaffold import new_task as write
+
+    try:
+        paths = write(name, directory)
+    except TddpError as error:
+        _fail(error)
+    for path in paths:
+        print(path)
+    print(f"next: tddp validate {paths[0]} --plugins {paths[1]}")
+
+
 suite_app = typer.Typer(no_args_is_help=True, help="Bundled suites of task variants.")
 app.add_typer(suite_app, name="suite")
 
