@@ -65,7 +65,12 @@ def build(entry) -> object:
 
 
 def model_entries():
-    return [pytest.param(e, id=e.name) for e in registry.entries("model")]
+    """Every model plugin that ships: tddp's own and installed entry points' (not the
+    throw-away plugins other test modules register while they are collected)."""
+    shipped = [
+        e for e in registry.entries("model") if e.origin.startswith(("tddp.", "entry point"))
+    ]
+    return [pytest.param(e, id=e.name) for e in shipped]
 
 
 def test_standard_models_are_registered():
