@@ -384,3 +384,16 @@ def test_registered_and_configurable():
         LWRModel.Config(c_min=2.0, c_max=1.0)
     with pytest.raises(pydantic.ValidationError):
         LWRModel.Config(ridge=0.0)
+
+
+@pytest.mark.parametrize("options", [{}, {"error_dof": "paper"}, {"tree_min_samples": 50}])
+def test_one_query_equals_its_row_of_a_batch(options):
+    rng = np.random.default_rng(13)
+    x = rng.uniform(-1, 1, (300, 3))
+    model = trained(x, np.c_[np.sin(3 * x[:, 0]), x[:, 1] * x[:, 2]], **options)
+    q = rng.uniform(-1, 1, (6, 3))
+    cov = np.broadcast_to(np.diag([0.01, 0.002, 0.0]), (6, 3, 3))
+    batch = model.predict(q, cov)
+    for row in range(6):
+        for a, b in zip(model.predict(q[row : row + 1], cov[row : row + 1]), batch, strict=True):
+            np.testing.assert_allclose(a[0], b[row], rtol=1e-10, atol=1e-13)

@@ -41,6 +41,7 @@ from tddp.core.registry import PluginConfig, model
 from tddp.plugins.models.lwr_numerics import (
     FeatureLayout,
     local_fit,
+    local_fit_one,
     paired_exponents,
     query_exponents,
     update_nearest,
@@ -255,7 +256,10 @@ class LWRModel(Model):
         count = self._count
         sums = weights @ self._features[:count]
         sums_sq = weights_sq @ self._features_sq[:count]
-        prediction, slopes, error_cov = local_fit(
+        fit = local_fit if batch > 1 else local_fit_one
+        if batch == 1:
+            sums, sums_sq, queries, variance = sums[0], sums_sq[0], queries[0], variance[0]
+        prediction, slopes, error_cov = fit(
             np.asarray(sums),
             np.asarray(sums_sq),
             self._layout,

@@ -294,6 +294,62 @@ def local_fit(
     return prediction, slopes_t, residual
 
 
+def local_fit_one(
+    sums: np.ndarray,
+    sums_sq: np.ndarray,
+    layout: FeatureLayout,
+    query: np.ndarray,
+    query_var: np.ndarray,
+    ridge: float,
+    count: int,
+    error_dof: str,
+):
+    """:func:`local_fit` for one query (sums (size,), sums_sq (size_squared,), query (D,)).
+
+    The same arithmetic on 1-D and 2-D arrays and Python floats: a single query is
+    dominated by per-operation overhead, which this roughly halves. Returns arrays with
+    a batch axis of 1, as :func:`local_fit` does.
+    """
+    d = layout.input_dim
+    s0 = float(sums[0])
+    inv_s0 = 1.0 / s0
+    moment = sums[layout.moment]
+    mean = moment * inv_s0
+    scatter = sums[layout.scatter]
+    scatter -= np.multiply.outer(moment, mean)
+    gram, cross, out_scatter = scatter[:d, :d], scatter[:d, d:], scatter[d:, d:]
+    mean_in, mean_out = mean[:d], mean[d:]
+    penalty = (ridge * s0) * (float(sums[layout.width]) * inv_s0 + query_var)
+    system = gram.copy()
+    system_diag = system.reshape(-1)[:: d + 1]
+    system_diag += penalty
+    scale = 1.0 / np.sqrt(system_diag)
+    outer_scale = np.multiply.outer(scale, scale)
+    inverse = _inverse_spd(system * outer_scale)
+    inverse *= outer_scale
+    slopes = inverse @ cross
+    prediction = mean_out + (query - mean_in) @ slopes
+    residual = out_scatter - slopes.T @ (cross + penalty[:, None] * slopes)
+    residual += residual.T
+    residual *= 0.5
+    floor = 1e-4 * s0
+    if error_dof == "paper":
+        params = d + 1
+        dof = s0 * (1.0 - params / count) if count > params else floor
+    else:
+        t0 = float(sums_sq[0])
+        kernel = inverse + (inverse * penalty) @ inverse
+        k_mean = kernel @ mean_in
+        trace = float((kernel * sums_sq[layout.scatter_in]).sum())
+        trace += float(mean_in @ (t0 * k_mean - 2.0 * (kernel @ sums_sq[1 : 1 + d])))
+        dof = s0 - t0 * inv_s0 - trace
+    dof = max(dof, floor)
+    total = float(sums[layout.out_diag_columns].sum())
+    residual /= dof
+    residual.reshape(-1)[:: layout.output_dim + 1] += JITTER * total / dof
+    return prediction[None], slopes.T[None], residual[None]
+
+
 def _inverse_spd(matrices: np.ndarray) -> np.ndarray:
     """Inverses of symmetric positive definite (B, D, D) matrices, never a LinAlgError."""
     try:
