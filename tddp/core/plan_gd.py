@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 
 from tddp.core.errors import TddpError
-from tddp.core.evaluation import BatchEvaluation, Criterion, ExpectedReward
+from tddp.core.evaluation import BatchEvaluation, Criterion, ExpectedReward, Rollout, evaluate
 from tddp.core.references import ReferenceSearch, database_samples, step_gd_ref
 
 CRITERIA = ("ref", "sum", "ucb", "evaluation")
-STEP_RULES = ("linesearch", "fixed", "adadelta")
+STEP_RULES = ("hybrid", "linesearch", "fixed", "adadelta")
 #: The line search gives up below this step (fraction of the action range).
 MIN_STEP = 1e-6
 
@@ -51,7 +51,7 @@ class PlanGDOptions:
     init_episodes: int = 10
     init_min_reward: float | None = None
     init_samples: int = 20
-    step_rule: str = "linesearch"
+    step_rule: str = "hybrid"
     step: float = 0.03
     initial_step: float = 0.2
     shrink: float = 0.5
@@ -94,6 +94,22 @@ class Point:
     gradient: dict[str, np.ndarray]  # stage -> (A,)
     means: dict[str, np.ndarray]  # stage -> (D,)
     jacobians: dict[int, np.ndarray]  # process -> (D_out, D_in)
+    rollout: Rollout  # batch of one: lets another criterion score it without a forward pass
+
+
+def _rollout_row(rollout: Rollout, i: int) -> Rollout:
+    def take(array):
+        return array if array.shape[0] == 1 else array[i : i + 1]
+
+    return Rollout(
+        rollout.start,
+        {s: take(m) for s, m in rollout.means.items()},
+        {s: take(c) for s, c in rollout.covs.items()},
+        {s: take(a) for s, a in rollout.actions.items()},
+        {p: take(j) for p, j in rollout.jacobians.items()},
+        list(rollout.processes),
+        list(rollout.stages),
+    )
 
 
 def _point(candidates: np.ndarray, result: BatchEvaluation, i: int) -> Point:
@@ -108,12 +124,19 @@ def _point(candidates: np.ndarray, result: BatchEvaluation, i: int) -> Point:
         gradient={s: row(g) for s, g in (result.gradient or {}).items()},
         means={s: row(m) for s, m in rollout.means.items()},
         jacobians={p: row(j) for p, j in rollout.jacobians.items()},
+        rollout=_rollout_row(rollout, i),
     )
 
 
 def evaluate_point(problem, actions: np.ndarray, criterion: Criterion) -> Point:
     candidates = np.asarray(actions, float).reshape(1, problem.dim)
     return _point(candidates, problem.evaluate(candidates, criterion), 0)
+
+
+def rescore(problem, point: Point, criterion: Criterion, gradient: bool = True) -> Point:
+    """``point`` under another criterion, from its stored rollout (no model queries)."""
+    result = evaluate(problem.graph, point.rollout, criterion, gradient)
+    return _point(point.actions[None], result, 0)
 
 
 @dataclass
@@ -163,6 +186,14 @@ def reference_directions(
     return directions
 
 
+def criterion_rule(options: PlanGDOptions, last: bool) -> str:
+    """The step rule of one criterion: ``hybrid`` is AdaDelta for all but the last one,
+    which is fine-tuned with the line search."""
+    if options.step_rule == "hybrid":
+        return "linesearch" if last else "adadelta"
+    return options.step_rule
+
+
 def step_gd(
     problem,
     criterion: Criterion,
@@ -171,16 +202,20 @@ def step_gd(
     search: ReferenceSearch | None = None,
     adadelta: AdaDelta | None = None,
     scales: dict[str, float] | None = None,
+    rule: str | None = None,
 ):
     """Alg. 1: one backward sweep over the action stages. Returns (Point, evaluations).
 
-    With the line search, ``scales`` (stage -> last accepted step) is updated in place:
-    the next sweep tries that step ×1/shrink, ×1, ×shrink, ... (``tries`` sizes).
+    ``rule`` is ``linesearch``, ``fixed`` or ``adadelta`` (then ``adadelta`` holds the
+    accumulators); by default the rule of the last criterion of ``options``. With the
+    line search, ``scales`` (stage -> last accepted step) is updated in place: the next
+    sweep tries that step ×1/shrink, ×1, ×shrink, ... (``tries`` sizes).
     """
     side = np.diff(problem.bounds, axis=1)[:, 0]
-    if options.step_rule == "fixed":
+    rule = rule or criterion_rule(options, last=True)
+    if rule == "fixed":
         sizes = np.array([options.step])
-    elif options.step_rule == "linesearch":
+    elif rule == "linesearch":
         sizes = options.initial_step * options.shrink ** np.arange(options.tries)
     else:
         sizes = np.array([1.0])
@@ -188,7 +223,7 @@ def step_gd(
     evaluations = 0
     for stage in reversed(problem.plan_stages):
         where = problem.slices[stage]
-        if options.step_rule == "linesearch" and scales is not None:
+        if rule == "linesearch" and scales is not None:
             first = min(scales.get(stage, options.initial_step) / options.shrink, 1.0)
             sizes = first * options.shrink ** np.arange(options.tries)
         directions = [point.gradient[stage][None, :]]
@@ -210,7 +245,7 @@ def step_gd(
         evaluations += len(candidates)
         best = int(np.argmax(result.value))
         improved = result.value[best] > point.value
-        if scales is not None and options.step_rule == "linesearch":
+        if scales is not None and rule == "linesearch":
             scales[stage] = (
                 sizes[best // len(gradients)] if improved else (sizes[-1] * options.shrink)
             )
@@ -243,42 +278,47 @@ def plan_gd(
     evaluation = evaluation or problem.criterion
     side = np.diff(problem.bounds, axis=1)[:, 0]
     actions = problem.clip(np.asarray(initial, float))
-    best = actions.copy()
-    best_value = float(problem.evaluate(best[None], evaluation, gradient=False).value[0])
+    # The best plan so far; its rollout lets the next criterion start there for free.
+    best_point = evaluate_point(problem, actions, evaluation)
+    best, best_value = best_point.actions, best_point.value
     iterations, evaluations = 0, 1
+    from_best = True
     history = []
     for j, (name, criterion) in enumerate(criteria):
+        last = j == len(criteria) - 1
+        rule = criterion_rule(options, last)
         adadelta = (
             AdaDelta.start(problem.dim, options.adadelta_rho, options.adadelta_epsilon)
-            if options.step_rule == "adadelta"
+            if rule == "adadelta"
             else None
         )
-        point = evaluate_point(problem, actions, criterion)
-        evaluations += 1
+        if from_best:
+            point = rescore(problem, best_point, criterion)
+        else:
+            point = evaluate_point(problem, actions, criterion)
+            evaluations += 1
         start_value, steps = point.value, 0
         scales = {s: options.initial_step for s in problem.plan_stages}
         for _ in range(options.max_iterations):
-            new, count = step_gd(problem, criterion, point, options, search, adadelta, scales)
+            new, count = step_gd(problem, criterion, point, options, search, adadelta, scales, rule)
             evaluations += count
             steps += 1
             improved = new.value - point.value
             if improved <= 0:
-                if options.step_rule == "linesearch" and max(scales.values()) > MIN_STEP:
+                if rule == "linesearch" and max(scales.values()) > MIN_STEP:
                     continue  # retry with the smaller steps
                 break
             point = new
             if improved < options.tolerance * (1.0 + abs(point.value)):
                 break
         iterations += steps
-        actions = point.actions
         value = (
             point.value
             if criterion is evaluation
-            else float(problem.evaluate(actions[None], evaluation, gradient=False).value[0])
+            else rescore(problem, point, evaluation, gradient=False).value
         )
-        evaluations += criterion is not evaluation
         if value > best_value:
-            best, best_value = actions.copy(), value
+            best_point, best, best_value = point, point.actions.copy(), value
         history.append(
             {
                 "criterion": name,
@@ -289,10 +329,13 @@ def plan_gd(
             }
         )
         following = criteria[j + 1][0] if j + 1 < len(criteria) else None
-        if following == name and options.restart_noise > 0:  # line C
+        # hybrid: the last criterion fine-tunes the best plan, so it starts there.
+        fine_tuning = options.step_rule == "hybrid" and j + 2 == len(criteria)
+        if following == name and options.restart_noise > 0 and not fine_tuning:  # line C
             actions = problem.clip(best + rng.normal(0.0, options.restart_noise * side))
+            from_best = False
         else:
-            actions = best.copy()
+            actions, from_best = best.copy(), True
     return PlanGDResult(best, best_value, iterations, evaluations, history)
 
 

@@ -80,7 +80,7 @@ class GradientPlanner(Planner):
             ge=1,
             description="Random action sequences scored alongside the database ones.",
         )
-        step_rule: Literal["linesearch", "fixed", "adadelta"] = Field(
+        step_rule: Literal["hybrid", "linesearch", "fixed", "adadelta"] = Field(
             default=_D.step_rule,
             description="linesearch: normalised directions at initial_step·shrink^k, "
             "k < tries, one batch; fixed: normalised step `step`; adadelta.",
