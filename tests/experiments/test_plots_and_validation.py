@@ -1,0 +1,139 @@
+"""`tddp plot` writes every figure with labelled axes; malformed experiment files give
+located errors (file, line, field)."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from tddp.cli import app
+from tddp.core.errors import ValidationError
+from tddp.experiments import load_experiment, run_experiment
+from tddp.experiments.plots import draw, moving_average, plot_results
+
+DATA = Path(__file__).parent / "data"
+TASK = (DATA.parent.parent / "data" / "learn-task.yaml").resolve()
+
+
+@pytest.fixture(scope="module", params=["online", "offline"])
+def results(request, tmp_path_factory):
+    directory = tmp_path_factory.mktemp(request.param)
+    experiment = load_experiment(DATA / f"{request.param}.yaml")
+    report = run_experiment(
+        experiment, directory, {"plugin": "local", "workers": 0}, progress=False
+    )
+    assert not report.failed
+    return request.param, directory
+
+
+def test_every_figure_is_written_non_empty_with_labelled_axes(results, tmp_path):
+    kind, directory = results
+    figures = draw(directory)
+    assert set(figures) == ({"curves", "surface"} if kind == "online" else {"bars", "surface"})
+    for name, figure in figures.items():
+        axes = [a for a in figure.axes if a.get_label() != "<colorbar>"]
+        assert axes, name
+        for axis in axes:
+            assert axis.get_xlabel() and axis.get_ylabel(), (name, axis.get_title())
+            assert axis.has_data(), name
+    written = plot_results(directory, tmp_path)
+    assert sorted(p.suffix for p in written) == [".png", ".png", ".svg", ".svg"]
+    assert all(p.stat().st_size > 5000 for p in written)
+
+
+def test_cli_plot_with_a_chosen_surface(results, tmp_path):
+    kind, directory = results
+    outcome = CliRunner().invoke(
+        app, ["plot", str(directory), "--out", str(tmp_path), "--stage", "start",
+              "--x", "u", "--y", "p"],
+    )  # fmt: skip
+    assert outcome.exit_code == 0, outcome.output
+    assert len(list(tmp_path.glob("*-surface.png"))) == 1
+
+
+def test_moving_average_skips_failed_episodes():
+    values = [1.0, float("nan"), 3.0, 5.0]
+    assert moving_average(values, 2).tolist() == [1.0, 1.0, 3.0, 4.0]
+
+
+def write(tmp_path, text: str) -> Path:
+    path = tmp_path / "exp.yaml"
+    path.write_text(textwrap.dedent(text).replace("TASK", str(TASK)))
+    return path
+
+
+GOOD = """\
+    name: x
+    task: TASK
+    kind: online
+    trials: 2
+    online: {episodes: 3}
+    conditions:
+      A:
+      B: {planner: {samples: 8}}
+"""
+
+
+@pytest.mark.parametrize(
+    "change, where, words",
+    [
+        (("trials: 2", "trails: 2"), "exp.yaml:4: trails:", "unknown key"),
+        (("trials: 2", "trials: -1"), "exp.yaml:4: trials:", "greater than or equal to 1"),
+        (("kind: online", "kind: offlne"), "exp.yaml:3: kind:", "'offline'"),
+        (("online: {episodes: 3}", "offline: {model_sets: {M: 3}}"), "exp.yaml:3: kind:",
+         "needs an `online` block"),
+        (("samples: 8", "samples: many"), "exp.yaml:8: conditions.B.planner.samples:",
+         "valid integer"),
+        (("samples: 8", "smaples: 8"), "exp.yaml:8: conditions.B.planner.smaples:",
+         "unknown key"),
+        (("B: {planner", "B: {task: nowhere.yaml, planner"), "exp.yaml:8: conditions.B.task:",
+         "no such task file"),
+        (("B: {planner: {samples: 8}}", "B: {models: {linear: {A: [[1.0]]}}}"),
+         "exp.yaml:8: conditions.B.models.linear:", "no process"),
+        (("B: {planner: {samples: 8}}",
+          "B: {override: {stages: {start: {state: {p: [1, 0, 2]}}}}}"),
+         "exp.yaml:8: conditions.B.override.stages.start.state.p", ""),
+        (("conditions:", "executor: {plugin: dusk}\n    conditions:"),
+         "exp.yaml:6: executor.plugin:",
+         "did you mean 'dask'"),
+    ],
+)  # fmt: skip
+def test_malformed_experiment_gives_a_located_error(tmp_path, change, where, words):
+    old, new = change
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new))
+    with pytest.raises(ValidationError) as caught:
+        load_experiment(path)
+    text = str(caught.value)
+    assert str(tmp_path / where) in text, text
+    assert words in text, text
+
+
+def test_an_error_in_the_task_file_points_into_the_task_file(tmp_path):
+    task = tmp_path / "task.yaml"
+    task.write_text(TASK.read_text().replace("samples: 64", "samples: -3"))
+    path = write(tmp_path, GOOD.replace("TASK", "task.yaml"))
+    path.write_text(path.read_text().replace(str(TASK), "task.yaml"))
+    with pytest.raises(ValidationError) as caught:
+        load_experiment(path)
+    assert f"{task}:16: planner.samples:" in str(caught.value)
+
+
+def test_cli_reports_located_errors_and_exit_1(tmp_path):
+    path = write(tmp_path, GOOD.replace("trials: 2", "trails: 2"))
+    outcome = CliRunner().invoke(app, ["experiment", str(path), "--check"])
+    assert outcome.exit_code == 1
+    assert f"{path}:4: trails: unknown key" in outcome.output
+
+
+def test_cli_check_accepts_the_pouring_experiments():
+    pytest.importorskip("tddp_pouring")
+    folder = DATA.parent.parent.parent / "tasks" / "pouring" / "experiments"
+    files = sorted(folder.glob("*.yaml"))
+    assert len(files) >= 6
+    for path in files:
+        outcome = CliRunner().invoke(app, ["experiment", str(path), "--check"])
+        assert outcome.exit_code == 0, outcome.output
