@@ -251,6 +251,14 @@ def load_experiment(path: str | Path) -> Experiment:
         raise ValidationError(pydantic_problems(error, lines), str(path)) from None
     problems: list[str] = []
     _check_kind(spec, lines, problems)
+    if spec.defaults is not None and spec.defaults.task is not None:
+        problems.append(
+            lines.message(
+                ("defaults", "task"),
+                "defaults cannot name a task file; set the experiment's `task` "
+                "(or a condition's own `task`)",
+            )
+        )
     try:
         check_executor(spec.executor, lines)
     except ValidationError as error:

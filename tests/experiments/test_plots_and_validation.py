@@ -96,6 +96,8 @@ GOOD = """\
         (("B: {planner: {samples: 8}}",
           "B: {override: {stages: {start: {state: {p: [1, 0, 2]}}}}}"),
          "exp.yaml:8: conditions.B.override.stages.start.state.p", ""),
+        (("conditions:", "defaults: {task: other.yaml}\n    conditions:"),
+         "exp.yaml:6: defaults.task:", "cannot name a task file"),
         (("conditions:", "executor: {plugin: dusk}\n    conditions:"),
          "exp.yaml:6: executor.plugin:",
          "did you mean 'dask'"),
