@@ -1,0 +1,1 @@
+"""tddp-friction: a model plugin for tddp, shipped as its own package."""

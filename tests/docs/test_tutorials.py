@@ -1,0 +1,131 @@
+"""Every code block of docs/tutorials runs: shell blocks as written, files they include.
+
+A tutorial's ``bash`` blocks run in order, as one script, in a scratch copy of
+``examples/``, with this environment's ``tddp``, ``python`` and ``pip``. A block that
+shows a file (``--8<-- "path"``) must name a file that those commands use. ``pip
+install -e DIR`` installs DIR for real (built by pip into a scratch ``--target`` that is
+put on PYTHONPATH), so the rest of the test suite does not see the tutorial's package.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[2]
+TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
+BLOCK = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
+SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$')
+LANGUAGES = {"bash", "python", "yaml", "toml", "text", ""}
+
+# `pip install -e DIR` in a tutorial installs DIR into $TUTORIAL_TARGET instead.
+PRELUDE = """\
+set -euo pipefail
+pip() {
+  if [ "$1" = install ] && [ "$2" = -e ]; then
+    command python -m pip install --quiet --no-deps --target "$TUTORIAL_TARGET" "$3"
+  else
+    command python -m pip "$@"
+  fi
+}
+"""
+
+
+def blocks(path: Path) -> list[tuple[str, str]]:
+    return BLOCK.findall(path.read_text())
+
+
+def snippet(code: str) -> str | None:
+    match = SNIPPET.match(code.strip())
+    return match.group(1) if match else None
+
+
+def run_tutorial(path: Path, tmp_path: Path) -> subprocess.CompletedProcess:
+    work = tmp_path / "work"
+    shutil.copytree(
+        ROOT / "examples",
+        work / "examples",
+        ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"),
+    )
+    target = tmp_path / "site-packages"
+    target.mkdir()
+    script = PRELUDE + "\n".join(code for lang, code in blocks(path) if lang == "bash")
+    env = {
+        **os.environ,
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        "PYTHONPATH": str(target),
+        "TUTORIAL_TARGET": str(target),
+        "COLUMNS": "120",
+    }
+    done = subprocess.run(
+        ["bash", "-c", script], cwd=work, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, f"{path.name} failed:\n{done.stdout}\n{done.stderr}"
+    return done
+
+
+def plans(stdout: str) -> list[dict]:
+    """The JSON documents `tddp plan` printed, in order."""
+    decoder, out, at = json.JSONDecoder(), [], 0
+    while (start := stdout.find('{\n  "stage"', at)) >= 0:
+        value, at = decoder.raw_decode(stdout, start)
+        out.append(value)
+    return out
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=lambda p: p.stem)
+def test_every_block_is_run_or_used(path):
+    found = blocks(path)
+    assert found, f"{path.name} has no code blocks"
+    shell = "\n".join(code for lang, code in found if lang == "bash")
+    installed = re.findall(r"pip install -e (\S+)", shell)
+    for lang, code in found:
+        assert lang in LANGUAGES, f"{path.name}: a ```{lang} block is neither run nor shown"
+        included = snippet(code)
+        if lang in ("python", "yaml", "toml"):
+            assert included, f"{path.name}: a ```{lang} block must show a runnable file"
+        if included:
+            assert (ROOT / included).is_file(), f"{path.name}: {included} does not exist"
+            used = included in shell or any(included.startswith(d + "/") for d in installed)
+            assert used, f"{path.name}: {included} is shown but no command uses it"
+
+
+def test_tutorial_1_yaml_task(tmp_path):
+    done = run_tutorial(ROOT / "docs/tutorials/1-yaml-task.md", tmp_path)
+    assert "valid task 'slide' — 3 stages, 2 processes" in done.stdout
+    assert "learning curve" in done.stdout
+    before, after = plans(done.stdout)
+    assert before["random"] is True
+    assert after["random"] is False
+    assert abs(after["actions"]["start"]["push"] - 1.5) < 0.1  # 0.6 + 0.6·1.5 = 1.5
+    assert (tmp_path / "work/runs/slide-csv/episodes.csv").exists()
+
+
+def test_tutorial_2_python_task(tmp_path):
+    done = run_tutorial(ROOT / "docs/tutorials/2-python-task.md", tmp_path)
+    lines = dict(line.split(":", 1) for line in done.stdout.splitlines() if ":" in line)
+    first = float(lines["first 10 episodes"].split()[-1])
+    last = float(lines["last 10 episodes"].split()[-1])
+    assert last > first  # it learned
+    shown = (ROOT / "docs/tutorials/2-python-task.md").read_text()
+    for line in done.stdout.splitlines():
+        assert line in shown, f"the page does not show the output line {line!r}"
+
+
+def test_tutorial_3_model_plugin_package(tmp_path):
+    done = run_tutorial(ROOT / "docs/tutorials/3-model-plugin.md", tmp_path)
+    assert "friction: 7 checks passed" in done.stdout
+    assert re.search(r"│ model\s+│ friction\s+│ entry point friction", done.stdout)
+    assert "(tddp-friction)" in done.stdout
+    assert "valid task 'slide-friction'" in done.stdout
+    (plan,) = plans(done.stdout)
+    assert plan["random"] is False
+    assert abs(plan["actions"]["start"]["push"] - 2.30) < 0.02
+    assert list((tmp_path / "site-packages").glob("tddp_friction-*.dist-info/entry_points.txt"))
