@@ -12,6 +12,7 @@ import pytest
 
 import tddp
 from tddp.core.graph import ProcessContext
+from tddp.plugins.models import lwr as lwr_module
 from tddp.plugins.models.lwr import LWRModel
 from tddp.testing import check_model
 
@@ -216,7 +217,10 @@ def test_batch_update_equals_sequential_updates_bitwise(scaling):
 # -- large memories ----------------------------------------------------------------
 
 
-def test_tree_search_matches_exact_weights():
+@pytest.mark.parametrize("search", ["balls", "screen"])
+def test_tree_search_matches_exact_weights(search, monkeypatch):
+    if search == "screen":  # the one-pass bound used where balls hold many samples
+        monkeypatch.setattr(lwr_module, "SCREEN_FRACTION", -1.0)
     rng = np.random.default_rng(9)
     x = rng.uniform(0, 1, (3000, 2))
     y = np.c_[np.sin(4 * x[:, 0]) * x[:, 1], x[:, 0] ** 2]
@@ -306,6 +310,13 @@ def _robust_cases():
         id="1e6 scale unscaled",
     )
     yield pytest.param("1e6 offset", 1e6 + base, base[:, :2] + 1e6, {}, id="1e6 offset")
+    yield pytest.param(
+        "1e6 unscaled, trees",
+        1e6 * base,
+        base[:, :2],
+        {"scaling": "none", "tree_min_samples": 2},
+        id="1e6 unscaled, trees",
+    )
     yield pytest.param("1e-6 scale", 1e-6 * base, 1e-6 * base[:, :2], {}, id="1e-6 scale")
     yield pytest.param(
         "1e-6 scale unscaled",

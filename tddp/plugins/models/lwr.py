@@ -53,6 +53,8 @@ FILE_VERSION = 1
 BANDS_PER_OCTAVE = 4
 #: A width band with fewer samples than this gets no tree; its samples are always weighed.
 BAND_TREE_MIN = 64
+#: When ball queries return more than this share of the samples, screen all samples.
+SCREEN_FRACTION = 0.01
 
 
 @model("lwr")
@@ -131,6 +133,8 @@ class LWRModel(Model):
         self._count = 0
         self._derived = 0  # samples covered by the derived state below
         self._tree_state = None
+        self._ball_fraction = 0.0  # share of samples the last ball queries returned
+        self._screen_points = None
 
     # -- samples -------------------------------------------------------------------
 
@@ -250,12 +254,20 @@ class LWRModel(Model):
             variance = np.zeros_like(queries)
         if self._count >= self.config.tree_min_samples:
             weights, weights_sq = self._tree_weights(queries, variance)
+            if batch == 1:  # a gather beats a sparse product for one row
+                cols, values = weights.indices, weights.data
+                sums = values @ self._features[cols]
+                sums_sq = np.square(values) @ self._features_sq[cols]
+                weights = None
         else:
             weights = self._dense_weights(queries, variance)
             weights_sq = np.square(weights)
         count = self._count
-        sums = weights @ self._features[:count]
-        sums_sq = weights_sq @ self._features_sq[:count]
+        if weights is not None:
+            sums = weights @ self._features[:count]
+            sums_sq = weights_sq @ self._features_sq[:count]
+        else:
+            sums, sums_sq = sums[None], sums_sq[None]
         fit = local_fit if batch > 1 else local_fit_one
         if batch == 1:
             sums, sums_sq, queries, variance = sums[0], sums_sq[0], queries[0], variance[0]
@@ -281,7 +293,7 @@ class LWRModel(Model):
         exponents = query_exponents(
             queries,
             variance,
-            self._xi[:count],
+            self._xi_t,
             self._width_sq[:count],
             self._inverse_width_sq,
             self._square_norms,
@@ -306,13 +318,38 @@ class LWRModel(Model):
             queries, variance, xi, width_sq, np.repeat(every, near), nearest.ravel()
         )
         best = best.reshape(batch, near).min(axis=1)
-        rows, cols = [], []
-        if len(loose):
-            rows.append(np.repeat(every, len(loose)))
-            cols.append(np.tile(loose, batch))
         # w_k ≥ τ w_max implies |ξ_q − ξ_k|² ≤ (c_k² + max σ²)(e_best + 2 ln 1/τ).
         reach = best + 2.0 * math.log(1.0 / self.config.prune_threshold)
         max_var = variance.max(axis=1)
+        if self._ball_fraction > SCREEN_FRACTION:
+            rows, cols = self._screen(queries, max_var, reach)
+        else:
+            rows, cols = self._ball_candidates(bands, loose, queries, max_var, reach)
+            self._ball_fraction = len(rows) / (batch * self._count)
+        exponents = paired_exponents(queries, variance, xi, width_sq, rows, cols)
+        smallest = np.full(batch, np.inf)
+        np.minimum.at(smallest, rows, exponents)
+        exponents -= smallest[rows]
+        keep = exponents <= 2.0 * math.log(1.0 / self.config.prune_threshold)
+        rows, cols = rows[keep], cols[keep]
+        weights = np.exp(-0.5 * exponents[keep])
+        # Canonical order (by query, then sample) so that both searches sum alike.
+        order = np.lexsort((cols, rows))
+        indptr = np.zeros(batch + 1, dtype=np.intp)
+        np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
+        cols, weights = cols[order], weights[order]
+        shape = (batch, self._count)
+        return (
+            sparse.csr_array((weights, cols, indptr), shape=shape),
+            sparse.csr_array((np.square(weights), cols, indptr), shape=shape),
+        )
+
+    def _ball_candidates(self, bands, loose, queries, max_var, reach):
+        """(query, sample) pairs from ball queries on each width band's KD tree."""
+        batch = len(queries)
+        every = np.arange(batch)
+        rows = [np.repeat(every, len(loose))]
+        cols = [np.tile(loose, batch)]
         for tree, index, band_width_sq in bands:
             radius = np.sqrt((band_width_sq + max_var) * reach)
             found = tree.query_ball_point(queries, radius, return_sorted=False)
@@ -324,24 +361,47 @@ class LWRModel(Model):
                 flat = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if f] or [[]])
             rows.append(np.repeat(every, lengths))
             cols.append(index[flat.astype(np.intp)])
-        rows = np.concatenate(rows)
-        cols = np.concatenate(cols)
-        exponents = paired_exponents(queries, variance, xi, width_sq, rows, cols)
-        smallest = np.full(batch, np.inf)
-        np.minimum.at(smallest, rows, exponents)
-        exponents -= smallest[rows]
-        keep = exponents <= 2.0 * math.log(1.0 / self.config.prune_threshold)
-        rows, cols = rows[keep], cols[keep]
-        weights = np.exp(-0.5 * exponents[keep])
-        order = np.argsort(rows, kind="stable")
-        indptr = np.zeros(batch + 1, dtype=np.intp)
-        np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
-        cols, weights = cols[order], weights[order]
-        shape = (batch, self._count)
-        return (
-            sparse.csr_array((weights, cols, indptr), shape=shape),
-            sparse.csr_array((np.square(weights), cols, indptr), shape=shape),
-        )
+        return np.concatenate(rows), np.concatenate(cols)
+
+    def _screen(self, queries, max_var, reach):
+        """(query, sample) pairs from one pass over all samples with a cheap bound.
+
+        Where balls hold a large share of the samples (high dimensions), visiting tree
+        nodes costs more than bounding every sample by |ξ_q − ξ_k|² / (c_k² + max σ²).
+        The pass runs in single precision with a margin far above its rounding; the
+        exponents of the pairs it keeps are then computed exactly.
+        """
+        count = self._count
+        size = self._coord_bound + float(np.square(queries).sum(axis=1).max())
+        if 4.0 * size * float(self._inverse_width_sq.max()) * 6e-8 < 0.01:
+            points, norms = self._screen_points
+            width_sq, inverse_width_sq = self._width_sq_f32, self._inverse_width_sq_f32
+            dtype = np.float32
+        else:  # coordinates too large next to the widths for single precision
+            points, norms = self._xi_t, self._square_norms
+            width_sq, inverse_width_sq = self._width_sq[:count], self._inverse_width_sq
+            dtype = np.float64
+        rows, cols = [], []
+        chunk = max(1, (1 << 20) // count)
+        for start in range(0, len(queries), chunk):
+            q = queries[start : start + chunk].astype(dtype)
+            dist = q @ points
+            dist *= -2.0
+            dist += norms[None, :]
+            dist += np.square(q).sum(axis=1)[:, None]
+            bound = (reach[start : start + chunk] * (1.0 + 1e-3) + 0.05).astype(dtype)
+            if max_var[start : start + chunk].any():
+                dist /= width_sq[None, :] + max_var[start : start + chunk, None]
+            else:
+                dist *= inverse_width_sq[None, :]
+            if len(q) == 1:
+                hit_col = np.flatnonzero(dist[0] <= bound[0])
+                hit_row = np.zeros(len(hit_col), dtype=np.intp)
+            else:
+                hit_row, hit_col = np.nonzero(dist <= bound[:, None])
+            rows.append(hit_row + start)
+            cols.append(hit_col)
+        return np.concatenate(rows), np.concatenate(cols)
 
     # -- derived state -------------------------------------------------------------
 
@@ -417,6 +477,8 @@ class LWRModel(Model):
         )
         self._features_sq[old:count] = self._layout.features_squared(xi[old:])
         self._features[:old, self._layout.width] = self._width_sq[:old]
+        self._xi_t = np.ascontiguousarray(xi.T)
+        self._screen_points = None
         self._square_norms = np.square(xi).sum(axis=1)
         self._coord_bound = float(self._square_norms.max())
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
@@ -449,6 +511,11 @@ class LWRModel(Model):
                     loose.append(members)
             loose = np.sort(np.concatenate(loose)) if loose else np.zeros(0, dtype=np.intp)
             self._tree_state = (cKDTree(self._xi[: self._count]), bands, loose)
+        if self._screen_points is None:
+            xi = self._xi_t.astype(np.float32)
+            self._screen_points = (xi, np.square(xi).sum(axis=0))
+            self._width_sq_f32 = self._width_sq[: self._count].astype(np.float32)
+            self._inverse_width_sq_f32 = self._inverse_width_sq.astype(np.float32)
         return self._tree_state
 
     def _where(self) -> str:

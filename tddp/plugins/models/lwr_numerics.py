@@ -90,7 +90,7 @@ def update_nearest(points: np.ndarray, nearest: np.ndarray, old: int) -> np.ndar
 def query_exponents(
     queries: np.ndarray,
     query_var: np.ndarray,
-    points: np.ndarray,
+    points_t: np.ndarray,
     width_sq: np.ndarray,
     inverse_width_sq: np.ndarray,
     square_norms: np.ndarray,
@@ -98,6 +98,7 @@ def query_exponents(
 ) -> np.ndarray:
     """e_qk = Σ_d (ξ_qd − ξ_kd)² / (c_k² + σ_qd²) for all queries and samples -> (B, M).
 
+    ``points_t`` is ξ transposed (D, M), so that every elementwise operation runs along M.
     ``query_var`` (B, D) is zero without the expectation improvement. Where every query
     has the same variances, |q − p|² is expanded into matrix products; that is done only
     when the coordinates' size (``sample_bound`` = max |ξ|² over the samples) keeps the
@@ -112,51 +113,54 @@ def query_exponents(
 
     shared = batch == 1 or bool((query_var == first).all())
     if shared and not first.any():
-        # Isotropic kernels: |q − p|² / c² from one BLAS product.
+        # Isotropic kernels: |q − p|² / c².
         if batch > 4 and expansion_is_accurate(inverse_width_sq.max()):
-            out = queries @ points.T
+            out = queries @ points_t
             out *= -2.0
             out += square_norms[None, :]
             out += np.square(queries).sum(axis=1)[:, None]
             np.maximum(out, 0.0, out=out)
-        elif batch <= 8:
-            diff = queries[:, None, :] - points[None, :, :]
-            np.square(diff, out=diff)
-            out = diff @ np.ones(points.shape[1])
         else:
-            out = squared_distances(queries, points)
+            out = np.empty((batch, points_t.shape[1]))
+            for row in range(batch):  # over queries; batch ≤ 4 or far-away coordinates
+                diff = points_t - queries[row, :, None]
+                np.square(diff, out=diff)
+                diff.sum(axis=0, out=out[row])
         out *= inverse_width_sq[None, :]
         return out
-    inverse = 1.0 / (width_sq[:, None] + first[None, :]) if shared else None
-    if shared and batch > 4 and expansion_is_accurate(inverse.max()):
-        # (q − p)ᵀ R (q − p) expanded: three BLAS products instead of B·M·D operations.
-        weighted = points * inverse  # (M, D)
-        out = np.square(queries) @ inverse.T
-        out -= 2.0 * (queries @ weighted.T)
-        out += np.einsum("md,md->m", points, weighted)[None, :]
-        return np.maximum(out, 0.0, out=out)
-    if batch <= 8:
-        diff = queries[:, None, :] - points[None, :, :]
-        np.square(diff, out=diff)
-        if shared:
-            diff *= inverse[None]
-        else:
-            diff /= width_sq[None, :, None] + query_var[:, None, :]
-        return diff @ np.ones(points.shape[1])
+    if shared:
+        inverse_t = 1.0 / (width_sq[None, :] + first[:, None])  # (D, M)
+        if batch > 4 and expansion_is_accurate(inverse_t.max()):
+            # (q − p)ᵀ R (q − p) expanded: three BLAS products instead of B·M·D operations.
+            weighted_t = points_t * inverse_t
+            out = np.square(queries) @ inverse_t
+            out -= 2.0 * (queries @ weighted_t)
+            out += (points_t * weighted_t).sum(axis=0)[None, :]
+            return np.maximum(out, 0.0, out=out)
+        if batch <= 4:
+            out = np.empty((batch, points_t.shape[1]))
+            for row in range(batch):
+                diff = points_t - queries[row, :, None]
+                np.square(diff, out=diff)
+                diff *= inverse_t
+                diff.sum(axis=0, out=out[row])
+            return out
     # One (chunk, M) plane per input dimension keeps the temporaries in cache.
-    out = np.zeros((batch, len(points)))
-    chunk = max(1, CHUNK_ELEMENTS // max(1, len(points)))
+    out = np.zeros((batch, points_t.shape[1]))
+    chunk = max(1, CHUNK_ELEMENTS // max(1, points_t.shape[1]))
+    term = np.empty((min(chunk, batch), points_t.shape[1]))
     for start in range(0, batch, chunk):
         stop = min(batch, start + chunk)
         acc = out[start:stop]
-        for d in range(queries.shape[1]):
-            term = queries[start:stop, d, None] - points[None, :, d]
-            np.square(term, out=term)
+        part = term[: stop - start]
+        for d in range(len(points_t)):
+            np.subtract(queries[start:stop, d, None], points_t[None, d], out=part)
+            np.square(part, out=part)
             if shared:
-                term *= inverse[None, :, d]
+                part *= inverse_t[None, d]
             else:
-                term /= width_sq[None, :] + query_var[start:stop, d, None]
-            acc += term
+                part /= width_sq[None, :] + query_var[start:stop, d, None]
+            acc += part
     return out
 
 
