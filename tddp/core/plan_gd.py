@@ -32,6 +32,8 @@ CRITERIA = ("ref", "sum", "ucb", "evaluation")
 STEP_RULES = ("hybrid", "linesearch", "fixed", "adadelta")
 #: The line search gives up below this step (fraction of the action range).
 MIN_STEP = 1e-6
+#: Multiples of the last two sweeps' displacement tried by the line search (extrapolate).
+EXTRAPOLATION = (1.0, 2.0, 4.0)
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class PlanGDOptions:
     initial_step: float = 0.2
     shrink: float = 0.5
     tries: int = 4
+    extrapolate: bool = True
     adadelta_rho: float = 0.95
     adadelta_epsilon: float = 1e-3
     max_iterations: int = 40
@@ -203,6 +206,7 @@ def step_gd(
     adadelta: AdaDelta | None = None,
     scales: dict[str, float] | None = None,
     rule: str | None = None,
+    extrapolate: np.ndarray | None = None,
 ):
     """Alg. 1: one backward sweep over the action stages. Returns (Point, evaluations).
 
@@ -210,6 +214,8 @@ def step_gd(
     accumulators); by default the rule of the last criterion of ``options``. With the
     line search, ``scales`` (stage -> last accepted step) is updated in place: the next
     sweep tries that step ×1/shrink, ×1, ×shrink, ... (``tries`` sizes).
+    ``extrapolate`` (K,) is a displacement of every action: the first stage's batch also
+    holds ``point + f·extrapolate`` for f in EXTRAPOLATION (a pattern move).
     """
     side = np.diff(problem.bounds, axis=1)[:, 0]
     rule = rule or criterion_rule(options, last=True)
@@ -240,15 +246,20 @@ def step_gd(
             )
         candidates = np.repeat(point.actions[None, :], len(scaled_steps), axis=0)
         candidates[:, where] += scaled_steps * side[where]
+        if extrapolate is not None:
+            factors = np.asarray(EXTRAPOLATION)[:, None]
+            candidates = np.concatenate([candidates, point.actions + factors * extrapolate])
+            extrapolate = None
         candidates = problem.clip(candidates)
         result = problem.evaluate(candidates, criterion)
         evaluations += len(candidates)
         best = int(np.argmax(result.value))
         improved = result.value[best] > point.value
         if scales is not None and rule == "linesearch":
-            scales[stage] = (
-                sizes[best // len(gradients)] if improved else (sizes[-1] * options.shrink)
-            )
+            if not improved:
+                scales[stage] = sizes[-1] * options.shrink
+            elif best < len(scaled_steps):  # a step along a direction, not a pattern move
+                scales[stage] = sizes[best // len(gradients)]
         if improved:
             if adadelta is not None:
                 adadelta.commit(where, gradients[best], scaled_steps[best])
@@ -299,8 +310,19 @@ def plan_gd(
             evaluations += 1
         start_value, steps = point.value, 0
         scales = {s: options.initial_step for s in problem.plan_stages}
+        move = older = None
         for _ in range(options.max_iterations):
-            new, count = step_gd(problem, criterion, point, options, search, adadelta, scales, rule)
+            new, count = step_gd(
+                problem, criterion, point, options, search, adadelta, scales, rule, move
+            )
+            if rule == "linesearch" and options.extrapolate:
+                # Stage by stage, the sweeps zigzag across a valley that couples stages;
+                # over two sweeps the zigzag cancels and the displacement follows it.
+                if new.value > point.value:
+                    move = None if older is None else new.actions - older
+                    older = point.actions
+                else:
+                    move = None
             evaluations += count
             steps += 1
             improved = new.value - point.value

@@ -82,8 +82,10 @@ class GradientPlanner(Planner):
         )
         step_rule: Literal["hybrid", "linesearch", "fixed", "adadelta"] = Field(
             default=_D.step_rule,
-            description="linesearch: normalised directions at initial_step·shrink^k, "
-            "k < tries, one batch; fixed: normalised step `step`; adadelta.",
+            description="hybrid: AdaDelta for every criterion but the last, which "
+            "fine-tunes the best plan with the line search; linesearch: normalised "
+            "directions at initial_step·shrink^k, k < tries, one batch; fixed: normalised "
+            "step `step`; adadelta.",
         )
         step: float = Field(
             default=_D.step, gt=0, description="Fixed step (fraction of the action range)."
@@ -95,6 +97,11 @@ class GradientPlanner(Planner):
         )
         shrink: float = Field(default=_D.shrink, gt=0, lt=1, description="Line-search step ratio.")
         tries: int = Field(default=_D.tries, ge=1, description="Line-search step sizes.")
+        extrapolate: bool = Field(
+            default=_D.extrapolate,
+            description="The line search also tries the plan moved by 1, 2 and 4 times "
+            "its displacement over the last two sweeps, in the same batch.",
+        )
         adadelta_rho: float = Field(default=_D.adadelta_rho, gt=0, lt=1)
         adadelta_epsilon: float = Field(default=_D.adadelta_epsilon, gt=0)
         max_iterations: int = Field(
