@@ -12,7 +12,7 @@ import pytest
 
 import tddp
 from tddp.core.graph import ProcessContext
-from tddp.plugins.models import lwr as lwr_module
+from tddp.plugins.models import lwr_search
 from tddp.plugins.models.lwr import LWRModel
 from tddp.testing import check_model
 
@@ -220,7 +220,7 @@ def test_batch_update_equals_sequential_updates_bitwise(scaling):
 @pytest.mark.parametrize("search", ["balls", "screen"])
 def test_tree_search_matches_exact_weights(search, monkeypatch):
     if search == "screen":  # the one-pass bound used where balls hold many samples
-        monkeypatch.setattr(lwr_module, "SCREEN_FRACTION", -1.0)
+        monkeypatch.setattr(lwr_search, "SCREEN_FRACTION", -1.0)
     rng = np.random.default_rng(9)
     x = rng.uniform(0, 1, (3000, 2))
     y = np.c_[np.sin(4 * x[:, 0]) * x[:, 1], x[:, 0] ** 2]
@@ -242,7 +242,7 @@ def test_tree_search_matches_exact_weights(search, monkeypatch):
         if i % 13 == 0:
             for a, b in zip(exact.predict(q, cov), tree.predict(q, cov), strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9)
-    assert len(tree._trees()[2]) >= 40  # the new samples were weighed outside the trees
+    assert len(tree._search.loose) >= 40  # the new samples were weighed outside the trees
 
 
 # -- readiness, validation, robustness ----------------------------------------------

@@ -15,9 +15,10 @@ by the stages' bounds where given, else by the data's range. Kernel widths are
 c_k = clip(c_gain · d_nn(k), c_min, c_max) in those scaled units, d_nn(k) being the
 distance to the nearest other sample. The model's derived state (scale, widths, caches)
 is a function of the stored samples alone, so M samples given at once give the same model
-as M single updates in the same order. Large memories are searched with KD trees (one per
-band of kernel widths); samples whose weight is below ``prune_threshold`` times the
-query's largest are dropped there.
+as M single updates in the same order. In large memories, samples whose weight is below
+``prune_threshold`` times the query's largest are dropped; the others are found with KD
+trees (one per band of kernel widths) or, where the trees' balls would hold many of them,
+with one bounding pass over all samples (see ``lwr_search``).
 """
 
 from __future__ import annotations
@@ -31,8 +32,6 @@ from typing import Any, Literal
 import numpy as np
 import pydantic
 from pydantic import Field
-from scipy import sparse
-from scipy.spatial import cKDTree
 
 from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
@@ -42,19 +41,13 @@ from tddp.plugins.models.lwr_numerics import (
     FeatureLayout,
     local_fit,
     local_fit_one,
-    paired_exponents,
     query_exponents,
     update_nearest,
 )
+from tddp.plugins.models.lwr_search import Points, Search
 
 FILE_FORMAT = "tddp-lwr"
 FILE_VERSION = 1
-#: Width bands per factor of two in c for the KD trees of large memories.
-BANDS_PER_OCTAVE = 4
-#: A width band with fewer samples than this gets no tree; its samples are always weighed.
-BAND_TREE_MIN = 64
-#: When ball queries return more than this share of the samples, screen all samples.
-SCREEN_FRACTION = 0.01
 
 
 @model("lwr")
@@ -132,9 +125,9 @@ class LWRModel(Model):
         self._outputs = np.zeros((0, 0))
         self._count = 0
         self._derived = 0  # samples covered by the derived state below
-        self._tree_state = None
-        self._ball_fraction = 0.0  # share of samples the last ball queries returned
-        self._screen_points = None
+        self._search: Search | None = None  # KD trees of a large memory
+        self._screen = False  # whether its ball queries returned many samples
+        self._points: Points | None = None
 
     # -- samples -------------------------------------------------------------------
 
@@ -253,7 +246,12 @@ class LWRModel(Model):
         else:
             variance = np.zeros_like(queries)
         if self._count >= self.config.tree_min_samples:
-            weights, weights_sq = self._tree_weights(queries, variance)
+            points = self._search_points()
+            if self._search is None:
+                self._search = Search(points, screen=self._screen)
+            weights, weights_sq = self._search.weights(
+                points, queries, variance, self.config.prune_threshold
+            )
             if batch == 1:  # a gather beats a sparse product for one row
                 cols, values = weights.indices, weights.data
                 sums = values @ self._features[cols]
@@ -302,106 +300,6 @@ class LWRModel(Model):
         exponents -= exponents.min(axis=1, keepdims=True)
         exponents *= -0.5
         return np.exp(exponents, out=exponents)
-
-    def _tree_weights(self, queries: np.ndarray, variance: np.ndarray):
-        """Sparse (B, M) weights and squared weights of the samples that can reach
-        ``prune_threshold`` times the query's largest weight; the rest are dropped."""
-        everything, bands, loose = self._trees()
-        batch = len(queries)
-        xi, width_sq = self._xi[: self._count], self._width_sq[: self._count]
-        every = np.arange(batch)
-        # Any sample's exponent bounds the smallest one from above; the nearest few are tight.
-        near = min(4, self._count)
-        _, nearest = everything.query(queries, k=near)
-        nearest = nearest.reshape(batch, near)
-        best = paired_exponents(
-            queries, variance, xi, width_sq, np.repeat(every, near), nearest.ravel()
-        )
-        best = best.reshape(batch, near).min(axis=1)
-        # w_k ≥ τ w_max implies |ξ_q − ξ_k|² ≤ (c_k² + max σ²)(e_best + 2 ln 1/τ).
-        reach = best + 2.0 * math.log(1.0 / self.config.prune_threshold)
-        max_var = variance.max(axis=1)
-        if self._ball_fraction > SCREEN_FRACTION:
-            rows, cols = self._screen(queries, max_var, reach)
-        else:
-            rows, cols = self._ball_candidates(bands, loose, queries, max_var, reach)
-            self._ball_fraction = len(rows) / (batch * self._count)
-        exponents = paired_exponents(queries, variance, xi, width_sq, rows, cols)
-        smallest = np.full(batch, np.inf)
-        np.minimum.at(smallest, rows, exponents)
-        exponents -= smallest[rows]
-        keep = exponents <= 2.0 * math.log(1.0 / self.config.prune_threshold)
-        rows, cols = rows[keep], cols[keep]
-        weights = np.exp(-0.5 * exponents[keep])
-        # Canonical order (by query, then sample) so that both searches sum alike.
-        order = np.lexsort((cols, rows))
-        indptr = np.zeros(batch + 1, dtype=np.intp)
-        np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
-        cols, weights = cols[order], weights[order]
-        shape = (batch, self._count)
-        return (
-            sparse.csr_array((weights, cols, indptr), shape=shape),
-            sparse.csr_array((np.square(weights), cols, indptr), shape=shape),
-        )
-
-    def _ball_candidates(self, bands, loose, queries, max_var, reach):
-        """(query, sample) pairs from ball queries on each width band's KD tree."""
-        batch = len(queries)
-        every = np.arange(batch)
-        rows = [np.repeat(every, len(loose))]
-        cols = [np.tile(loose, batch)]
-        for tree, index, band_width_sq in bands:
-            radius = np.sqrt((band_width_sq + max_var) * reach)
-            found = tree.query_ball_point(queries, radius, return_sorted=False)
-            if batch == 1:
-                flat = np.asarray(found[0], dtype=np.intp)
-                lengths = np.array([len(flat)])
-            else:
-                lengths = np.fromiter(map(len, found), dtype=np.intp, count=batch)
-                flat = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if f] or [[]])
-            rows.append(np.repeat(every, lengths))
-            cols.append(index[flat.astype(np.intp)])
-        return np.concatenate(rows), np.concatenate(cols)
-
-    def _screen(self, queries, max_var, reach):
-        """(query, sample) pairs from one pass over all samples with a cheap bound.
-
-        Where balls hold a large share of the samples (high dimensions), visiting tree
-        nodes costs more than bounding every sample by |ξ_q − ξ_k|² / (c_k² + max σ²).
-        The pass runs in single precision with a margin far above its rounding; the
-        exponents of the pairs it keeps are then computed exactly.
-        """
-        count = self._count
-        size = self._coord_bound + float(np.square(queries).sum(axis=1).max())
-        if 4.0 * size * float(self._inverse_width_sq.max()) * 6e-8 < 0.01:
-            points, norms = self._screen_points
-            width_sq, inverse_width_sq = self._width_sq_f32, self._inverse_width_sq_f32
-            dtype = np.float32
-        else:  # coordinates too large next to the widths for single precision
-            points, norms = self._xi_t, self._square_norms
-            width_sq, inverse_width_sq = self._width_sq[:count], self._inverse_width_sq
-            dtype = np.float64
-        rows, cols = [], []
-        chunk = max(1, (1 << 20) // count)
-        for start in range(0, len(queries), chunk):
-            q = queries[start : start + chunk].astype(dtype)
-            dist = q @ points
-            dist *= -2.0
-            dist += norms[None, :]
-            dist += np.square(q).sum(axis=1)[:, None]
-            bound = (reach[start : start + chunk] * (1.0 + 1e-3) + 0.05).astype(dtype)
-            if max_var[start : start + chunk].any():
-                dist /= width_sq[None, :] + max_var[start : start + chunk, None]
-            else:
-                dist *= inverse_width_sq[None, :]
-            if len(q) == 1:
-                hit_col = np.flatnonzero(dist[0] <= bound[0])
-                hit_row = np.zeros(len(hit_col), dtype=np.intp)
-            else:
-                hit_row, hit_col = np.nonzero(dist <= bound[:, None])
-            rows.append(hit_row + start)
-            cols.append(hit_col)
-        return np.concatenate(rows), np.concatenate(cols)
 
     # -- derived state -------------------------------------------------------------
 
@@ -478,45 +376,22 @@ class LWRModel(Model):
         self._features_sq[old:count] = self._layout.features_squared(xi[old:])
         self._features[:old, self._layout.width] = self._width_sq[:old]
         self._xi_t = np.ascontiguousarray(xi.T)
-        self._screen_points = None
         self._square_norms = np.square(xi).sum(axis=1)
         self._coord_bound = float(self._square_norms.max())
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
         self._derived = count
-        if old == 0 or self._tree_state is None:
-            self._tree_state = None
-        else:
-            # Trees stay valid as new samples arrive: widths only shrink, so each band's
-            # largest width still bounds its members. New samples are weighed exactly
-            # until there are enough of them to rebuild.
-            everything, bands, loose = self._tree_state
-            loose = np.concatenate([loose, np.arange(old, count)])
-            stale = len(loose) > max(4 * BAND_TREE_MIN, count // 16)
-            self._tree_state = None if stale else (everything, bands, loose)
+        self._points = None
+        if self._search is not None and (old == 0 or not self._search.extend(old, count)):
+            self._screen = self._search.screen
+            self._search = None
 
-    def _trees(self):
-        """KD trees over bands of similar kernel width, and the samples outside any tree."""
-        if self._tree_state is None:
-            width_sq = self._width_sq[: self._count]
-            band = np.floor(BANDS_PER_OCTAVE * 0.5 * np.log2(width_sq)).astype(np.intp)
-            order = np.argsort(band, kind="stable")
-            labels, starts = np.unique(band[order], return_index=True)
-            groups = np.split(order, starts[1:])
-            bands, loose = [], []
-            for members in groups:
-                if len(members) >= BAND_TREE_MIN:
-                    tree = cKDTree(self._xi[members])
-                    bands.append((tree, members, float(width_sq[members].max())))
-                else:
-                    loose.append(members)
-            loose = np.sort(np.concatenate(loose)) if loose else np.zeros(0, dtype=np.intp)
-            self._tree_state = (cKDTree(self._xi[: self._count]), bands, loose)
-        if self._screen_points is None:
-            xi = self._xi_t.astype(np.float32)
-            self._screen_points = (xi, np.square(xi).sum(axis=0))
-            self._width_sq_f32 = self._width_sq[: self._count].astype(np.float32)
-            self._inverse_width_sq_f32 = self._inverse_width_sq.astype(np.float32)
-        return self._tree_state
+    def _search_points(self) -> Points:
+        count = self._count
+        if self._points is None:
+            self._points = Points(self._xi[:count], self._xi_t, self._width_sq[:count],
+                                  self._inverse_width_sq, self._square_norms,
+                                  self._coord_bound)  # fmt: skip
+        return self._points
 
     def _where(self) -> str:
         return f" of process {self.context.name!r}" if self.context is not None else ""
