@@ -9,12 +9,15 @@ from scipy.optimize import lsq_linear
 
 import tddp
 from tddp.core.plan_gd import (
+    EXTRAPOLATION,
     PlanGDOptions,
+    criterion_rule,
     evaluate_point,
     initial_guess,
     make_criteria,
     plan_gd,
     reference_directions,
+    rescore,
     step_gd,
 )
 from tddp.core.references import ReferenceSearch
@@ -259,3 +262,108 @@ def test_other_step_rules_improve_from_random(rule):
     start = problem.evaluate(problem.random(np.random.default_rng(0), 50), gradient=False)
     assert plan.value > start.value.max()
     assert plan.value == pytest.approx(best, abs=0.05)
+
+
+@pytest.mark.parametrize("n_stages,seed", [(6, 4), (6, 7), (10, 2)])
+def test_default_gd_reaches_the_closed_form_optimum_at_the_default_iteration_cap(n_stages, seed):
+    task = tddp.load_task(widen_actions(chain_task(seed=seed, n_stages=n_stages)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    _, _, best = closed_form_optimum(task, "s0", state)
+    plan = task.plan("s0", state, seed=seed, planner=task.planner({"plugin": "gd"}))
+    assert plan.value == pytest.approx(best, abs=1e-3)
+    assert plan.value <= best + 1e-9
+
+
+def test_pattern_moves_close_the_gap_that_stage_wise_steps_leave_in_a_coupled_valley():
+    task = tddp.load_task(widen_actions(chain_task(seed=4, n_stages=6)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    _, _, best = closed_form_optimum(task, "s0", state)
+    gaps = {}
+    for extrapolate in (True, False):
+        planner = task.planner({"plugin": "gd", "extrapolate": extrapolate})
+        gaps[extrapolate] = best - task.plan("s0", state, seed=4, planner=planner).value
+    assert gaps[True] < 1e-3 < gaps[False]
+
+
+def test_rescore_equals_a_new_forward_pass_under_the_other_criterion():
+    task = tddp.load_task(branch_merge_task(seed=2))
+    problem = task.problem("root", task.belief("root", [0.1, -0.2]))
+    rng = np.random.default_rng(3)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["root", *task.graph.descendants("root")], {}, rng)
+    reference = search.criterion(list(task.graph.descendants("root")))
+    # A point taken out of a batch, as StepGD keeps it.
+    candidates = problem.random(rng, 5)
+    batch = _batched_point(problem, candidates, reference, 3)
+    again = rescore(problem, batch, problem.criterion)
+    fresh = evaluate_point(problem, candidates[3], problem.criterion)
+    assert again.value == pytest.approx(fresh.value, rel=1e-12, abs=1e-12)
+    for stage, gradient in fresh.gradient.items():
+        np.testing.assert_allclose(again.gradient[stage], gradient, rtol=1e-10, atol=1e-12)
+    for stage, mean in fresh.means.items():
+        np.testing.assert_allclose(again.means[stage], mean, rtol=1e-12, atol=1e-12)
+
+
+def _batched_point(problem, candidates, criterion, i):
+    from tddp.core.plan_gd import _point
+
+    return _point(candidates, problem.evaluate(candidates, criterion), i)
+
+
+def test_step_gd_puts_the_pattern_moves_in_the_first_stage_batch():
+    task = tddp.load_task(widen_actions(chain_task(seed=1, n_stages=6)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    problem, optimum, _ = closed_form_optimum(task, "s0", state)
+    options = PlanGDOptions(tries=4)
+    start = optimum + 0.3
+    point = evaluate_point(problem, start, problem.criterion)
+    calls = []
+    original = problem.evaluate
+
+    def counting(flat, *args, **kwargs):
+        calls.append(flat.copy())
+        return original(flat, *args, **kwargs)
+
+    problem.evaluate = counting
+    move = (optimum - start) / 4.0  # 4× this move lands on the optimum
+    new, _ = step_gd(problem, problem.criterion, point, options, extrapolate=move)
+    stages = len(problem.plan_stages)
+    assert [len(c) for c in calls] == [4 + len(EXTRAPOLATION)] + [4] * (stages - 1)
+    np.testing.assert_allclose(calls[0][-1], problem.clip(start + 4.0 * move))
+    # The pattern move wins the first batch; the stages after it only refine it.
+    assert new.value >= problem.evaluate(optimum[None], gradient=False).value[0] - 1e-9
+
+
+def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search():
+    options = PlanGDOptions()
+    assert options.step_rule == "hybrid"
+    names = options.criteria
+    rules = [criterion_rule(options, j == len(names) - 1) for j in range(len(names))]
+    assert rules == ["adadelta"] * (len(names) - 1) + ["linesearch"]
+    task = tddp.load_task(widen_actions(chain_task(seed=2, n_stages=6)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    problem = task.problem("s0", task.belief("s0", state))
+    sizes = []
+    original = problem.evaluate
+
+    def counting(flat, *args, **kwargs):
+        sizes.append(len(flat))
+        return original(flat, *args, **kwargs)
+
+    problem.evaluate = counting
+    rng = np.random.default_rng(0)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["s0", *task.graph.descendants("s0")], {"s0": state}, rng)
+    criteria = make_criteria(problem, names, search)
+    result = plan_gd(problem, criteria, problem.random(rng, 1)[0], options, rng, search)
+    # AdaDelta: one step per candidate direction (1 + 2 references); the line search:
+    # `tries` sizes per direction, plus the pattern moves in a sweep's first batch.
+    adadelta, line_search = 3, 3 * options.tries
+    first_fine = sizes.index(line_search)
+    assert set(sizes[1:first_fine]) <= {1, adadelta}
+    assert adadelta in sizes[1:first_fine]
+    assert set(sizes[first_fine:]) <= {line_search, line_search + len(EXTRAPOLATION)}
+    # The last criterion starts from the best plan of the others, without restart noise.
+    before = max(h["evaluation"] for h in result.history[:-1])
+    assert result.history[-1]["start"] == before
+    assert result.value >= before
