@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 #: Largest number of (query, sample, dimension) elements held at once by chunked loops.
-CHUNK_ELEMENTS = 1 << 16
+CHUNK_ELEMENTS = 1 << 14
 #: Relative size of the rounding in the weighted sums, added to Q's diagonal.
 JITTER = 64.0 * np.finfo(float).eps
 #: Above this many pairs, nearest neighbours of a batch of new samples come from a tree.
@@ -149,17 +149,19 @@ def query_exponents(
     out = np.zeros((batch, points_t.shape[1]))
     chunk = max(1, CHUNK_ELEMENTS // max(1, points_t.shape[1]))
     term = np.empty((min(chunk, batch), points_t.shape[1]))
+    denominator = np.empty_like(term)
     for start in range(0, batch, chunk):
         stop = min(batch, start + chunk)
         acc = out[start:stop]
-        part = term[: stop - start]
+        part, den = term[: stop - start], denominator[: stop - start]
         for d in range(len(points_t)):
             np.subtract(queries[start:stop, d, None], points_t[None, d], out=part)
             np.square(part, out=part)
             if shared:
                 part *= inverse_t[None, d]
             else:
-                part /= width_sq[None, :] + query_var[start:stop, d, None]
+                np.add(width_sq[None, :], query_var[start:stop, d, None], out=den)
+                part /= den
             acc += part
     return out
 
