@@ -80,6 +80,17 @@ def test_standard_models_are_registered():
     assert not missing
 
 
+def test_a_registered_model_without_an_example_fails_loudly(monkeypatch):
+    class NeedsOptions(tddp.Model):
+        class Config(tddp.PluginConfig):
+            gain: float
+
+    entry = registry.Entry("model", "needs-options", NeedsOptions, "a test")
+    monkeypatch.setitem(registry._entries["model"], "needs-options", entry)
+    with pytest.raises(AssertionError, match="Add an example block for it to EXAMPLES"):
+        build(entry)
+
+
 @pytest.mark.parametrize("entry", model_entries())
 def test_check_model_passes_on_every_registered_model(entry):
     model = build(entry)

@@ -147,12 +147,16 @@ class LWRModel(Model):
     @property
     def kernel_widths(self) -> np.ndarray:
         """c_k (M,) in scaled input units."""
+        if self._count == 0:
+            return np.zeros(0)
         self._refresh()
         return np.sqrt(self._width_sq[: self._count])
 
     @property
     def input_scale(self) -> np.ndarray:
-        """Per-dimension input scale (D_in,): ξ = (x − centre) / scale."""
+        """Per-dimension input scale (D_in,): ξ = (x − centre) / scale; empty before data."""
+        if self._count == 0:
+            return np.zeros(0)
         self._refresh()
         return self._scale.copy()
 
