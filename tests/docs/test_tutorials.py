@@ -9,6 +9,7 @@ put on PYTHONPATH), so the rest of the test suite does not see the tutorial's pa
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import re
@@ -129,3 +130,17 @@ def test_tutorial_3_model_plugin_package(tmp_path):
     assert plan["random"] is False
     assert abs(plan["actions"]["start"]["push"] - 2.30) < 0.02
     assert list((tmp_path / "site-packages").glob("tddp_friction-*.dist-info/entry_points.txt"))
+
+
+def test_tutorial_4_planner_plugin_in_an_experiment(tmp_path):
+    done = run_tutorial(ROOT / "docs/tutorials/4-planner-plugin.md", tmp_path)
+    assert "valid online experiment 'compare-planners' — 3 conditions × 3 trials" in done.stdout
+    assert "9 trials run, 0 already complete, 0 failed" in done.stdout
+    assert done.stdout.strip().endswith("cma gd zoom")
+    rows = list(csv.DictReader((tmp_path / "work/runs/compare/summary.csv").open()))
+    plan_seconds = {}
+    for row in rows:
+        assert int(row["failed"]) == 0
+        plan_seconds.setdefault(row["condition"], []).append(float(row["mean_plan_seconds"]))
+    assert max(plan_seconds["zoom"]) < min(plan_seconds["gd"])  # one batch per round
+    assert (tmp_path / "work/runs/compare/figures/compare-planners-curves.png").stat().st_size
