@@ -58,7 +58,6 @@ def main() -> None:
                 problem.dim,
                 single * 1e6,
                 batch / 1000 * 1e6,
-                batch * 1e3,
                 batch / (single * 1000),
             ]
         )
@@ -69,7 +68,6 @@ def main() -> None:
             "actions K",
             "µs single",
             "µs/candidate (batch 1000)",
-            "ms batch",
             "batch / 1000 singles",
         ],
         rows,
