@@ -1,6 +1,6 @@
 """Planners on an LWR chain shaped like the pouring decomposition (Sec. IV-A).
 
-    python bench/plan.py [--seeds 20] [--samples 90 30]
+    python bench/plan.py [--seeds 20] [--samples 90 30] [--conditions ...] [--profile 25]
 
 States 2-D, 3-D, 5-D, 4-D, 2-D; actions 1-D at the first stage, 2-D at the second, none
 after. The true processes are fixed smooth nonlinear functions; LWR models are learned
@@ -8,11 +8,15 @@ from 90 (Model-1) and 30 (Model-2) random episodes of them, which also fill the 
 For every condition × seed the plan is made on the learned models and its actions are
 scored on the true functions; the true optimum is found by a dense grid plus local
 refinement. Reports plan time (median, min, max) and true J (mean, min, max).
+``--profile N`` also prints the N most expensive functions (cumulative time, cProfile)
+of each condition's plan calls; the times then include the profiler's overhead.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import pstats
 import sys
 import time
 from pathlib import Path
@@ -197,6 +201,9 @@ def main(argv=None):
     parser.add_argument("--samples", type=int, nargs="+", default=[90, 30])
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
     parser.add_argument("--extra", default="{}", help="JSON options added to every gd block")
+    parser.add_argument(
+        "--profile", type=int, default=0, metavar="N", help="print the N costliest functions"
+    )
     args = parser.parse_args(argv)
     import json
 
@@ -212,11 +219,16 @@ def main(argv=None):
                 block = {**block, **extra}
             task, database = tasks[expectation]
             times, values, predicted = [], [], []
+            profile = cProfile.Profile() if args.profile else None
             for seed in range(args.seeds):
                 planner = task.planner(block)  # fresh: references start anew per trial
+                if profile is not None:
+                    profile.enable()
                 began = time.perf_counter()
                 plan = task.plan("x0", START, database=database, seed=seed, planner=planner)
                 times.append(time.perf_counter() - began)
+                if profile is not None:
+                    profile.disable()
                 values.append(float(true_j(START, plan.vector)[0]))
                 predicted.append(plan.value)
             times, values = np.array(times), np.array(values)
@@ -238,6 +250,10 @@ def main(argv=None):
                 f"  {model_name} {name}: {np.median(times):.3f} s, J {values.mean():.4f}",
                 file=sys.stderr,
             )
+            if profile is not None:
+                print(f"-- profile: {model_name} {name}, {args.seeds} plans", file=sys.stderr)
+                stats = pstats.Stats(profile, stream=sys.stderr)
+                stats.sort_stats("cumulative").print_stats(args.profile)
     columns = [
         "models",
         "condition",
