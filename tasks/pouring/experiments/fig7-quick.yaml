@@ -19,3 +19,5 @@ conditions:
   Grad/Single: {planner: {criteria: [evaluation]}}
   CMA/DBInit: {planner: {plugin: cma, database_init: true}}
   CMA/NoDBInit: {planner: {plugin: cma, database_init: false}}
+plots:   # Fig. 10-style view of the planned J at x1 from Model-1, with and without LWRex
+  surface: {stage: x1, x: rcv_x, y: pour_x_rel, conditions: [Grad/Full, Grad/NoLWRex]}

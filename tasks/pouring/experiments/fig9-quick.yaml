@@ -1,9 +1,9 @@
-# Quick Fig. 9/10: the three decompositions, 2 trials x 30 episodes.
+# Quick Fig. 9/10: the three decompositions, 3 trials x 30 episodes.
 name: fig9-quick
-description: Quick version of Fig. 9 and 10 (2 trials x 30 episodes instead of 10 x 100).
+description: Quick version of Fig. 9 and 10 (3 trials x 30 episodes instead of 10 x 100).
 task: ../st5.yaml
 kind: online
-trials: 2
+trials: 3
 seed: 2015
 online: {episodes: 30}
 conditions:
