@@ -11,7 +11,11 @@ on a_n) and also holds on branches and merges.
   one batched forward pass and the best is kept if it improves the criterion.
 * :func:`plan_gd` (Alg. 2): a sequence of criteria, StepGD repeated until no
   improvement or an iteration cap, the best plan under the evaluation criterion kept
-  across criteria, Gaussian restart noise between equal criteria (line C).
+  across criteria, Gaussian restart noise between equal criteria (line C). With the
+  default ``hybrid`` step rule every criterion but the last takes AdaDelta steps and
+  the last fine-tunes the best plan with the line search, whose sweeps also try a
+  pattern move along the last two sweeps' displacement. A criterion that starts from
+  the best plan re-scores that plan's stored rollout instead of querying the models.
 * :func:`initial_guess`: past action sequences from the database plus random samples,
   scored by the first criterion.
 * :func:`select_actions` (Sec. II-G): reference search, PlanGD, exploration noise.
