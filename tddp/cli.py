@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -146,7 +147,7 @@ def plan(
             {
                 "stage": stage,
                 "actions": result.actions,
-                "value": result.value,
+                "value": result.value if math.isfinite(result.value) else None,
                 "seconds": result.seconds,
                 "iterations": result.iterations,
                 "planner": result.planner,
