@@ -36,11 +36,10 @@ def test_offline_results_layout_and_summary(tmp_path):
     out = tmp_path / "out"
     report = run_experiment(experiment, out, INLINE, progress=False)
     assert len(report.ran) == 9 and not report.failed
-    assert (
-        sorted(p.name for p in (out / "models").glob("*.json"))
-        == [p.name for p in sorted((out / "models").glob("Model-*.json"))]
-        and len(list((out / "models").glob("*.sqlite"))) == 2
-    )
+    # One random-action database per model set, shared by the three conditions; done marker.
+    sets = sorted(p.name.rsplit("-", 1)[0] for p in (out / "models").glob("*.json"))
+    assert sets == ["Model-1", "Model-2"]
+    assert len(list((out / "models").glob("*.sqlite"))) == 2
     result = json.loads((out / "trials" / "Random-4" / "2" / "result.json").read_text())
     assert result["seed"] == trial_seed(3, 2)
     assert set(result["model_sets"]) == {"Model-1", "Model-2"}
