@@ -26,6 +26,7 @@ nav:
       - LWR: lwr.md
       - The episode database: database.md
       - Experiments: experiments.md
+  - Results: results.md
   - Reference:
       - Task-file reference: reference/task-file.md
       - Command line: cli.md
