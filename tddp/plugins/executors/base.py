@@ -10,6 +10,7 @@ back as the item's ``error`` (the formatted traceback). ``close()`` releases the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -28,6 +29,22 @@ SINGLE_THREAD = {
         "NUMEXPR_NUM_THREADS",
     )
 }
+
+
+@contextlib.contextmanager
+def single_threaded_environment() -> Iterator[None]:
+    """Set :data:`SINGLE_THREAD` in ``os.environ`` while workers are started (they inherit
+    it), then put the previous values back."""
+    saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
+    os.environ.update(SINGLE_THREAD)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 @dataclass

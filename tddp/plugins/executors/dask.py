@@ -7,7 +7,6 @@ batch system); tddp and the task's plugins must be installed where its workers r
 from __future__ import annotations
 
 import logging
-import os
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -16,12 +15,12 @@ from pydantic import Field
 
 from tddp.core.registry import executor
 from tddp.plugins.executors.base import (
-    SINGLE_THREAD,
     Executor,
     Outcome,
     call,
     default_workers,
     missing_extra,
+    single_threaded_environment,
 )
 
 
@@ -67,9 +66,7 @@ class DaskExecutor(Executor):
         if self.config.address is not None:
             self._client = distributed.Client(self.config.address)
         else:
-            saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
-            os.environ.update(SINGLE_THREAD)
-            try:
+            with single_threaded_environment():
                 self._cluster = distributed.LocalCluster(
                     n_workers=self.config.workers or default_workers(),
                     threads_per_worker=1,
@@ -77,12 +74,6 @@ class DaskExecutor(Executor):
                     dashboard_address=None,
                     silence_logs=logging.ERROR,
                 )
-            finally:
-                for name, value in saved.items():
-                    if value is None:
-                        os.environ.pop(name, None)
-                    else:
-                        os.environ[name] = value
             self._client = distributed.Client(self._cluster)
         return self._client
 

@@ -15,11 +15,11 @@ from pydantic import Field
 
 from tddp.core.registry import executor
 from tddp.plugins.executors.base import (
-    SINGLE_THREAD,
     Executor,
     Outcome,
     call,
     default_workers,
+    single_threaded_environment,
 )
 
 
@@ -87,9 +87,7 @@ class LocalExecutor(Executor):
         if self._pool is not None:
             return self._pool
         context = multiprocessing.get_context(self.config.start_method)
-        saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
-        os.environ.update(SINGLE_THREAD)  # inherited by the workers started below
-        try:
+        with single_threaded_environment():  # inherited by the workers started below
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers,
                 mp_context=context,
@@ -99,12 +97,6 @@ class LocalExecutor(Executor):
             # Start every worker now, while the environment is set.
             for future in [self._pool.submit(os.getpid) for _ in range(self.workers)]:
                 future.result()
-        finally:
-            for name, value in saved.items():
-                if value is None:
-                    os.environ.pop(name, None)
-                else:
-                    os.environ[name] = value
         return self._pool
 
     def close(self) -> None:
