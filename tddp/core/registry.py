@@ -79,6 +79,28 @@ def register(kind: str, name: str, factory: Any, origin: str | None = None) -> A
     return factory
 
 
+def register_function(kind: str, name: str, base: type, function: Callable, **attributes) -> type:
+    """Register a plain ``function`` as plugin ``name``: a subclass of ``base`` holding it.
+
+    Used by ``tddp.function_model`` and ``tddp.function_reward``; the class is also set on
+    the function as ``function.plugin_class``.
+    """
+    cls = type(
+        f"{base.__name__}_{name}",
+        (base,),
+        {
+            "function": staticmethod(function),
+            "__doc__": function.__doc__ or f"Function {kind} {name!r}.",
+            "__module__": getattr(function, "__module__", __name__),
+            **attributes,
+        },
+    )
+    register(kind, name, cls)
+    cls.plugin_name = name
+    function.plugin_class = cls
+    return cls
+
+
 def _decorator(kind: str) -> Callable[[str], Callable[[Any], Any]]:
     def decorator(name: str) -> Callable[[Any], Any]:
         def wrap(factory: Any) -> Any:

@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field
 
 from tddp.core.protocols import Model
-from tddp.core.registry import PluginConfig, model, register
+from tddp.core.registry import PluginConfig, model, register_function
 from tddp.plugins.models.linear import noise_matrix
 
 #: Central-difference step, relative to 1 + |input|.
@@ -109,19 +109,8 @@ def function_model(name: str, jacobian: Callable | None = None):
     """
 
     def wrap(f: Callable) -> Callable:
-        cls = type(
-            f"FunctionModel_{name}",
-            (FunctionModel,),
-            {
-                "function": staticmethod(f),
-                "jacobian_function": staticmethod(jacobian) if jacobian else None,
-                "__doc__": f.__doc__ or f"Function model {name!r}.",
-                "__module__": getattr(f, "__module__", __name__),
-            },
-        )
-        register("model", name, cls)
-        cls.plugin_name = name
-        f.model_class = cls
+        jac = staticmethod(jacobian) if jacobian else None
+        f.model_class = register_function("model", name, FunctionModel, f, jacobian_function=jac)
         return f
 
     return wrap

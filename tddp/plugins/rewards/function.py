@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import Field
 
 from tddp.core.protocols import Reward
-from tddp.core.registry import PluginConfig, register, reward
+from tddp.core.registry import PluginConfig, register_function, reward
 
 
 class FunctionReward(Reward):
@@ -42,18 +42,7 @@ def function_reward(name: str):
     """Decorator: register ``R(x (B, D)) -> (B,)`` as reward plugin ``name`` (no options)."""
 
     def wrap(f: Callable) -> Callable:
-        cls = type(
-            f"FunctionReward_{name}",
-            (FunctionReward,),
-            {
-                "function": staticmethod(f),
-                "__doc__": f.__doc__ or f"Function reward {name!r}.",
-                "__module__": getattr(f, "__module__", __name__),
-            },
-        )
-        register("reward", name, cls)
-        cls.plugin_name = name
-        f.reward_class = cls
+        f.reward_class = register_function("reward", name, FunctionReward, f)
         return f
 
     return wrap
