@@ -104,7 +104,7 @@ def speed(sizes, rng) -> list[dict]:
                 "M": count, "expectation": expectation, "build_ms": build * 1e3,
                 "single_us": single_s * 1e6, "batch1000_ms": batch_s * 1e3,
                 "naive_single_us": naive_s * 1e6, "speedup": naive_s / single_s,
-                "path": "tree" if count >= model.config.tree_min_samples else "dense",
+                "path": "pruned" if count >= model.config.tree_min_samples else "exact",
                 "mae_vs_truth": float(np.abs(mean - truth(queries[:200])).mean()),
             })  # fmt: skip
             print(_speed_line(rows[-1]), flush=True)
@@ -134,7 +134,7 @@ def measure(model: LWRModel, queries, cov, expectation: bool) -> tuple[float, fl
 
 
 def _speed_line(r: dict) -> str:
-    return (f"| {r['M']:>7} | {'on ' if r['expectation'] else 'off'} | {r['path']:>5} | "
+    return (f"| {r['M']:>7} | {'on ' if r['expectation'] else 'off'} | {r['path']:>6} | "
             f"{r['build_ms']:9.1f} | {r['single_us']:9.0f} | {r['batch1000_ms']:9.1f} | "
             f"{r['naive_single_us']:11.0f} | {r['speedup']:6.0f}x |")  # fmt: skip
 

@@ -18,7 +18,8 @@ is a function of the stored samples alone, so M samples given at once give the s
 as M single updates in the same order. In large memories, samples whose weight is below
 ``prune_threshold`` times the query's largest are dropped; the others are found with KD
 trees (one per band of kernel widths) or, where the trees' balls would hold many of them,
-with one bounding pass over all samples (see ``lwr_search``).
+with one compiled pass over all samples (see ``lwr_search``). The kernels' exponents and
+the local fit run as compiled loops (``lwr_kernels``, ``lwr_fit``).
 """
 
 from __future__ import annotations
@@ -37,17 +38,15 @@ from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
-from tddp.plugins.models.lwr_numerics import (
-    FeatureLayout,
-    local_fit,
-    local_fit_one,
-    query_exponents,
-    update_nearest,
-)
+from tddp.plugins.models.lwr_fit import output_belief
+from tddp.plugins.models.lwr_kernels import kernel_exponents
+from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
 from tddp.plugins.models.lwr_search import Points, Search
 
 FILE_FORMAT = "tddp-lwr"
 FILE_VERSION = 1
+#: Largest (queries × samples) weight matrix held at once by the exact path.
+DENSE_CHUNK_ELEMENTS = 1 << 19
 
 
 @model("lwr")
@@ -99,14 +98,15 @@ class LWRModel(Model):
             1e-4,
             gt=0,
             lt=1,
-            description="With KD trees, drop samples whose weight is "
+            description="In large memories, drop samples whose weight is "
             "below this fraction of the query's largest weight.",
         )
         tree_min_samples: int = Field(
-            20000,
+            5000,
             ge=2,
-            description="Use KD trees from this many samples on; below it "
-            "every sample is weighed (exact).",
+            description="From this many samples on, weights below prune_threshold "
+            "are dropped and the others found by KD trees or one compiled pass; "
+            "below it every sample is weighed (exact).",
         )
 
         @pydantic.model_validator(mode="after")
@@ -249,57 +249,48 @@ class LWRModel(Model):
             variance = np.maximum(variance, 0.0)
         else:
             variance = np.zeros_like(queries)
-        if self._count >= self.config.tree_min_samples:
+        count = self._count
+        if count >= self.config.tree_min_samples:
             points = self._search_points()
             if self._search is None:
                 self._search = Search(points, screen=self._screen)
-            weights, weights_sq = self._search.weights(
+            sums, sums_sq = self._search.sums(
                 points, queries, variance, self.config.prune_threshold
             )
-            if batch == 1:  # a gather beats a sparse product for one row
-                cols, values = weights.indices, weights.data
-                sums = values @ self._features[cols]
-                sums_sq = np.square(values) @ self._features_sq[cols]
-                weights = None
         else:
-            weights = self._dense_weights(queries, variance)
-            weights_sq = np.square(weights)
-        count = self._count
-        if weights is not None:
-            sums = weights @ self._features[:count]
-            sums_sq = weights_sq @ self._features_sq[:count]
-        else:
-            sums, sums_sq = sums[None], sums_sq[None]
-        fit = local_fit if batch > 1 else local_fit_one
-        if batch == 1:
-            sums, sums_sq, queries, variance = sums[0], sums_sq[0], queries[0], variance[0]
-        prediction, slopes, error_cov = fit(
-            np.asarray(sums),
-            np.asarray(sums_sq),
+            sums, sums_sq = self._dense_sums(queries, variance)
+        prediction, out_cov, jacobian = output_belief(
+            sums,
+            sums_sq,
             self._layout,
             queries,
             variance,
+            cov,
+            self._inverse_scale,
             self.config.ridge,
             count,
             self.config.error_dof,
         )
-        jacobian = slopes * self._inverse_scale  # dỹ/dξ · dξ/dx
-        out_mean = prediction + self._output_ref
-        if cov.any():  # Eq. 19: J Σ Jᵀ + Q
-            propagated = jacobian @ cov @ np.swapaxes(jacobian, 1, 2)
-            error_cov += 0.5 * (propagated + np.swapaxes(propagated, 1, 2))
-        return out_mean, error_cov, jacobian
+        return prediction + self._output_ref, out_cov, jacobian
+
+    def _dense_sums(self, queries: np.ndarray, variance: np.ndarray):
+        """W Φ and W² Φ' with every sample weighed, in chunks of queries (bounded memory)."""
+        count = self._count
+        features, features_sq = self._features[:count], self._features_sq[:count]
+        chunk = max(1, DENSE_CHUNK_ELEMENTS // count)
+        sums = np.empty((len(queries), features.shape[1]))
+        sums_sq = np.empty((len(queries), features_sq.shape[1]))
+        for start in range(0, len(queries), chunk):
+            part = slice(start, start + chunk)
+            weights = self._dense_weights(queries[part], variance[part])
+            np.matmul(weights, features, out=sums[part])
+            np.matmul(np.square(weights, out=weights), features_sq, out=sums_sq[part])
+        return sums, sums_sq
 
     def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
         count = self._count
-        exponents = query_exponents(
-            queries,
-            variance,
-            self._xi_t,
-            self._width_sq[:count],
-            self._inverse_width_sq,
-            self._square_norms,
-            self._coord_bound,
+        exponents = kernel_exponents(
+            queries, variance, self._xi_t, self._width_sq[:count], self._inverse_width_sq
         )
         exponents -= exponents.min(axis=1, keepdims=True)
         exponents *= -0.5
@@ -360,28 +351,31 @@ class LWRModel(Model):
             self._xi = np.empty((capacity, self.input_dim))
             self._nearest_sq = np.empty(capacity)
             self._width_sq = np.empty(capacity)
-            self._features = np.empty((capacity, self._layout.size))
-            self._features_sq = np.empty((capacity, self._layout.size_squared))
         elif len(self._xi) < capacity:
             self._xi = _grow(self._xi, capacity)
             self._nearest_sq = _grow(self._nearest_sq, capacity)
             self._width_sq = _grow(self._width_sq, capacity)
-            self._features = _grow(self._features, capacity)
-            self._features_sq = _grow(self._features_sq, capacity)
         self._xi[old:count] = (x[old:] - centre) / scale
         xi = self._xi[:count]
         self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
         cfg = self.config
         widths = np.clip(cfg.c_gain * np.sqrt(self._nearest_sq[:count]), cfg.c_min, cfg.c_max)
         self._width_sq[:count] = np.square(widths)
-        self._features[old:count] = self._layout.features(
-            xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
-        )
-        self._features_sq[old:count] = self._layout.features_squared(xi[old:])
-        self._features[:old, self._layout.width] = self._width_sq[:old]
+        if count < cfg.tree_min_samples:  # the exact path's feature rows
+            if old == 0:
+                self._features = np.empty((capacity, self._layout.size))
+                self._features_sq = np.empty((capacity, self._layout.size_squared))
+            elif len(self._features) < capacity:
+                self._features = _grow(self._features, capacity)
+                self._features_sq = _grow(self._features_sq, capacity)
+            self._features[old:count] = self._layout.features(
+                xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
+            )
+            self._features_sq[old:count] = self._layout.features_squared(xi[old:])
+            self._features[:old, self._layout.width] = self._width_sq[:old]
+        else:  # the pruned path forms features on the fly; samples only ever grow
+            self._features = self._features_sq = None
         self._xi_t = np.ascontiguousarray(xi.T)
-        self._square_norms = np.square(xi).sum(axis=1)
-        self._coord_bound = float(self._square_norms.max())
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
         self._derived = count
         self._points = None
@@ -393,8 +387,8 @@ class LWRModel(Model):
         count = self._count
         if self._points is None:
             self._points = Points(self._xi[:count], self._xi_t, self._width_sq[:count],
-                                  self._inverse_width_sq, self._square_norms,
-                                  self._coord_bound)  # fmt: skip
+                                  self._inverse_width_sq,
+                                  self._outputs[:count] - self._output_ref)  # fmt: skip
         return self._points
 
     def _where(self) -> str:
