@@ -53,6 +53,7 @@ VERSIONED = (
     "pydantic",
     "networkx",
     "cma",
+    "numba",
     "tddp-pouring",
     "mujoco",
     "dm-control",

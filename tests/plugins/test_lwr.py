@@ -12,6 +12,7 @@ import pytest
 
 import tddp
 from tddp.core.graph import ProcessContext
+from tddp.plugins.models import lwr as lwr_module
 from tddp.plugins.models import lwr_search
 from tddp.plugins.models.lwr import LWRModel
 from tddp.testing import check_model
@@ -408,3 +409,15 @@ def test_one_query_equals_its_row_of_a_batch(options):
     for row in range(6):
         for a, b in zip(model.predict(q[row : row + 1], cov[row : row + 1]), batch, strict=True):
             np.testing.assert_allclose(a[0], b[row], rtol=1e-10, atol=1e-13)
+
+
+def test_exact_weighing_in_chunks_of_queries_equals_one_pass(monkeypatch):
+    rng = np.random.default_rng(14)
+    x = rng.uniform(-1, 1, (300, 3))
+    model = trained(x, np.c_[np.sin(3 * x[:, 0]), x[:, 1]])
+    q = rng.uniform(-1, 1, (50, 3))
+    cov = np.broadcast_to(np.diag([0.01, 0.002, 0.0]), (50, 3, 3))
+    whole = model.predict(q, cov)
+    monkeypatch.setattr(lwr_module, "DENSE_CHUNK_ELEMENTS", 7 * 300)  # 7 queries a chunk
+    for a, b in zip(model.predict(q, cov), whole, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-13)
