@@ -215,26 +215,22 @@ def _kept_sums(kept, weights, points, outputs, width_sq, sums, sums_sq):
             value = outputs[k, i]
             z[j, dim + i] = value
             weighted[j, dim + i] = w * value
-    second = np.dot(weighted.T, z)
-    second_sq = np.dot(weighted_sq.T, xi)
-    sums[0] = total
-    column = 1 + joint
-    for i in range(joint):
+    _pack(total, weighted, np.dot(weighted.T, z), sums)
+    sums[len(sums) - 1] = mean_width
+    _pack(total_sq, weighted_sq, np.dot(weighted_sq.T, xi), sums_sq)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pack(total, weighted, second, out):
+    """out[:1 + n + n(n+1)/2] = [Σ w, Σ w v, upper(Σ w v vᵀ)] from the weighted rows w v."""
+    size = weighted.shape[1]
+    out[0] = total
+    column = 1 + size
+    for i in range(size):
         first = 0.0
-        for j in range(count):
+        for j in range(len(weighted)):
             first += weighted[j, i]
-        sums[1 + i] = first
-        for m in range(i, joint):
-            sums[column] = second[i, m]
-            column += 1
-    sums[column] = mean_width
-    sums_sq[0] = total_sq
-    column = 1 + dim
-    for i in range(dim):
-        first = 0.0
-        for j in range(count):
-            first += weighted_sq[j, i]
-        sums_sq[1 + i] = first
-        for m in range(i, dim):
-            sums_sq[column] = second_sq[i, m]
+        out[1 + i] = first
+        for m in range(i, size):
+            out[column] = second[i, m]
             column += 1
