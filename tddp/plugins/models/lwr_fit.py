@@ -15,9 +15,9 @@ so no query ever raises.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from tddp.plugins.models.compiled import compiled
 from tddp.plugins.models.lwr_numerics import FeatureLayout
 
 #: Relative size of the rounding in the weighted sums, added to Q's diagonal.
@@ -72,7 +72,7 @@ def output_belief(
     return prediction, covariance, jacobian
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _cholesky_inverse(system, inverse):
     """inverse ← system⁻¹ for SPD ``system`` (D, D); False if a pivot is not positive."""
     dim = system.shape[0]
@@ -109,7 +109,7 @@ def _cholesky_inverse(system, inverse):
     return True
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _output_belief(
     all_sums, all_sums_sq, scatter_index, scatter_in_index, width_column, out_diag_columns,
     queries, query_var, cov, inverse_scale, ridge, count, paper_dof,

@@ -14,8 +14,9 @@ user's cache directory where that is not writable).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from tddp.plugins.models.compiled import compiled
 
 #: Above this c² + σ², (c² + σ²)² could overflow: dimensions are then divided one by one.
 PAIRING_LIMIT = 1e150
@@ -47,14 +48,14 @@ def kernel_exponents(
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _exponents(queries, query_var, points_t, width_sq, inverse_width_sq, paired, out):
     for b in range(len(queries)):
         _exponent_row(queries[b], query_var[b], points_t, width_sq, inverse_width_sq, paired,
                       out[b])  # fmt: skip
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _exponent_row(query, query_var, points_t, width_sq, inverse_width_sq, paired, row):
     """row ← e_k (M,) of one query against every sample."""
     dim = len(query)
@@ -133,7 +134,7 @@ def pruned_sums(
     return sums, sums_sq
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq, paired,
               points, outputs, cut, sums, sums_sq):  # fmt: skip
     count = points_t.shape[1]
@@ -154,7 +155,7 @@ def _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq, paired,
         _kept_sums(kept[:n], weights[:n], points, outputs, width_sq, sums[b], sums_sq[b])
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _candidate_sums(queries, query_var, points, width_sq, indptr, cols, outputs, cut,
                     sums, sums_sq):  # fmt: skip
     dim = queries.shape[1]
@@ -183,7 +184,7 @@ def _candidate_sums(queries, query_var, points, width_sq, indptr, cols, outputs,
         _kept_sums(kept[:n], weights[:n], points, outputs, width_sq, sums[b], sums_sq[b])
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _kept_sums(kept, weights, points, outputs, width_sq, sums, sums_sq):
     """sums = Σ w_k Φ_k and sums_sq = Σ w_k² Φ'_k, Φ = [1, z, upper(z zᵀ), c²], z = [ξ, ỹ].
 
@@ -220,7 +221,7 @@ def _kept_sums(kept, weights, points, outputs, width_sq, sums, sums_sq):
     _pack(total_sq, weighted_sq, np.dot(weighted_sq.T, xi), sums_sq)
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _pack(total, weighted, second, out):
     """out[:1 + n + n(n+1)/2] = [Σ w, Σ w v, upper(Σ w v vᵀ)] from the weighted rows w v."""
     size = weighted.shape[1]
