@@ -290,7 +290,12 @@ class LWRModel(Model):
     def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
         count = self._count
         exponents = kernel_exponents(
-            queries, variance, self._xi_t, self._width_sq[:count], self._inverse_width_sq
+            queries,
+            variance,
+            self._xi_t,
+            self._width_sq[:count],
+            self._inverse_width_sq,
+            self._largest_width_sq,
         )
         exponents -= exponents.min(axis=1, keepdims=True)
         exponents *= -0.5
@@ -377,6 +382,7 @@ class LWRModel(Model):
             self._features = self._features_sq = None
         self._xi_t = np.ascontiguousarray(xi.T)
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
+        self._largest_width_sq = float(self._width_sq[:count].max())
         self._derived = count
         self._points = None
         if self._search is not None and (old == 0 or not self._search.extend(old, count)):
@@ -388,7 +394,8 @@ class LWRModel(Model):
         if self._points is None:
             self._points = Points(self._xi[:count], self._xi_t, self._width_sq[:count],
                                   self._inverse_width_sq,
-                                  self._outputs[:count] - self._output_ref)  # fmt: skip
+                                  self._outputs[:count] - self._output_ref,
+                                  self._largest_width_sq)  # fmt: skip
         return self._points
 
     def _where(self) -> str:

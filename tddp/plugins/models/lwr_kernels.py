@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from tddp.plugins.models.compiled import compiled
+from tddp.plugins.models.lwr_numerics import feature_sizes
 
 #: Above this c² + σ², (c² + σ²)² could overflow: dimensions are then divided one by one.
 PAIRING_LIMIT = 1e150
@@ -28,13 +29,14 @@ def kernel_exponents(
     points_t: np.ndarray,
     width_sq: np.ndarray,
     inverse_width_sq: np.ndarray,
+    largest_width_sq: float | None = None,
 ) -> np.ndarray:
     """e (B, M) for queries ξ_q (B, D) with variances σ² (B, D) and samples ξ_k.
 
-    ``points_t`` is ξ_k transposed (D, M); ``width_sq`` c_k² (M,) and ``inverse_width_sq``
-    1 / c_k² (M,). A query whose variances are all zero costs no division at all.
+    ``points_t`` is ξ_k transposed (D, M); ``width_sq`` c_k² (M,), ``inverse_width_sq``
+    1 / c_k² (M,) and ``largest_width_sq`` max c_k² (computed when not given). A query
+    whose variances are all zero costs no division at all.
     """
-    largest = float(width_sq.max()) + float(query_var.max(initial=0.0))
     out = np.empty((len(queries), points_t.shape[1]))
     _exponents(
         np.ascontiguousarray(queries, dtype=np.float64),
@@ -42,10 +44,17 @@ def kernel_exponents(
         points_t,
         width_sq,
         inverse_width_sq,
-        largest < PAIRING_LIMIT,
+        _can_pair(width_sq, largest_width_sq, query_var),
         out,
     )
     return out
+
+
+def _can_pair(width_sq, largest_width_sq, query_var) -> bool:
+    """Whether (c_k² + σ_qd²)² stays finite for every sample and query."""
+    if largest_width_sq is None:
+        largest_width_sq = float(width_sq.max())
+    return largest_width_sq + float(query_var.max(initial=0.0)) < PAIRING_LIMIT
 
 
 @compiled
@@ -106,6 +115,7 @@ def pruned_sums(
     outputs: np.ndarray,
     cut: float,
     candidates: tuple[np.ndarray, np.ndarray] | None = None,
+    largest_width_sq: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Weighted feature sums W Φ (B, F) and W² Φ' (B, F') over the significant samples.
 
@@ -113,20 +123,21 @@ def pruned_sums(
     dropped. ``candidates`` (indptr (B + 1,), sample numbers) lists, per query and in
     increasing order, the samples that can pass (a superset found by a search); None
     means every sample is weighed. ``points`` is ξ_k (M, D), ``points_t`` its transpose,
-    ``outputs`` ỹ_k (M, D_out). The features (the layout of
+    ``outputs`` ỹ_k (M, D_out), ``largest_width_sq`` max c_k² (computed when not given).
+    The features (the layout of
     :class:`~tddp.plugins.models.lwr_numerics.FeatureLayout`) are formed on the fly from
     ξ_k, ỹ_k and c_k²: reading a stored row of them costs more than computing it.
     """
     batch, dim = queries.shape
-    joint = dim + outputs.shape[1]
-    sums = np.zeros((batch, 2 + joint + joint * (joint + 1) // 2))
-    sums_sq = np.zeros((batch, 1 + dim + dim * (dim + 1) // 2))
+    size, size_squared = feature_sizes(dim, outputs.shape[1])
+    sums = np.zeros((batch, size))
+    sums_sq = np.zeros((batch, size_squared))
     queries = np.ascontiguousarray(queries, dtype=np.float64)
     query_var = np.ascontiguousarray(query_var, dtype=np.float64)
     if candidates is None:
-        largest = float(width_sq.max()) + float(query_var.max(initial=0.0))
-        _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq,
-                  largest < PAIRING_LIMIT, points, outputs, cut, sums, sums_sq)  # fmt: skip
+        paired = _can_pair(width_sq, largest_width_sq, query_var)
+        _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq, paired,
+                  points, outputs, cut, sums, sums_sq)  # fmt: skip
     else:
         indptr, cols = candidates
         _candidate_sums(queries, query_var, points, width_sq, indptr, cols, outputs, cut,

@@ -115,11 +115,10 @@ class FeatureLayout:
         self.upper = np.triu_indices(joint)
         self.moment = slice(1, 1 + joint)
         self.scatter = _symmetric_index(joint, 1 + joint)
-        self.width = 1 + joint + len(self.upper[0])
-        self.size = self.width + 1
+        self.size, self.size_squared = feature_sizes(d, o)
+        self.width = self.size - 1
         self.upper_in = np.triu_indices(d)
         self.scatter_in = _symmetric_index(d, 1 + d)
-        self.size_squared = 1 + d + len(self.upper_in[0])
         self.out_diag_columns = self.scatter[d + np.arange(o), d + np.arange(o)]
 
     def features(self, xi: np.ndarray, width_sq: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -133,6 +132,12 @@ class FeatureLayout:
         """Φ' for samples ξ (n, D) -> (n, size_squared)."""
         outer = (xi[:, :, None] * xi[:, None, :])[:, self.upper_in[0], self.upper_in[1]]
         return np.concatenate([np.ones((len(xi), 1)), xi, outer], axis=1)
+
+
+def feature_sizes(input_dim: int, output_dim: int) -> tuple[int, int]:
+    """Lengths of Φ = [1, z, upper(z zᵀ), c²] and Φ' = [1, ξ, upper(ξ ξᵀ)]."""
+    joint = input_dim + output_dim
+    return 2 + joint + joint * (joint + 1) // 2, 1 + input_dim + input_dim * (input_dim + 1) // 2
 
 
 def _symmetric_index(dim: int, start: int) -> np.ndarray:

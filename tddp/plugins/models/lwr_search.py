@@ -43,6 +43,7 @@ class Points:
     width_sq: np.ndarray  # (M,)
     inverse_width_sq: np.ndarray  # (M,)
     outputs: np.ndarray  # ỹ (M, D_out), relative to the model's output reference
+    largest_width_sq: float  # max c_k²
 
 
 class Search:
@@ -82,7 +83,8 @@ class Search:
         arrays = (points.xi, points.xi_t, points.width_sq, points.inverse_width_sq,
                   points.outputs, cut)  # fmt: skip
         if self.screen:
-            return pruned_sums(queries, variance, *arrays)
+            return pruned_sums(queries, variance, *arrays,
+                               largest_width_sq=points.largest_width_sq)  # fmt: skip
         batch = len(queries)
         near = min(4, self.built)
         _, nearest = self.tree.query(queries, k=near)
