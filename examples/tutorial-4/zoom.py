@@ -24,9 +24,7 @@ class Zoom(tddp.Planner):
         rounds: int = Field(4, ge=1, description="Grids, each around the last one's best.")
         shrink: float = Field(0.25, gt=0, lt=1, description="Each grid's span / the last one's.")
 
-    def plan(self, problem, stage, belief, database, rng):
-        if not problem.ready:  # a learned model without samples: nothing to search on yet
-            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="zoom")
+    def plan(self, problem, database, rng):
         low, high = problem.bounds[:, 0], problem.bounds[:, 1]
         center, span = (low + high) / 2, high - low
         best, value = center, -np.inf

@@ -2,7 +2,7 @@
 
 Vectors follow the stages' declared order. A process's input vector is its input
 stages' states concatenated in the order of ``from``, followed by those stages'
-actions in the same order (DESIGN §3).
+actions in the same order (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import pydantic
 from tddp.core import registry
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.loader import LineMap, Location, pydantic_problems
+from tddp.core.protocols import ProcessContext, StageContext
 from tddp.core.schema import Stage, TaskSpec
 
 
@@ -29,46 +30,6 @@ def _bounds_array(values: dict[str, Any] | None) -> np.ndarray:
         [(np.nan, np.nan) if b is None else (float(b[0]), float(b[1])) for b in values.values()],
         dtype=float,
     ).reshape(-1, 2)
-
-
-@dataclass(frozen=True)
-class StageContext:
-    """What a reward plugin is told about its stage."""
-
-    name: str
-    state_names: tuple[str, ...]
-    state_bounds: np.ndarray  # (D, 2), NaN where unbounded
-
-    @property
-    def dim(self) -> int:
-        return len(self.state_names)
-
-
-@dataclass(frozen=True)
-class ProcessContext:
-    """What a model plugin is told about its process.
-
-    The input is ``[x_from[0], x_from[1], ..., a_from[0], a_from[1], ...]`` of dimension
-    ``state_dim + action_dim``; the output is the ``to`` stage's state.
-    """
-
-    name: str
-    inputs: tuple[str, ...]
-    output: str
-    input_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    input_bounds: np.ndarray  # (D_in, 2), NaN where unbounded
-    output_bounds: np.ndarray  # (D_out, 2)
-    state_dim: int
-    action_dim: int
-
-    @property
-    def input_dim(self) -> int:
-        return self.state_dim + self.action_dim
-
-    @property
-    def output_dim(self) -> int:
-        return len(self.output_names)
 
 
 @dataclass

@@ -1,16 +1,65 @@
-"""What a plugin author implements (DESIGN §4). Base classes are optional conveniences.
+"""What a plugin author implements, and what a plugin is told (docs/architecture.md).
+
+The base classes are optional conveniences; ``PluginConfig`` is the base of every
+plugin's options; ``StageContext`` and ``ProcessContext`` describe a reward's stage and
+a model's process. This module imports nothing of tddp, so that every layer may use it.
 
 Shapes: a leading batch axis ``B`` everywhere; vectors in the stages' declared order.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+import pydantic
 
-from tddp.core.errors import TddpError
-from tddp.core.registry import PluginConfig
+
+class PluginConfig(pydantic.BaseModel):
+    """Base of every plugin's ``Config``: unknown keys are errors and configs are frozen."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a reward plugin is told about its stage."""
+
+    name: str
+    state_names: tuple[str, ...]
+    state_bounds: np.ndarray  # (D, 2), NaN where unbounded
+
+    @property
+    def dim(self) -> int:
+        return len(self.state_names)
+
+
+@dataclass(frozen=True)
+class ProcessContext:
+    """What a model plugin is told about its process.
+
+    The input is ``[x_from[0], x_from[1], ..., a_from[0], a_from[1], ...]`` of dimension
+    ``state_dim + action_dim``; the output is the ``to`` stage's state.
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    output: str
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_bounds: np.ndarray  # (D_in, 2), NaN where unbounded
+    output_bounds: np.ndarray  # (D_out, 2)
+    state_dim: int
+    action_dim: int
+
+    @property
+    def input_dim(self) -> int:
+        return self.state_dim + self.action_dim
+
+    @property
+    def output_dim(self) -> int:
+        return len(self.output_names)
 
 
 class Model:
@@ -93,9 +142,13 @@ class Environment:
 class Planner:
     """Chooses the actions of a stage and every later stage.
 
-    ``plan(problem, stage, belief, database, rng) -> Plan``; ``problem`` is the task's
-    :class:`tddp.core.task.Problem` (evaluation in batches), ``belief`` the known states
-    ``{stage: (mean, cov)}``.
+    ``plan(problem, database, rng) -> Plan``; ``problem`` is the task's
+    :class:`tddp.core.task.Problem`: the stage planned from (``problem.stage``), the known
+    states (``problem.belief``, ``{stage: (mean, cov)}``), the action bounds and
+    evaluation in batches. ``database`` (or ``None``) holds past episodes. ``Task.plan``
+    answers the cases with nothing to search itself (no action left: an empty plan; a
+    model that cannot predict yet: uniform random actions), so ``plan`` is only asked
+    with ``problem.dim > 0`` and ``problem.ready``.
     """
 
     Config: ClassVar[type[PluginConfig]] = PluginConfig
@@ -104,7 +157,7 @@ class Planner:
         self.config = config
         self.task = task
 
-    def plan(self, problem, stage, belief, database, rng):
+    def plan(self, problem, database, rng):
         raise NotImplementedError
 
     def state(self) -> dict[str, np.ndarray]:
@@ -114,13 +167,3 @@ class Planner:
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """Take back a :meth:`state`."""
-
-
-def as_batch(array: Any, dim: int, what: str) -> np.ndarray:
-    """``(dim,)`` or ``(B, dim)`` -> ``(B, dim)`` float array, with a clear error otherwise."""
-    out = np.asarray(array, dtype=float)
-    if out.ndim == 1:
-        out = out[None, :]
-    if out.ndim != 2 or out.shape[1] != dim:
-        raise TddpError(f"{what}: expected shape (B, {dim}) or ({dim},), got {out.shape}")
-    return out

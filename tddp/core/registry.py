@@ -22,15 +22,10 @@ from typing import Any
 import pydantic
 
 from tddp.core.errors import PluginError
+from tddp.core.protocols import PluginConfig  # noqa: F401  (plugins import it from here too)
 
 KINDS = ("model", "reward", "planner", "environment", "executor")
 ENTRY_POINT_GROUP = "tddp.plugins"
-
-
-class PluginConfig(pydantic.BaseModel):
-    """Base of every plugin's ``Config``: unknown keys are errors and configs are frozen."""
-
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
 
 
 @dataclass(frozen=True)

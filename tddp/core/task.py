@@ -6,9 +6,9 @@ import hashlib
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pydantic
@@ -24,7 +24,11 @@ from tddp.core.evaluation import (
 )
 from tddp.core.graph import Graph, build_graph
 from tddp.core.loader import LineMap, pydantic_problems, read_yaml, require_mapping
+from tddp.core.protocols import Planner
 from tddp.core.schema import TaskSpec
+
+if TYPE_CHECKING:
+    from tddp.core.database import Database
 
 Belief = Mapping[str, tuple[np.ndarray, np.ndarray]]
 
@@ -120,8 +124,43 @@ class Problem:
     def evaluate(
         self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
     ) -> BatchEvaluation:
-        rollout = forward(self.graph, self.stage, self.belief, self.split(flat))
-        return evaluate(self.graph, rollout, criterion or self.criterion, gradient)
+        actions = self.split(flat)
+        rollout = forward(self.graph, self.stage, self.belief, actions)
+        result = evaluate(self.graph, rollout, criterion or self.criterion, gradient)
+        rows = np.shape(flat)[0] if np.ndim(flat) == 2 else 1
+        if not actions and rows != len(result.value):
+            # No action left to vary: every candidate has the same J; keep the (B,) shape.
+            result = replace(
+                result,
+                value=np.repeat(result.value, rows),
+                expected={s: np.repeat(v, rows) for s, v in result.expected.items()},
+                variance={s: np.repeat(v, rows) for s, v in result.variance.items()},
+            )
+        return result
+
+    def past_actions(
+        self, database, episodes: int = 10, min_reward: float | None = None
+    ) -> np.ndarray:
+        """Past action sequences from this stage on (M, K), clipped to the bounds.
+
+        Read from the ``episodes`` best episodes of ``database`` (those with at least
+        ``min_reward``); episodes that did not act at every planned stage, or acted with
+        another action shape, are left out. ``(0, K)`` without a database.
+        """
+        if database is None or self.dim == 0:
+            return np.zeros((0, self.dim))
+        rows = []
+        for row in database.best_episodes(episodes, min_reward=min_reward):
+            taken = database.actions_from(row.id, list(self.plan_stages))
+            if any(s not in taken or taken[s] is None for s in self.plan_stages):
+                continue
+            try:
+                rows.append(self.join({s: np.asarray(taken[s], float) for s in taken})[0])
+            except ValueError:
+                continue  # recorded under a different action shape
+        if not rows:
+            return np.zeros((0, self.dim))
+        return self.clip(np.array(rows))
 
     def flat_gradient(self, result: BatchEvaluation) -> np.ndarray:
         return self.join(result.gradient)
@@ -276,26 +315,48 @@ class Task:
     def plan(
         self,
         stage: str,
-        state,
-        database=None,
-        observed=None,
+        state: Mapping[str, float] | np.ndarray,
+        database: Database | None = None,
+        observed: Mapping[str, Any] | None = None,
         seed: int | None = None,
         rng: np.random.Generator | None = None,
-        planner=None,
+        planner: Planner | None = None,
     ) -> Plan:
-        """Choose the actions of ``stage`` and every later stage from a known ``state``."""
+        """Choose the actions of ``stage`` and every later stage from a known ``state``.
+
+        The cases with nothing to search are answered here, for every planner: with no
+        action left to choose the plan is empty (its value the predicted J); while a
+        model the plan depends on cannot predict yet, the actions are uniform random
+        within the bounds (``plan.random``, value NaN). Otherwise the planner's
+        ``plan(problem, database, rng)`` chooses.
+
+        Args:
+            stage: the stage planned from; its state is known exactly (Σ = 0).
+            state: that stage's state, ``{dimension: value}`` or a vector (D,).
+            database: past episodes for initial guesses and references, or ``None``.
+            observed: other stages already observed this episode, ``{stage: state}``.
+            seed: seeds a new random generator when ``rng`` is not given.
+            rng: the random generator the planner draws from.
+            planner: a planner plugin to use instead of the task's own.
+
+        Returns:
+            The [`Plan`][tddp.Plan]: actions for ``stage`` and every later action stage,
+            the predicted J, and the seconds the plan took.
+        """
         rng = rng if rng is not None else np.random.default_rng(seed)
         problem = self.problem(stage, self.belief(stage, state, observed))
         planner = planner or self.planner()
+        name = getattr(type(planner), "plugin_name", "")
         began = time.perf_counter()
         if problem.dim == 0:
-            plan = Plan(
-                actions={}, value=float(problem.evaluate(np.zeros((1, 0)), gradient=False).value[0])
-            )
+            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
+            plan = problem.to_plan(np.zeros(0), value)
+        elif not problem.ready:
+            plan = problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True)
         else:
-            plan = planner.plan(problem, stage, problem.belief, database, rng)
+            plan = planner.plan(problem, database, rng)
         plan.seconds = time.perf_counter() - began
-        plan.planner = plan.planner or getattr(type(planner), "plugin_name", "")
+        plan.planner = plan.planner or name
         return plan
 
     def environment(self, block: Mapping[str, Any] | None = None):

@@ -139,7 +139,7 @@ def test_no_remaining_actions_gives_an_empty_plan(name):
     # Asked directly, the planners agree.
     problem = task.problem(last, task.belief(last, [0.0] * task.graph.stages[last].dim))
     if name != "random":
-        direct = planner.plan(problem, last, problem.belief, None, np.random.default_rng(0))
+        direct = planner.plan(problem, None, np.random.default_rng(0))
         assert direct.actions == {} and direct.value == plan.value
 
 

@@ -14,9 +14,9 @@ import cma
 import numpy as np
 from pydantic import Field
 
-from tddp.core.plan_gd import database_actions
-from tddp.core.protocols import Planner
-from tddp.core.registry import PluginConfig, planner
+from tddp.core.protocols import Planner, PluginConfig
+from tddp.core.registry import planner
+from tddp.core.task import Plan, Problem
 
 
 @planner("cma")
@@ -49,18 +49,13 @@ class CMAPlanner(Planner):
             default=1e-8, ge=0, description="pycma tolfun: stop when J varies less."
         )
 
-    def plan(self, problem, stage, belief, database, rng):
+    def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         config = self.config
         low, side = problem.bounds[:, 0], np.diff(problem.bounds, axis=1)[:, 0]
-        if problem.dim == 0:  # nothing left to choose
-            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
-            return problem.to_plan(np.zeros(0), value, planner="cma")
-        if not problem.ready:
-            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="cma")
         start = problem.random(rng, 1)
         from_database = False
         if config.database_init:
-            past = database_actions(problem, database, config.init_episodes, config.init_min_reward)
+            past = problem.past_actions(database, config.init_episodes, config.init_min_reward)
             if len(past):
                 values = problem.evaluate(past, gradient=False).value
                 start, from_database = past[[int(np.argmax(values))]], True

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from tddp.core.protocols import Planner
-from tddp.core.registry import PluginConfig, planner
+from tddp.core.protocols import Planner, PluginConfig
+from tddp.core.registry import planner
+from tddp.core.task import Plan, Problem
 
 
 @planner("random")
@@ -16,10 +17,8 @@ class RandomPlanner(Planner):
     class Config(PluginConfig):
         samples: int = Field(default=100, ge=1, description="How many uniform samples (K).")
 
-    def plan(self, problem, stage, belief, database, rng):
+    def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         candidates = problem.random(rng, self.config.samples)
-        if not problem.ready:
-            return problem.to_plan(candidates[0], np.nan, random=True, planner="random")
         result = problem.evaluate(candidates, gradient=False)
         best = int(np.argmax(result.value))
         return problem.to_plan(candidates[best], result.value[best], iterations=1, planner="random")

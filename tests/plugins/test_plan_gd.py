@@ -8,19 +8,17 @@ from conftest import branch_merge_task, chain_task, linear_block, stage_block
 from scipy.optimize import lsq_linear
 
 import tddp
-from tddp.core.plan_gd import (
+from tddp.plugins.planners.gd.config import GradientConfig as PlanGDOptions
+from tddp.plugins.planners.gd.plan import initial_guess, make_criteria, plan_gd
+from tddp.plugins.planners.gd.references import ReferenceSearch
+from tddp.plugins.planners.gd.step import (
     EXTRAPOLATION,
-    PlanGDOptions,
     criterion_rule,
     evaluate_point,
-    initial_guess,
-    make_criteria,
-    plan_gd,
     reference_directions,
     rescore,
     step_gd,
 )
-from tddp.core.references import ReferenceSearch
 
 
 def closed_form_optimum(task, stage, state):
@@ -177,7 +175,7 @@ def test_reference_directions_are_the_value_function_gradient():
     # ∂E[V_o]/∂a over the outputs of the processes root feeds, with the rank-i reference.
     for rank in range(2):
         outputs = {p.output for p in task.graph.consumers["root"]}
-        from tddp.core.references import ReferenceCriterion
+        from tddp.plugins.planners.gd.references import ReferenceCriterion
 
         criterion = ReferenceCriterion(
             {o: search.best(o, rank) for o in outputs},
@@ -305,7 +303,7 @@ def test_rescore_equals_a_new_forward_pass_under_the_other_criterion():
 
 
 def _batched_point(problem, candidates, criterion, i):
-    from tddp.core.plan_gd import _point
+    from tddp.plugins.planners.gd.step import _point
 
     return _point(candidates, problem.evaluate(candidates, criterion), i)
 

@@ -7,7 +7,7 @@ import pytest
 from conftest import branch_merge_task, chain_task
 
 import tddp
-from tddp.core.references import ReferenceCriterion, ReferenceSearch, step_gd_ref
+from tddp.plugins.planners.gd.references import ReferenceCriterion, ReferenceSearch, step_gd_ref
 
 
 def _nonlinear_chain():

@@ -1,0 +1,14 @@
+"""The gradient planner ``gd`` (Sec. II of the paper), one module per part of the algorithm.
+
+* ``config`` — :class:`GradientConfig`, every option and ablation switch;
+* ``references`` — reference states and StepGDRef (Alg. 3, Eq. 11–14);
+* ``step`` — StepGD (Alg. 1);
+* ``plan`` — PlanGD (Alg. 2) and the initial guess;
+* ``selection`` — the complete action selection (Sec. II-G);
+* ``planner`` — the registered plugin.
+"""
+
+from tddp.plugins.planners.gd.config import GradientConfig
+from tddp.plugins.planners.gd.planner import GradientPlanner
+
+__all__ = ["GradientConfig", "GradientPlanner"]

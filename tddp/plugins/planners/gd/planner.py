@@ -1,0 +1,50 @@
+"""``gd``: the paper's planner — reference states, PlanGD/StepGD and exploration noise."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tddp.core.protocols import Planner
+from tddp.core.registry import planner
+from tddp.core.task import Plan, Problem
+from tddp.plugins.planners.gd.config import GradientConfig
+from tddp.plugins.planners.gd.references import ReferenceSearch
+from tddp.plugins.planners.gd.selection import select_actions
+
+
+@planner("gd")
+class GradientPlanner(Planner):
+    """Reference search (Alg. 3), then PlanGD (Alg. 2) over StepGD (Alg. 1), then noise.
+
+    The reference points persist between plans (:meth:`state` / :meth:`restore`).
+    """
+
+    Config = GradientConfig
+
+    def __init__(self, config: GradientConfig, task=None):
+        super().__init__(config, task)
+        self.search: ReferenceSearch | None = None
+        if config.references and task is not None:
+            self.search = self._new_search(task.graph)
+
+    def _new_search(self, graph) -> ReferenceSearch:
+        config = self.config
+        return ReferenceSearch(graph, config.points, config.reference_weight, config.reference_step)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The reference states kept between plans (persisted by the learning loop)."""
+        return self.search.state() if self.search is not None else {}
+
+    def restore(self, state) -> None:
+        if self.search is not None:
+            self.search.restore(state)
+
+    def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
+        if self.config.references and (
+            self.search is None or self.search.graph is not problem.graph
+        ):
+            self.search = self._new_search(problem.graph)
+        actions, value, iterations, info = select_actions(
+            problem, self.config, rng, self.search, database
+        )
+        return problem.to_plan(actions, value, iterations=iterations, planner="gd", info=info)
