@@ -1,9 +1,12 @@
 """tddp: stochastic DDP through temporally decomposed, learned dynamics.
 
-Importing tddp loads no plugin entry points; they are loaded on the first lookup of a
-plugin name that is not registered yet.
+This package is the composition root (docs/architecture.md): it imports the core, then
+the standard plugins, which register themselves with the core's registry; the core
+itself imports no plugin. Importing tddp loads no plugin entry points; they are loaded
+on the first lookup of a plugin name that is not registered yet.
 """
 
+import tddp.plugins  # noqa: F401  (the standard plugins register themselves on import)
 from tddp.core.database import Database
 from tddp.core.errors import (
     DatabaseError,
@@ -13,11 +16,17 @@ from tddp.core.errors import (
     TddpError,
     ValidationError,
 )
-from tddp.core.graph import ProcessContext, StageContext
 from tddp.core.learning import Result, learn
-from tddp.core.protocols import Environment, Model, Planner, Reward
-from tddp.core.registry import (
+from tddp.core.protocols import (
+    Environment,
+    Model,
+    Planner,
     PluginConfig,
+    ProcessContext,
+    Reward,
+    StageContext,
+)
+from tddp.core.registry import (
     environment,
     executor,
     make,

@@ -40,7 +40,6 @@ class Entry:
 
 _entries: dict[str, dict[str, Entry]] = {kind: {} for kind in KINDS}
 _entry_points_loaded = False
-_builtins_loaded = False
 
 
 _current_origin: str | None = None
@@ -117,21 +116,12 @@ environment = _decorator("environment")
 executor = _decorator("executor")
 
 
-def _load_builtins() -> None:
-    global _builtins_loaded
-    if _builtins_loaded:
-        return
-    _builtins_loaded = True
-    importlib.import_module("tddp.plugins")
-
-
 def load_entry_points() -> list[str]:
     """Import every ``tddp.plugins`` entry point once; warn about (and skip) broken ones.
 
     Returns the names of the entry points that failed.
     """
     global _entry_points_loaded, _current_origin
-    _load_builtins()
     if _entry_points_loaded:
         return []
     _entry_points_loaded = True
@@ -186,7 +176,6 @@ def lookup(kind: str, name: str) -> Entry:
     """The plugin ``name`` of ``kind``; loads entry points once if it is not registered yet."""
     if kind not in KINDS:
         raise PluginError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
-    _load_builtins()
     entry = _entries[kind].get(name)
     if entry is None and not _entry_points_loaded:
         load_entry_points()
@@ -221,8 +210,8 @@ def config_of(kind: str, block: Mapping[str, Any]) -> tuple[Entry, pydantic.Base
 def make(kind: str, block: Mapping[str, Any], context: Any = None) -> Any:
     """Build the plugin that ``block`` names: ``factory(config, context)``.
 
-    ``context`` is kind-specific: a :class:`tddp.core.graph.ProcessContext` for models, a
-    :class:`tddp.core.graph.StageContext` for rewards, the task for environments and
+    ``context`` is kind-specific: a [`ProcessContext`][tddp.ProcessContext] for models, a
+    [`StageContext`][tddp.StageContext] for rewards, the task for environments and
     planners, ``None`` for executors.
     """
     entry, config = config_of(kind, block)

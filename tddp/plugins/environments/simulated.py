@@ -15,8 +15,8 @@ from pydantic import Field
 
 from tddp.core import registry
 from tddp.core.errors import EpisodeFailure, TddpError
-from tddp.core.protocols import Environment
-from tddp.core.registry import PluginConfig, environment
+from tddp.core.protocols import Environment, PluginConfig
+from tddp.core.registry import environment
 
 
 def check_action(info, action: np.ndarray) -> np.ndarray:

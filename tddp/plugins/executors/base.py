@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from tddp.core.registry import PluginConfig
+from tddp.core.protocols import PluginConfig
 
 # Each worker runs one trial at a time: one BLAS thread each, so that N workers use N cores.
 SINGLE_THREAD = {

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core.protocols import Model
-from tddp.core.registry import PluginConfig, model, register_function
+from tddp.core.protocols import Model, PluginConfig
+from tddp.core.registry import model, register_function
 from tddp.plugins.models.linear import noise_matrix
 
 #: Central-difference step, relative to 1 + |input|.

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from tddp.core.protocols import Model
-from tddp.core.registry import PluginConfig, model
+from tddp.core.protocols import Model, PluginConfig
+from tddp.core.registry import model
 
 
 def noise_matrix(noise, dim: int, what: str = "noise") -> np.ndarray:

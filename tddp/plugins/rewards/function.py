@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core.protocols import Reward
-from tddp.core.registry import PluginConfig, register_function, reward
+from tddp.core.protocols import PluginConfig, Reward
+from tddp.core.registry import register_function, reward
 
 
 class FunctionReward(Reward):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from tddp.core.protocols import Reward
-from tddp.core.registry import PluginConfig, reward
+from tddp.core.protocols import PluginConfig, Reward
+from tddp.core.registry import reward
 
 
 def named_vector(values: dict[str, float], names, default: float, what: str) -> np.ndarray:
