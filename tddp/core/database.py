@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from tddp.core import layout
 from tddp.core.errors import DatabaseError
 
 SCHEMA_VERSION = 2
@@ -723,8 +724,14 @@ class Database:
         ]
         if not complete:
             return np.zeros((0, 0)), np.zeros((0, 0))
-        columns = [(stage, 0) for stage in inputs] + [(stage, 2) for stage in acting]
-        x = np.hstack([self._column(complete, stage, at) for stage, at in columns])
+        states = {stage: self._column(complete, stage, 0) for stage in inputs}
+        actions = {stage: self._column(complete, stage, 2) for stage in acting}
+        state_slices, action_slices = layout.slices(
+            inputs,
+            {stage: v.shape[1] for stage, v in states.items()},
+            {stage: v.shape[1] for stage, v in actions.items()},
+        )
+        x = layout.assemble(state_slices, action_slices, states, actions, batch=len(complete))
         y = self._column(complete, output, 0)
         return x, y
 

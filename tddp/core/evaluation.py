@@ -137,29 +137,20 @@ def forward(
     for process in graph.process_order:
         if process.output not in targets:
             continue
-        parts_mean, parts_cov = [], []
         for name in process.inputs:
             if name not in means:
                 raise TddpError(
                     f"process {process.context.name} needs the state of stage {name!r}, "
                     f"which is neither after {start!r} nor given in the belief"
                 )
-            parts_mean.append(np.broadcast_to(means[name], (batch, means[name].shape[1])))
-            parts_cov.append(np.broadcast_to(covs[name], (batch,) + covs[name].shape[1:]))
         for name in process.action_slices:
             if name not in acts:
                 raise TddpError(
                     f"no action given for stage {name!r} (needed by process {process.context.name})"
                 )
-            parts_mean.append(np.broadcast_to(acts[name], (batch, acts[name].shape[1])))
         ctx = process.context
-        mean_in = np.concatenate(parts_mean, axis=1)
-        cov_in = np.zeros((batch, ctx.input_dim, ctx.input_dim))
-        offset = 0
-        for part in parts_cov:
-            d = part.shape[1]
-            cov_in[:, offset : offset + d, offset : offset + d] = part
-            offset += d
+        mean_in = process.assemble(means, acts, batch)
+        cov_in = process.assemble_covariance(covs, batch)
         mean_out, cov_out, jac = process.model.predict(mean_in, cov_in)
         means[process.output] = np.asarray(mean_out, float).reshape(batch, ctx.output_dim)
         covs[process.output] = np.asarray(cov_out, float).reshape(

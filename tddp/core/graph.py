@@ -8,6 +8,7 @@ actions in the same order (docs/architecture.md).
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,7 +16,7 @@ import networkx as nx
 import numpy as np
 import pydantic
 
-from tddp.core import registry
+from tddp.core import layout, registry
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.loader import LineMap, Location, pydantic_problems
 from tddp.core.protocols import ProcessContext, StageContext
@@ -60,6 +61,19 @@ class ProcessInfo:
     # Where each input stage's state and action sit in the process's input vector.
     state_slices: dict[str, slice] = field(default_factory=dict)
     action_slices: dict[str, slice] = field(default_factory=dict)
+
+    def assemble(
+        self,
+        states: Mapping[str, np.ndarray],
+        actions: Mapping[str, np.ndarray],
+        batch: int | None = None,
+    ) -> np.ndarray:
+        """The input vectors (B, D_in): see :func:`tddp.core.layout.assemble`."""
+        return layout.assemble(self.state_slices, self.action_slices, states, actions, batch)
+
+    def assemble_covariance(self, covs: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
+        """The block-diagonal input covariance (B, D_in, D_in) of the input stages' beliefs."""
+        return layout.assemble_covariance(self.state_slices, self.action_slices, covs, batch)
 
 
 class Graph:
@@ -182,23 +196,19 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             continue
         for name in process.inputs:
             digraph.add_edge(name, process.output)
-        state_names, action_names, bounds, action_bounds = [], [], [], []
-        state_slices, action_slices = {}, {}
-        offset = 0
-        for name in process.inputs:
-            info = stages[name]
-            state_slices[name] = slice(offset, offset + info.dim)
-            offset += info.dim
-            state_names += [f"{name}.{d}" for d in info.context.state_names]
-            bounds.append(info.context.state_bounds)
-        state_dim = offset
-        for name in process.inputs:
-            info = stages[name]
-            if info.action_dim:
-                action_slices[name] = slice(offset, offset + info.action_dim)
-                offset += info.action_dim
-                action_names += [f"{name}.{a}" for a in info.action_names]
-                action_bounds.append(info.action_bounds)
+        state_slices, action_slices = layout.slices(
+            process.inputs,
+            {name: stages[name].dim for name in process.inputs},
+            {name: stages[name].action_dim for name in process.inputs},
+        )
+        state_names = [
+            f"{name}.{d}" for name in state_slices for d in stages[name].context.state_names
+        ]
+        action_names = [f"{name}.{a}" for name in action_slices for a in stages[name].action_names]
+        bounds = [stages[name].context.state_bounds for name in state_slices]
+        bounds += [stages[name].action_bounds for name in action_slices]
+        state_dim = sum(stages[name].dim for name in state_slices)
+        offset = state_dim + sum(stages[name].action_dim for name in action_slices)
         out = stages[process.output]
         context = ProcessContext(
             name=f"{'+'.join(process.inputs)}->{process.output}",
@@ -206,7 +216,7 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             output=process.output,
             input_names=tuple(state_names + action_names),
             output_names=tuple(f"{process.output}.{d}" for d in out.context.state_names),
-            input_bounds=np.concatenate(bounds + action_bounds).reshape(-1, 2),
+            input_bounds=np.concatenate(bounds).reshape(-1, 2),
             output_bounds=out.context.state_bounds,
             state_dim=state_dim,
             action_dim=offset - state_dim,

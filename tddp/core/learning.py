@@ -70,10 +70,6 @@ def open_database(
     return Database(path, task_name=task.name, task_hash=task.hash, reuse=reuse)
 
 
-def _action_stages(task: Task, inputs) -> list[str]:
-    return [s for s in inputs if task.graph.stages[s].action_dim]
-
-
 def warm_start(task: Task, database: Database) -> int:
     """Add every process sample of ``database`` to the task's learned models; returns count."""
     added = 0
@@ -81,7 +77,7 @@ def warm_start(task: Task, database: Database) -> int:
         if not process.model.learned:
             continue
         inputs, outputs = database.samples(
-            list(process.inputs), process.output, _action_stages(task, process.inputs)
+            list(process.inputs), process.output, list(process.action_slices)
         )
         if len(inputs) == 0:
             continue
@@ -184,11 +180,8 @@ def run_episode(
                 for s in process.inputs
             )
         ):
-            x = np.concatenate(
-                [states[s] for s in process.inputs]
-                + [actions[s] for s in _action_stages(task, process.inputs)]
-            )
-            process.model.update(x[None], states[process.output][None])
+            x = process.assemble(states, actions, batch=1)
+            process.model.update(x, states[process.output][None])
     return EpisodeResult(
         index, env_seed, status, total, reason, time.perf_counter() - began, plan_seconds
     )

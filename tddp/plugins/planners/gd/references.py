@@ -237,25 +237,11 @@ class ReferenceSearch:
     def _process_input(self, process, name: str, states: np.ndarray, actions: np.ndarray):
         """Input vectors (M, D_in) of ``process`` with ``name`` at the given points and
         every other input stage at its best point."""
-        count = states.shape[0]
-        parts = []
-        for other in process.inputs:
-            parts.append(
-                states
-                if other == name
-                else np.broadcast_to(
-                    self.points[other].states[0], (count, self.graph.stages[other].dim)
-                )
-            )
-        for other in process.action_slices:
-            parts.append(
-                actions
-                if other == name
-                else np.broadcast_to(
-                    self.points[other].actions[0], (count, self.graph.stages[other].action_dim)
-                )
-            )
-        return np.concatenate(parts, axis=1)
+        best = {other: self.points[other] for other in process.inputs if other != name}
+        states_of = {other: refs.states[0] for other, refs in best.items()}
+        actions_of = {other: refs.actions[0] for other, refs in best.items()}
+        states_of[name], actions_of[name] = states, actions
+        return process.assemble(states_of, actions_of, batch=states.shape[0])
 
     def objective(self, name: str, states: np.ndarray, actions: np.ndarray, gradient: bool = False):
         """L_s at points (M, D), (M, A) -> (M,); with ``gradient``, also ∂L/∂x* (M, D)
