@@ -26,6 +26,7 @@ nav:
       - LWR: lwr.md
       - The episode database: database.md
       - Experiments: experiments.md
+      - Gymnasium and a model-free baseline: gymnasium.md
   - Results: results.md
   - Reference:
       - Task-file reference: reference/task-file.md

@@ -1,7 +1,8 @@
 """tddp-pouring: the MuJoCo pouring environment of Sec. IV as a tddp plugin.
 
-Importing the package registers the ``pouring`` environment. Without tddp installed,
-:func:`run_episode` (plain Python) still works.
+Importing the package registers the ``pouring`` environment and, where Gymnasium is
+installed, the Gymnasium ids ``tddp_pouring/St5-v0`` etc. (:mod:`tddp_pouring.gymnasium_envs`).
+Without tddp installed, :func:`run_episode` (plain Python) still works.
 """
 
 import os
@@ -31,10 +32,17 @@ try:
 except ImportError:  # plain-Python use
     pass
 else:
+    import importlib.util as _util
+
     from tddp_pouring import (
         environment,  # noqa: E402, F401  (registers "pouring")
         suite,  # noqa: E402, F401  (registers the "pouring" suite)
     )
+
+    if _util.find_spec("gymnasium") is not None:  # extra tddp-pouring[gymnasium]
+        from tddp_pouring import gymnasium_envs as _gymnasium_envs
+
+        _gymnasium_envs.register()
 
 __all__ = [
     "ACTION_BOUNDS",

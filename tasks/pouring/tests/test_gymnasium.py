@@ -1,0 +1,52 @@
+"""The pouring suite as Gymnasium environments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import tddp_pouring  # noqa: E402, F401  (registers the ids)
+from tddp_pouring import gymnasium_envs  # noqa: E402
+
+
+def test_every_variant_is_registered():
+    for name in gymnasium_envs.VARIANTS:
+        assert f"tddp_pouring/{name}-v0" in gymnasium.registry
+
+
+def test_st5_passes_gymnasium_env_checker():
+    env = gymnasium.make("tddp_pouring/St5-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.action_stages == ["x0", "x1"]
+    env.close()
+
+
+def test_an_episode_is_two_steps_and_returns_the_papers_reward():
+    env = gymnasium.make("tddp_pouring/St3-v0")
+    obs, info = env.reset(seed=4)
+    assert obs["next_stage"] == 0 and obs["observed"][0] == 1
+    action = env.action_space.sample()
+    _, reward, terminated, _, info = env.step(action)
+    assert reward == 0.0 and not terminated  # x1 carries no reward
+    _, reward, terminated, _, info = env.step(env.action_space.sample())
+    assert terminated
+    assert "failure" in info or reward == pytest.approx(sum(info["stage_rewards"].values()))
+    assert -1.0 <= reward <= 0.55 + 1e-9  # a_rcv − a_spill and the receiver penalty
+    env.close()
+
+
+def test_unknown_variant_is_named():
+    import tddp
+
+    with pytest.raises(tddp.TddpError, match="no suite variant 'st9'"):
+        gymnasium_envs.make("st9")
+
+
+def test_environment_options_override_the_task():
+    env = gymnasium_envs.make("st3", receiver_x_range=(0.6, 0.6))
+    obs, _ = env.reset(seed=0)
+    assert np.isclose(obs["x0"][0], 0.6, atol=1e-6)
+    env.close()

@@ -1,0 +1,198 @@
+"""Any task with an environment plugin as a Gymnasium environment (extra ``tddp[gymnasium]``).
+
+One Gymnasium step per action stage, in the graph's order: ``step(action)`` executes the
+action of the next action stage and returns the stages the environment newly observed.
+
+* Action space: ``Dict({stage: Box(low, high, (A,))})`` over the action stages; a step
+  reads only the entry of the stage whose turn it is (``observation["next_stage"]``), so
+  ``action_space.sample()`` is always a valid action. A plain array of that stage's
+  action dimension is accepted too.
+* Observation space: ``Dict`` with one unbounded ``Box`` per stage (zeros until the stage
+  is observed), ``observed`` (MultiBinary, one flag per stage in graph order) and
+  ``next_stage`` (Discrete: the index of the next action stage in
+  :attr:`TaskEnv.action_stages`, or its length once the episode is over).
+* Reward: the sum of the task's rewards R_n(x_n) over the stages observed by the step —
+  the paper's rewards, so an episode's return is the total reward :func:`tddp.learn`
+  records.
+* ``terminated`` once every stage is observed; a broken episode (the environment raised
+  :class:`tddp.EpisodeFailure`) terminates with ``failure_reward`` and
+  ``info["failure"]`` holding the reason.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from tddp.core.errors import EpisodeFailure, TddpError
+from tddp.core.task import Task, load_task
+
+
+class TaskEnv(gymnasium.Env):
+    """A tddp task, executed by its environment plugin, behind Gymnasium's API.
+
+    Args:
+        task: a :class:`tddp.Task`, a task file's path or a task definition (mapping).
+        failure_reward: the reward of the step at which an episode fails.
+        environment: an environment block overriding the task's own.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(
+        self,
+        task: Task | str | Path | Mapping[str, Any],
+        failure_reward: float = 0.0,
+        environment: Mapping[str, Any] | None = None,
+    ):
+        self.task = task if isinstance(task, Task) else load_task(task)
+        if environment is None and self.task.spec.environment is None:
+            raise TddpError(
+                f"task {self.task.name!r} has no environment block: a Gymnasium "
+                "environment needs one to execute actions"
+            )
+        self._block = environment
+        self.failure_reward = float(failure_reward)
+        graph = self.task.graph
+        self.stage_names: list[str] = list(graph.order)
+        self.action_stages: list[str] = [s for s in graph.order if graph.stages[s].action_dim]
+        if not self.action_stages:
+            raise TddpError(f"task {self.task.name!r} has no stage with an action")
+        self.action_space = spaces.Dict(
+            {
+                name: spaces.Box(
+                    low=graph.stages[name].action_bounds[:, 0],
+                    high=graph.stages[name].action_bounds[:, 1],
+                    dtype=np.float64,
+                )
+                for name in self.action_stages
+            }
+        )
+        states = {
+            name: spaces.Box(-np.inf, np.inf, shape=(graph.stages[name].dim,), dtype=np.float64)
+            for name in self.stage_names
+        }
+        self.observation_space = spaces.Dict(
+            {
+                **states,
+                "observed": spaces.MultiBinary(len(self.stage_names)),
+                "next_stage": spaces.Discrete(len(self.action_stages) + 1),
+            }
+        )
+        self._env = None
+        self._states: dict[str, np.ndarray] = {}
+        self._acted: set[str] = set()
+        self._over = True
+
+    # -- Gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self._env is None:
+            self._env = self.task.environment(self._block)
+        env_seed = int(self.np_random.integers(0, 2**32 - 1))
+        self._states, self._acted, self._over = {}, set(), False
+        try:
+            observed = self._checked(self._env.reset(env_seed), "reset")
+        except EpisodeFailure as failure:
+            raise TddpError(f"the environment failed at reset: {failure.reason}") from failure
+        self._states.update(observed)
+        return self._observation(), {"seed": env_seed, "stage_rewards": {}}
+
+    def step(self, action):
+        if self._over:
+            raise TddpError("step() after the episode ended: call reset() first")
+        stage = self._next_stage()
+        vector = self._action_of(stage, action)
+        self._acted.add(stage)
+        info: dict[str, Any] = {"stage": stage}
+        try:
+            observed = self._checked(self._env.step(stage, vector), f"step({stage})")
+        except EpisodeFailure as failure:
+            self._over = True
+            info["failure"] = failure.reason
+            return self._observation(), self.failure_reward, True, False, info
+        self._states.update(observed)
+        rewards = self._rewards(observed)
+        info["stage_rewards"] = rewards
+        if self._next_stage() is None:
+            self._over = True
+            missing = [s for s in self.stage_names if s not in self._states]
+            if missing:
+                info["failure"] = f"the episode ended without observing {missing}"
+                return self._observation(), self.failure_reward, True, False, info
+        return self._observation(), float(sum(rewards.values())), self._over, False, info
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _next_stage(self) -> str | None:
+        for name in self.action_stages:
+            if name in self._states and name not in self._acted:
+                return name
+        return None
+
+    def _action_of(self, stage: str, action) -> np.ndarray:
+        if isinstance(action, Mapping):
+            if stage not in action:
+                raise TddpError(
+                    f"action: the next action stage is {stage!r}, which the action "
+                    f"(keys {sorted(action)}) does not contain"
+                )
+            action = action[stage]
+        space = self.action_space[stage]
+        vector = np.asarray(action, dtype=np.float64).reshape(-1)
+        if vector.shape != space.shape:
+            raise TddpError(
+                f"action of stage {stage!r}: expected {space.shape[0]} value(s) "
+                f"({', '.join(self.task.graph.stages[stage].action_names)}), got "
+                f"shape {np.shape(action)}"
+            )
+        if not np.all((vector >= space.low) & (vector <= space.high)):  # NaN fails too
+            raise TddpError(
+                f"action of stage {stage!r}: {vector.tolist()} is outside the action "
+                f"space [{space.low.tolist()}, {space.high.tolist()}]"
+            )
+        return vector
+
+    def _checked(self, observed, where: str) -> dict[str, np.ndarray]:
+        out = {}
+        graph = self.task.graph
+        for name, state in dict(observed).items():
+            info = graph.check_stage(name)
+            vector = np.asarray(state, dtype=np.float64).reshape(-1)
+            if vector.shape != (info.dim,) or not np.all(np.isfinite(vector)):
+                raise EpisodeFailure(
+                    f"{where} observed {vector.tolist()} at stage {name!r}, which needs "
+                    f"{info.dim} finite values"
+                )
+            out[name] = vector
+        return out
+
+    def _rewards(self, observed: Mapping[str, np.ndarray]) -> dict[str, float]:
+        out = {}
+        for name, state in observed.items():
+            reward = self.task.graph.stages[name].reward
+            if reward is not None:
+                out[name] = float(np.asarray(reward.value(state[None]), float).reshape(-1)[0])
+        return out
+
+    def _observation(self) -> dict[str, Any]:
+        graph = self.task.graph
+        out: dict[str, Any] = {
+            name: self._states.get(name, np.zeros(graph.stages[name].dim)).astype(np.float64)
+            for name in self.stage_names
+        }
+        out["observed"] = np.array([name in self._states for name in self.stage_names], np.int8)
+        following = self._next_stage()
+        out["next_stage"] = (
+            len(self.action_stages) if following is None else self.action_stages.index(following)
+        )
+        return out

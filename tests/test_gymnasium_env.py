@@ -1,0 +1,152 @@
+"""The Gymnasium adapter: spaces, rewards, determinism, errors, Gymnasium's checker."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import tddp  # noqa: E402
+from tddp.gymnasium_env import TaskEnv  # noqa: E402
+
+TOY = Path(__file__).parents[1] / "examples" / "tasks" / "toy-chain.yaml"
+
+TWO_ACTIONS = {
+    "name": "two-actions",
+    "stages": {
+        "a": {"state": {"p": [-1.0, 1.0]}, "action": {"u": [-1.0, 1.0]}},
+        "b": {
+            "state": {"q": None},
+            "action": {"v": [0.0, 2.0], "w": [-1.0, 1.0]},
+            "reward": {"plugin": "linear", "weight": {"q": 1.0}},
+        },
+        "c": {
+            "state": {"r": None},
+            "reward": {"plugin": "quadratic", "target": {"r": 0.5}, "weight": {"r": 2.0}},
+        },
+    },
+    "processes": [
+        {"from": ["a"], "to": "b", "model": {"plugin": "linear", "A": [[1.0]], "B": [[1.0]]}},
+        {
+            "from": ["b"],
+            "to": "c",
+            "model": {"plugin": "linear", "A": [[1.0]], "B": [[1.0, 0.5]]},
+        },
+    ],
+    "planner": {"plugin": "random"},
+    "environment": {
+        "plugin": "simulated",
+        "truth": {
+            "b": {"plugin": "linear", "A": [[1.0]], "B": [[1.0]]},
+            "c": {"plugin": "linear", "A": [[1.0]], "B": [[1.0, 0.5]], "noise": [[1.0e-4]]},
+        },
+    },
+}
+
+
+def test_passes_gymnasium_env_checker():
+    check_env(TaskEnv(TOY), skip_render_check=True)
+    check_env(TaskEnv(TWO_ACTIONS), skip_render_check=True)
+
+
+def test_spaces_follow_the_task():
+    env = TaskEnv(TWO_ACTIONS)
+    assert env.action_stages == ["a", "b"]
+    assert set(env.action_space.spaces) == {"a", "b"}
+    np.testing.assert_array_equal(env.action_space["b"].low, [0.0, -1.0])
+    np.testing.assert_array_equal(env.action_space["b"].high, [2.0, 1.0])
+    assert env.observation_space["c"].shape == (1,)
+    assert env.observation_space["next_stage"].n == 3
+
+
+def test_one_step_per_action_stage_with_the_papers_rewards():
+    env = TaskEnv(TWO_ACTIONS)
+    obs, _ = env.reset(seed=3)
+    assert obs["next_stage"] == 0 and obs["observed"].tolist() == [1, 0, 0]
+    p = obs["a"][0]
+    obs, reward, terminated, truncated, info = env.step({"a": [0.25], "b": [0.0, 0.0]})
+    q = p + 0.25
+    assert not terminated and not truncated and info["stage"] == "a"
+    assert obs["next_stage"] == 1 and obs["observed"].tolist() == [1, 1, 0]
+    assert obs["b"][0] == pytest.approx(q)
+    assert reward == pytest.approx(q)  # R_b = q
+    obs, reward, terminated, truncated, info = env.step(np.array([1.0, 0.5]))
+    r = obs["c"][0]
+    assert r == pytest.approx(q + 1.0 + 0.25, abs=0.05)  # truth noise 1e-4
+    assert terminated and obs["next_stage"] == 2
+    assert reward == pytest.approx(-2.0 * (r - 0.5) ** 2)
+    with pytest.raises(tddp.TddpError, match="reset"):
+        env.step({"a": [0.0]})
+
+
+def test_same_seed_same_episode():
+    def episode(seed):
+        env = TaskEnv(TWO_ACTIONS)
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        out = [obs["a"].copy()]
+        done = False
+        while not done:
+            obs, reward, done, _, _ = env.step(env.action_space.sample())
+            out.append(reward)
+        return out
+
+    a, b, c = episode(5), episode(5), episode(6)
+    np.testing.assert_array_equal(np.hstack(a), np.hstack(b))
+    assert not np.array_equal(np.hstack(a), np.hstack(c))
+
+
+def test_bad_actions_are_refused_with_the_stage_named():
+    env = TaskEnv(TWO_ACTIONS)
+    env.reset(seed=0)
+    with pytest.raises(tddp.TddpError, match="stage 'a'.*outside"):
+        env.step({"a": [3.0]})
+    with pytest.raises(tddp.TddpError, match="stage 'a': expected 1"):
+        env.step({"a": [0.0, 1.0]})
+    with pytest.raises(tddp.TddpError, match="does not contain"):
+        env.step({"b": [0.0, 0.0]})
+    with pytest.raises(tddp.TddpError, match="outside"):
+        env.step({"a": [float("nan")]})
+
+
+def test_tasks_it_cannot_serve():
+    spec = copy.deepcopy(TWO_ACTIONS)
+    del spec["environment"]
+    with pytest.raises(tddp.TddpError, match="no environment"):
+        TaskEnv(spec)
+    spec = copy.deepcopy(TWO_ACTIONS)
+    for stage in spec["stages"].values():
+        stage.pop("action", None)
+    for process in spec["processes"]:
+        process["model"].pop("B")
+    spec["environment"]["truth"] = {
+        name: {k: v for k, v in block.items() if k != "B"}
+        for name, block in spec["environment"]["truth"].items()
+    }
+    with pytest.raises(tddp.TddpError, match="no stage with an action"):
+        TaskEnv(spec)
+
+
+def test_a_failed_episode_terminates_with_the_failure_reward():
+    class Failing(tddp.Environment):
+        class Config(tddp.PluginConfig):
+            pass
+
+        def reset(self, seed):
+            return {"a": np.array([0.0])}
+
+        def step(self, stage, action):
+            raise tddp.EpisodeFailure("the robot dropped it")
+
+    tddp.environment("test-gym-failing")(Failing)
+    spec = copy.deepcopy(TWO_ACTIONS)
+    spec["environment"] = {"plugin": "test-gym-failing"}
+    env = TaskEnv(spec, failure_reward=-5.0)
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step({"a": [0.0]})
+    assert terminated and reward == -5.0 and info["failure"] == "the robot dropped it"
