@@ -148,10 +148,13 @@ class Planner:
     evaluation in batches. ``database`` (or ``None``) holds past episodes. ``Task.plan``
     answers the cases with nothing to search itself (no action left: an empty plan; a
     model that cannot predict yet: uniform random actions), so ``plan`` is only asked
-    with ``problem.dim > 0`` and ``problem.ready``.
+    with ``problem.dim > 0`` and ``problem.ready`` — or, for a planner that queries no
+    model (``model_free = True``), whether or not the models can predict.
     """
 
     Config: ClassVar[type[PluginConfig]] = PluginConfig
+    #: True for a planner that queries no model: it plans before the models can predict.
+    model_free: ClassVar[bool] = False
 
     def __init__(self, config: PluginConfig, task: Any = None):
         self.config = config

@@ -327,7 +327,8 @@ class Task:
         The cases with nothing to search are answered here, for every planner: with no
         action left to choose the plan is empty (its value the predicted J); while a
         model the plan depends on cannot predict yet, the actions are uniform random
-        within the bounds (``plan.random``, value NaN). Otherwise the planner's
+        within the bounds (``plan.random``, value NaN), unless the planner queries no
+        model (a ``model_free = True`` class attribute). Otherwise the planner's
         ``plan(problem, database, rng)`` chooses.
 
         Args:
@@ -351,7 +352,7 @@ class Task:
         if problem.dim == 0:
             value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
             plan = problem.to_plan(np.zeros(0), value)
-        elif not problem.ready:
+        elif not problem.ready and not getattr(planner, "model_free", False):
             plan = problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True)
         else:
             plan = planner.plan(problem, database, rng)

@@ -112,8 +112,8 @@ class EpisodeCMAPlanner(Planner):
         return np.asarray(self._asked[len(self._scores)])[:width]
 
     # -- planning ----------------------------------------------------------------------------
-    def plan(self, problem, stage, belief, database, rng):
-        graph = problem.graph
+    def plan(self, problem, database, rng):
+        graph, stage, belief = problem.graph, problem.stage, problem.belief
         first, actions, width = self._layout(problem)
         sequence = graph.action_stages(first)
         bounds = np.concatenate([graph.stages[s].action_bounds for s in sequence])
