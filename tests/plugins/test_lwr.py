@@ -176,6 +176,67 @@ def test_scaling_uses_bounds_then_data_range():
     np.testing.assert_array_equal(raw.input_scale, [1.0, 1.0])
 
 
+def test_scale_floor_keeps_almost_constant_inputs_almost_constant():
+    rng = np.random.default_rng(16)
+    x = np.c_[rng.uniform(0, 2, 50), rng.uniform(-5, 5, 50), rng.uniform(0, 1, 50),
+              10 ** rng.uniform(-13, -7, 50)]  # fmt: skip
+    y = x[:, :1]
+    spans = np.ptp(x, axis=0)
+    model = trained(x, y)  # no bounds: the floor is 1e-4 × the median of the other spans
+    expected_floor = 1e-4 * np.median(spans[:3])
+    np.testing.assert_allclose(model.input_scale, [*spans[:3], expected_floor])
+    # Real inputs: each one's span is far above 1e-4 of the others' median; unchanged.
+    np.testing.assert_array_equal(trained(x[:, :3], y).input_scale, spans[:3])
+    np.testing.assert_array_equal(trained(x, y, scale_floor=0.0).input_scale, spans)
+    np.testing.assert_allclose(
+        trained(x, y, scale_floor=1e-2).input_scale[3], 1e-2 * np.median(spans[:3])
+    )
+
+
+def test_scale_floor_is_relative_to_declared_bounds_where_given():
+    rng = np.random.default_rng(17)
+    x = np.c_[rng.uniform(0, 1, 40), 1e-9 * rng.uniform(size=40), 1e-9 * rng.uniform(size=40)]
+    y = x[:, :1]
+    bounds = [[0.0, 2.0], [-0.5, 0.5], [np.nan, np.nan]]
+    data = LWRModel(LWRModel.Config(scaling="data"), context(bounds))
+    data.update(x, y)
+    # x1's bounds span 1: its floor is 1e-4; x2 has none: 1e-4 × the median of the other
+    # dimensions' declared spans (2 and 1), not of their data ranges.
+    np.testing.assert_allclose(data.input_scale, [np.ptp(x[:, 0]), 1e-4, 1.5e-4])
+    bounded = LWRModel(LWRModel.Config(), context(bounds))
+    bounded.update(x, y)
+    np.testing.assert_allclose(bounded.input_scale, [2.0, 1.0, 1.5e-4])
+
+
+def test_scale_of_constant_data_without_reference_is_one():
+    x = np.ones((5, 2))
+    np.testing.assert_array_equal(trained(x, x[:, :1]).input_scale, [1.0, 1.0])
+    one_dim = trained(np.full((5, 1), 1e-9), np.zeros((5, 1)))
+    np.testing.assert_array_equal(one_dim.input_scale, [1.0])
+
+
+def test_almost_constant_inputs_do_not_blow_up_the_fit_error():
+    # Four real inputs of a smooth map, three inputs at numerical-noise level
+    # (1e-13…1e-7, as a never-pushed object's displacement and speed). Paired data: the
+    # same samples and queries with and without the three.
+    def rmse(extra, **options):
+        rng, noise = np.random.default_rng(18), np.random.default_rng(19)
+
+        def draw(n):
+            x = rng.uniform(0, 1, (n, 4))
+            y = np.sin(3 * x[:, :1]) + x[:, 1:2] * x[:, 2:3] - 0.5 * x[:, 3:4] ** 2
+            return np.c_[x, 10 ** noise.uniform(-13, -7, (n, extra))], y
+
+        x, y = draw(400)
+        q, truth = draw(300)
+        model = trained(x, y, **options)
+        return float(np.sqrt(np.mean((model.predict(q, None)[0] - truth) ** 2)))
+
+    real_only = rmse(0)
+    assert rmse(3) <= 1.05 * real_only, (rmse(3), real_only)
+    assert rmse(3, scale_floor=0.0) > 1.5 * real_only  # data ranges alone blow it up
+
+
 def test_scaling_makes_mixed_units_learnable():
     # One input in metres (0..0.1), one in "amount" (0..1000): unscaled, the kernel ignores
     # the first; scaled per dimension both count.

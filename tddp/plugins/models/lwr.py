@@ -11,7 +11,9 @@ With ``expectation: true`` the kernel's covariance is diag(c_k²) + diag(Σ) (Se
 so the fit smooths over the query's own uncertainty; ``false`` is the paper's NoLWRex.
 
 Inputs are scaled per dimension before distances are taken (the states mix units):
-by the stages' bounds where given, else by the data's range. Kernel widths are
+by the stages' bounds where given, else by the data's range, floored at ``scale_floor``
+times the declared span or the other dimensions' median span so that an almost-constant
+input stays almost constant. Kernel widths are
 c_k = clip(c_gain · d_nn(k), c_min, c_max) in those scaled units, d_nn(k) being the
 distance to the nearest other sample. The model's derived state (scale, widths, caches)
 is a function of the stored samples alone, so M samples given at once give the same model
@@ -85,6 +87,15 @@ class LWRModel(Model):
             "bounds",
             description="Per-dimension input scale: the process's bounds where "
             "given (else the data's range), the data's range, or raw units.",
+        )
+        scale_floor: float = Field(
+            1e-4,
+            ge=0,
+            lt=1,
+            description="Smallest data-range scale of a dimension, as a fraction of its "
+            "declared bounds' span, or where it has none of the median span of the other "
+            "dimensions: an almost-constant input then stays almost constant instead of "
+            "being stretched to count as much as the others. 0 = no floor.",
         )
         min_samples: int = Field(
             3, ge=1, description="Samples needed before the model predicts (`ready`)."
@@ -311,13 +322,17 @@ class LWRModel(Model):
                 f"dimension, got {self.input_dim} and {self.output_dim}"
             )
         self._layout = FeatureLayout(self.input_dim, self.output_dim)
+        # The declared bounds are read whatever the scaling: under `data` they still set
+        # the floor of a dimension's scale.
         bounds = np.full((self.input_dim, 2), np.nan)
-        if self.context is not None and self.config.scaling == "bounds":
+        if self.context is not None:
             given = np.asarray(self.context.input_bounds, dtype=float).reshape(-1, 2)
             if len(given) == self.input_dim:
                 bounds = given
         span = bounds[:, 1] - bounds[:, 0]
-        self._bounded = np.isfinite(span) & (span > 0)
+        declared = np.isfinite(span) & (span > 0)
+        self._declared_span = np.where(declared, span, np.nan)
+        self._bounded = declared & (self.config.scaling == "bounds")
         self._bound_centre = np.where(self._bounded, 0.5 * (bounds[:, 0] + bounds[:, 1]), 0.0)
         self._bound_scale = np.where(self._bounded, span, 1.0)
 
@@ -325,10 +340,31 @@ class LWRModel(Model):
         if self.config.scaling == "none":
             return np.zeros(self.input_dim), np.ones(self.input_dim)
         span = high - low
-        usable = np.isfinite(span) & (span > 0)
+        floored = np.maximum(np.where(np.isfinite(span), span, 0.0), self._scale_floor(span))
         centre = np.where(self._bounded, self._bound_centre, 0.5 * (low + high))
-        scale = np.where(self._bounded, self._bound_scale, np.where(usable, span, 1.0))
+        scale = np.where(self._bounded, self._bound_scale, np.where(floored > 0, floored, 1.0))
         return centre, scale
+
+    def _scale_floor(self, data_span: np.ndarray) -> np.ndarray:
+        """Smallest scale (D_in,) of each dimension scaled by its data range.
+
+        ``scale_floor`` times the dimension's declared span where it has bounds, else times
+        the median span (declared, else data) of the other dimensions; 0 where neither
+        exists. The median is robust to one large-unit dimension and to a minority of
+        almost-constant ones.
+        """
+        fraction = self.config.scale_floor
+        reference = np.where(np.isfinite(self._declared_span), self._declared_span, data_span)
+        usable = np.isfinite(reference) & (reference > 0)
+        floor = np.zeros(self.input_dim)
+        for d in range(self.input_dim):  # D_in is small; one median per dimension
+            if np.isfinite(self._declared_span[d]):
+                floor[d] = fraction * self._declared_span[d]
+                continue
+            others = reference[usable & (np.arange(self.input_dim) != d)]
+            if len(others):
+                floor[d] = fraction * float(np.median(others))
+        return floor
 
     def _refresh(self) -> None:
         """Bring scale, coordinates, widths and features up to the stored samples."""
