@@ -5,9 +5,13 @@
 
 Prints tables and writes bench/results/lwr.json. D_in = 7, D_out = 5; inputs uniform in
 the unit cube (bounds [0, 1]); each query has its own diagonal input covariance (so the
-expectation improvement cannot share work between queries). The naive reference is a
-straightforward loop over samples per query, as in the authors' code, measured in the same
-run on the same data.
+expectation improvement cannot share work between queries). The baseline is the authors'
+approach (``lwr_authors.AuthorsLWR``: a Python loop over the samples for the weights, a
+dense M × M weight matrix, an explicit inverse), measured in the same run on the same data
+and kernel widths, at M ≤ 10 000 (at 100 000 its weight matrix would need 80 GB).
+
+Timings are the minimum and the median over repeats (stated in the JSON): the machine is
+shared, and the minimum is the figure least disturbed by the other core's load.
 
 BLAS runs on one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say otherwise):
 on a shared 2-core machine, multi-threaded matrix-vector products stall for milliseconds
@@ -29,6 +33,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from lwr_authors import AuthorsLWR  # noqa: E402
 
 from tddp.core.graph import ProcessContext  # noqa: E402
 from tddp.plugins.models.lwr import LWRModel  # noqa: E402
@@ -53,34 +58,18 @@ def context(bounds: np.ndarray) -> ProcessContext:
     )  # fmt: skip
 
 
-def best_time(fn, repeats: int) -> float:
+def timings(fn, repeats: int) -> tuple[float, float]:
+    """(minimum, median) seconds of ``repeats`` calls of ``fn``."""
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return min(times)
+    return min(times), float(np.median(times))
 
 
-def naive_predict(model: LWRModel, x: np.ndarray, cov: np.ndarray, expectation: bool):
-    """One query the way the authors' code does it: a Python loop over the samples."""
-    xs, ys = model.samples
-    scale = model.input_scale
-    widths = model.kernel_widths
-    var = np.diag(cov) / scale**2 if expectation else np.zeros(len(x))
-    q = x / scale
-    count = len(xs)
-    weights = np.empty(count)
-    for k in range(count):
-        diff = q - xs[k] / scale
-        weights[k] = math.exp(-0.5 * float(np.sum(diff * diff / (widths[k] ** 2 + var))))
-    design = np.c_[xs, np.ones(count)]
-    weighted = design * weights[:, None]
-    beta = np.linalg.solve(design.T @ weighted + 1e-4 * np.eye(D_IN + 1), weighted.T @ ys)
-    err = design @ beta - ys
-    q_cov = (err * weights[:, None]).T @ err / (weights.sum() * (1.0 - (D_IN + 1) / count))
-    jac = beta[:-1].T
-    return np.r_[x, 1.0] @ beta, jac @ cov @ jac.T + q_cov, jac
+#: Query variance of the single-query target (0.01·I in the unit cube).
+ISOTROPIC_VAR = 0.01
 
 
 def speed(sizes, rng) -> list[dict]:
@@ -92,51 +81,84 @@ def speed(sizes, rng) -> list[dict]:
         cov = np.zeros((1000, D_IN, D_IN))
         cov[:, np.arange(D_IN), np.arange(D_IN)] = rng.uniform(1e-4, 2e-3, (1000, D_IN))
         ctx = context(np.tile([0.0, 1.0], (D_IN, 1)))
+        authors = None
         for expectation in (True, False):
             model = LWRModel(LWRModel.Config(expectation=expectation), ctx)
             start = time.perf_counter()
             model.update(x, y)
             _ = model.kernel_widths  # derive widths and caches
             build = time.perf_counter() - start
-            single_s, batch_s, naive_s = measure(model, queries, cov, expectation)
+            row = {"M": count, "expectation": expectation, "build_ms": build * 1e3,
+                   "path": "pruned" if count >= model.config.tree_min_samples else "exact",
+                   **measure(model, queries, cov)}  # fmt: skip
+            if authors is None:  # the same cost with and without the improvement
+                authors = measure_authors(model, x, y, queries, cov)
+            row.update(authors)
+            if authors["authors_single_min_us"] is not None:
+                row["speedup"] = authors["authors_single_min_us"] / row["single_min_us"]
+            else:
+                row["speedup"] = None
             mean, _, _ = model.predict(queries[:200], cov[:200])
-            rows.append({
-                "M": count, "expectation": expectation, "build_ms": build * 1e3,
-                "single_us": single_s * 1e6, "batch1000_ms": batch_s * 1e3,
-                "naive_single_us": naive_s * 1e6, "speedup": naive_s / single_s,
-                "path": "pruned" if count >= model.config.tree_min_samples else "exact",
-                "mae_vs_truth": float(np.abs(mean - truth(queries[:200])).mean()),
-            })  # fmt: skip
-            print(_speed_line(rows[-1]), flush=True)
+            row["mae_vs_truth"] = float(np.abs(mean - truth(queries[:200])).mean())
+            rows.append(row)
+            print(_speed_line(row), flush=True)
     return rows
 
 
-def measure(model: LWRModel, queries, cov, expectation: bool) -> tuple[float, float, float]:
-    """Seconds per single query, per batch of 1000, and per naive single query."""
+def measure(model: LWRModel, queries, cov) -> dict:
+    """Single queries (bench variances and 0.01·I) and batches of 1000: min and median."""
     count = model.sample_count
+    iso = np.broadcast_to(ISOTROPIC_VAR * np.eye(D_IN), cov.shape)
     model.predict(queries[:1], cov[:1])  # warm-up (builds the trees of large memories)
-    singles = 100 if count < 100000 else 40
-
-    def single():
+    model.predict(queries[:1], iso[:1])
+    singles = 300 if count < 100000 else 200
+    out = {}
+    for name, variances in (("single", cov), ("single_iso", iso)):
+        times = []
         for i in range(singles):
-            model.predict(queries[i : i + 1], cov[i : i + 1])
+            mean, var = queries[i : i + 1], variances[i : i + 1]
+            start = time.perf_counter()
+            model.predict(mean, var)
+            times.append(time.perf_counter() - start)
+        out[f"{name}_min_us"] = min(times) * 1e6
+        out[f"{name}_median_us"] = float(np.median(times)) * 1e6
+    out["single_repeats"] = singles
+    repeats = 15 if count <= 1000 else (5 if count <= 10000 else 3)
+    low, mid = timings(lambda: model.predict(queries, cov), repeats)
+    out.update(batch1000_min_ms=low * 1e3, batch1000_median_ms=mid * 1e3,
+               batch_repeats=repeats)  # fmt: skip
+    return out
 
-    naive_n = {100: 20, 1000: 5}.get(count, 1)
 
-    def naive():
-        for i in range(naive_n):
-            naive_predict(model, queries[i], cov[i], expectation)
-
-    single_s = best_time(single, 3) / singles
-    batch_s = best_time(lambda: model.predict(queries, cov), 3)
-    naive_s = best_time(naive, 1 if count >= 10000 else 2) / naive_n
-    return single_s, batch_s, naive_s
+def measure_authors(model: LWRModel, x, y, queries, cov) -> dict:
+    """One query at a time by the authors' approach, on the model's samples and widths."""
+    count = len(x)
+    if count > 10000:  # its dense M × M weight matrix would not fit in memory
+        return {"authors_single_min_us": None, "authors_single_median_us": None,
+                "authors_repeats": 0}  # fmt: skip
+    # Bounds [0, 1]: scaled units are input units, so the model's widths are the authors'.
+    assert np.array_equal(model.input_scale, np.ones(D_IN))
+    baseline = AuthorsLWR(x, y, model.kernel_widths)
+    repeats = {100: 30, 1000: 10}.get(count, 2)
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        baseline.predict(queries[i], cov[i])
+        times.append(time.perf_counter() - start)
+    return {"authors_single_min_us": min(times) * 1e6,
+            "authors_single_median_us": float(np.median(times)) * 1e6,
+            "authors_repeats": repeats}  # fmt: skip
 
 
 def _speed_line(r: dict) -> str:
+    authors = r["authors_single_min_us"]
+    authors_text = f"{authors:11.0f}" if authors is not None else f"{'—':>11}"
+    speedup = f"{r['speedup']:6.0f}x" if r["speedup"] is not None else f"{'—':>7}"
     return (f"| {r['M']:>7} | {'on ' if r['expectation'] else 'off'} | {r['path']:>6} | "
-            f"{r['build_ms']:9.1f} | {r['single_us']:9.0f} | {r['batch1000_ms']:9.1f} | "
-            f"{r['naive_single_us']:11.0f} | {r['speedup']:6.0f}x |")  # fmt: skip
+            f"{r['build_ms']:9.1f} | {r['single_min_us']:6.0f} / {r['single_median_us']:6.0f} | "
+            f"{r['single_iso_min_us']:6.0f} / {r['single_iso_median_us']:6.0f} | "
+            f"{r['batch1000_min_ms']:6.1f} / {r['batch1000_median_ms']:6.1f} | "
+            f"{authors_text} | {speedup} |")  # fmt: skip
 
 
 def growth(rows: list[dict]) -> list[dict]:
@@ -148,8 +170,8 @@ def growth(rows: list[dict]) -> list[dict]:
             ratio = math.log(b["M"] / a["M"])
             out.append({
                 "expectation": expectation, "from": a["M"], "to": b["M"],
-                "single_slope": math.log(b["single_us"] / a["single_us"]) / ratio,
-                "batch_slope": math.log(b["batch1000_ms"] / a["batch1000_ms"]) / ratio,
+                "single_slope": math.log(b["single_min_us"] / a["single_min_us"]) / ratio,
+                "batch_slope": math.log(b["batch1000_min_ms"] / a["batch1000_min_ms"]) / ratio,
             })  # fmt: skip
     return out
 
@@ -183,8 +205,11 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     sizes = [100, 1000, 10000] if args.quick else [100, 1000, 10000, 100000]
-    print("| M       | ex  | path  | build ms  | single µs | batch1000 ms | naive µs | speed-up |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| M | ex | path | build ms | single µs min / median | single, 0.01·I µs | "
+        "batch of 1000 ms | authors' single µs (min) | speed-up (min/min) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     rows = speed(sizes, rng)
     slopes = growth(rows)
     print("\n| ex | M from → to | single-query slope | batch slope |\n|---|---|---|---|")
