@@ -34,8 +34,34 @@ def test_kernel_exponents_match_the_formula(dim):
     var = rng.uniform(0, 0.3, (6, dim))
     var[0] = 0.0  # no variance: the division-free branch
     var[1, 0] = 0.0  # one dimension without variance
+    var[2] = 0.01  # one variance for all: one group
+    var[3, : (dim + 1) // 2] = 0.02  # some dimensions share a variance
     got = kernel_exponents(q, var, np.ascontiguousarray(points.T), width_sq, 1.0 / width_sq)
     np.testing.assert_allclose(got, formula_exponents(q, var, points, width_sq), rtol=1e-13)
+
+
+@pytest.mark.parametrize("scale", [1e-30, 1e40])
+def test_kernel_exponents_divide_in_pairs_where_one_product_would_leave_the_range(scale):
+    # 7 groups of variances near 1e40 (or 1e-30): their product is beyond 1e±200.
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-1, 1, (700, 7)) * np.sqrt(scale)  # more than one block of samples
+    width_sq = rng.uniform(0.5, 1.0, 700) * scale
+    q, var = rng.uniform(-1, 1, (3, 7)) * np.sqrt(scale), rng.uniform(0, 1, (3, 7)) * scale
+    assert 7 * abs(np.log10(scale)) > lwr_kernels.PRODUCT_LIMIT
+    got = kernel_exponents(q, var, np.ascontiguousarray(points.T), width_sq, 1.0 / width_sq)
+    np.testing.assert_allclose(got, formula_exponents(q, var, points, width_sq), rtol=1e-13)
+
+
+def test_log_weights_are_the_shifted_halved_exponents():
+    rng = np.random.default_rng(4)
+    points = rng.uniform(-1, 1, (600, 5))
+    width_sq = rng.uniform(0.01, 0.2, 600)
+    q, var = rng.uniform(-1, 1, (4, 5)), rng.uniform(0, 0.01, (4, 5))
+    var[0] = 0.0
+    e = formula_exponents(q, var, points, width_sq)
+    got = lwr_kernels.log_weights(q, var, np.ascontiguousarray(points.T), width_sq, 1 / width_sq)
+    np.testing.assert_allclose(got, -0.5 * (e - e.min(axis=1, keepdims=True)), atol=1e-12)
+    assert (got.max(axis=1) == 0.0).all()
 
 
 def test_kernel_exponents_divide_one_by_one_where_pairs_would_overflow():
@@ -60,12 +86,14 @@ def dense_sums(q, var, xi, y, width_sq, cut=np.inf):
 @pytest.mark.parametrize("cut", [np.inf, 3.0])
 def test_pruned_sums_equal_the_feature_sums_of_the_kept_samples(cut):
     rng = np.random.default_rng(2)
-    xi, y, width_sq = samples(rng, 400, 3, 2)
+    count = 3 * lwr_kernels.GATHER_BLOCK + 17  # several blocks of gathered samples
+    xi, y, width_sq = samples(rng, count, 3, 2)
     q, var = rng.uniform(-1, 1, (5, 3)), rng.uniform(0, 0.05, (5, 3))
+    var[1] = 0.0
     expected = dense_sums(q, var, xi, y, width_sq, cut)
     every = pruned_sums(q, var, xi, np.ascontiguousarray(xi.T), width_sq, 1 / width_sq, y, cut)
     # A search's candidates: a superset of the kept samples, in increasing order.
-    mask = rng.uniform(size=(5, 400)) < 0.5
+    mask = rng.uniform(size=(5, count)) < 0.5
     mask |= formula_exponents(q, var, xi, width_sq) <= 1e9  # all of them pass the bound
     rows, cols = np.nonzero(mask)
     indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=5))]

@@ -41,14 +41,14 @@ from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
 from tddp.plugins.models.lwr_fit import output_belief
-from tddp.plugins.models.lwr_kernels import kernel_exponents
+from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
 from tddp.plugins.models.lwr_search import Points, Search
 
 FILE_FORMAT = "tddp-lwr"
 FILE_VERSION = 1
 #: Largest (queries × samples) weight matrix held at once by the exact path.
-DENSE_CHUNK_ELEMENTS = 1 << 19
+DENSE_CHUNK_ELEMENTS = 1 << 17
 
 
 @model("lwr")
@@ -300,17 +300,15 @@ class LWRModel(Model):
 
     def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
         count = self._count
-        exponents = kernel_exponents(
+        weights = log_weights(
             queries,
             variance,
             self._xi_t,
             self._width_sq[:count],
             self._inverse_width_sq,
-            self._largest_width_sq,
+            self._width_range,
         )
-        exponents -= exponents.min(axis=1, keepdims=True)
-        exponents *= -0.5
-        return np.exp(exponents, out=exponents)
+        return np.exp(weights, out=weights)
 
     # -- derived state -------------------------------------------------------------
 
@@ -418,7 +416,8 @@ class LWRModel(Model):
             self._features = self._features_sq = None
         self._xi_t = np.ascontiguousarray(xi.T)
         self._inverse_width_sq = 1.0 / self._width_sq[:count]
-        self._largest_width_sq = float(self._width_sq[:count].max())
+        live = self._width_sq[:count]
+        self._width_range = np.array([live.min(), live.max()])
         self._derived = count
         self._points = None
         if self._search is not None and (old == 0 or not self._search.extend(old, count)):
@@ -428,10 +427,11 @@ class LWRModel(Model):
     def _search_points(self) -> Points:
         count = self._count
         if self._points is None:
-            self._points = Points(self._xi[:count], self._xi_t, self._width_sq[:count],
-                                  self._inverse_width_sq,
-                                  self._outputs[:count] - self._output_ref,
-                                  self._largest_width_sq)  # fmt: skip
+            outputs = self._outputs[:count] - self._output_ref
+            width_sq = self._width_sq[:count]
+            self._points = Points(self._xi[:count], self._xi_t, width_sq,
+                                  self._inverse_width_sq, outputs, self._width_range,
+                                  sample_rows(self._xi[:count], outputs, width_sq))  # fmt: skip
         return self._points
 
     def _where(self) -> str:

@@ -43,7 +43,8 @@ class Points:
     width_sq: np.ndarray  # (M,)
     inverse_width_sq: np.ndarray  # (M,)
     outputs: np.ndarray  # ỹ (M, D_out), relative to the model's output reference
-    largest_width_sq: float  # max c_k²
+    width_range: np.ndarray  # (min c_k², max c_k²)
+    rows: np.ndarray  # [ξ_k, ỹ_k, c_k²] (M, D + D_out + 1), see lwr_kernels.sample_rows
 
 
 class Search:
@@ -83,8 +84,8 @@ class Search:
         arrays = (points.xi, points.xi_t, points.width_sq, points.inverse_width_sq,
                   points.outputs, cut)  # fmt: skip
         if self.screen:
-            return pruned_sums(queries, variance, *arrays,
-                               largest_width_sq=points.largest_width_sq)  # fmt: skip
+            return pruned_sums(queries, variance, *arrays, width_range=points.width_range,
+                               rows=points.rows)  # fmt: skip
         batch = len(queries)
         near = min(4, self.built)
         _, nearest = self.tree.query(queries, k=near)
@@ -96,7 +97,8 @@ class Search:
         # Pairs come sorted by query, then sample; every query has its nearest samples.
         indptr = np.zeros(batch + 1, dtype=np.intp)
         np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
-        return pruned_sums(queries, variance, *arrays, candidates=(indptr, cols))
+        return pruned_sums(queries, variance, *arrays, candidates=(indptr, cols),
+                           rows=points.rows)  # fmt: skip
 
     def _balls(self, queries, max_var, reach):
         """(query, sample) pairs from ball queries on each width band's tree, sorted."""
