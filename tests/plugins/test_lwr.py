@@ -307,6 +307,29 @@ def test_tree_search_matches_exact_weights(search, monkeypatch):
     assert len(tree._search.loose) >= 40  # the new samples were weighed outside the trees
 
 
+def test_screening_reads_the_samples_in_tree_order_and_follows_new_samples(monkeypatch):
+    monkeypatch.setattr(lwr_search, "SCREEN_FRACTION", -1.0)
+    rng = np.random.default_rng(20)
+    x = rng.uniform(0, 1, (600, 3))
+    y = x[:, :1] ** 2
+    model = trained(x, y, tree_min_samples=100)
+    model.predict(x[:2], None)
+    search, points = model._search, model._search_points()
+    ordered = search.in_tree_order(points)
+    assert search.in_tree_order(points) is ordered  # kept while the samples do not change
+    order = search.tree.indices
+    np.testing.assert_array_equal(np.sort(order), np.arange(600))
+    np.testing.assert_array_equal(ordered.xi, points.xi[order])
+    np.testing.assert_array_equal(ordered.rows, points.rows[order])
+    model.update(x[:5] * 0.5, y[:5])  # loose samples come last, after the tree's
+    model.predict(x[:2], None)
+    now = model._search_points()
+    again = model._search.in_tree_order(now)
+    assert again is not ordered
+    np.testing.assert_array_equal(again.xi, now.xi[np.r_[order, 600:605]])
+    np.testing.assert_array_equal(again.width_sq, now.width_sq[np.r_[order, 600:605]])
+
+
 # -- readiness, validation, robustness ----------------------------------------------
 
 

@@ -96,7 +96,7 @@ def _log_weights(queries, query_var, points_t, width_sq, inverse_width_sq, width
         row = out[b]
         _exponent_row(queries[b], query_var[b], points_t, width_sq, inverse_width_sq,
                       width_range, row)  # fmt: skip
-        smallest = row.min()
+        smallest = _smallest(row)
         for k in range(len(row)):
             row[k] = -0.5 * (row[k] - smallest)
 
@@ -266,7 +266,7 @@ def _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq, width_ra
         _exponent_row(queries[b], query_var[b], points_t, width_sq, inverse_width_sq,
                       width_range, row)  # fmt: skip
         # Gather first, exponentiate after: the exponentials then run without branches.
-        smallest = row.min()
+        smallest = _smallest(row)
         n = 0
         for k in range(count):  # branch-free: most samples fail the test, unpredictably
             kept[n] = k
@@ -303,6 +303,16 @@ def _candidate_sums(queries, query_var, rows, indptr, cols, cut, sums, sums_sq):
                 weights[n] = np.exp(-0.5 * excess)
                 n += 1
         _kept_sums(kept[:n], weights[:n], rows, dim, sums[b], sums_sq[b])
+
+
+@compiled
+def _smallest(values):
+    """min(values) for a non-empty array without NaN (a plain loop: numba's min is slower)."""
+    best = values[0]
+    for value in values:
+        if value < best:
+            best = value
+    return best
 
 
 #: Kept samples gathered per block of the pruned sums (the block stays in the L1/L2 cache).

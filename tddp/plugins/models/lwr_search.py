@@ -66,6 +66,7 @@ class Search:
         self.loose = np.sort(np.concatenate(loose)) if loose else np.zeros(0, dtype=np.intp)
         self.built = count
         self.screen = screen  # ball queries have been returning many samples
+        self._ordered: tuple[Points, Points] | None = None  # (points, in tree order)
 
     def extend(self, old: int, count: int) -> bool:
         """Take samples old..count as loose ones; False when the trees should be rebuilt.
@@ -84,8 +85,11 @@ class Search:
         arrays = (points.xi, points.xi_t, points.width_sq, points.inverse_width_sq,
                   points.outputs, cut)  # fmt: skip
         if self.screen:
-            return pruned_sums(queries, variance, *arrays, width_range=points.width_range,
-                               rows=points.rows)  # fmt: skip
+            ordered = self.in_tree_order(points)
+            arrays = (ordered.xi, ordered.xi_t, ordered.width_sq, ordered.inverse_width_sq,
+                      ordered.outputs, cut)  # fmt: skip
+            return pruned_sums(queries, variance, *arrays, width_range=ordered.width_range,
+                               rows=ordered.rows)  # fmt: skip
         batch = len(queries)
         near = min(4, self.built)
         _, nearest = self.tree.query(queries, k=near)
@@ -99,6 +103,22 @@ class Search:
         np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
         return pruned_sums(queries, variance, *arrays, candidates=(indptr, cols),
                            rows=points.rows)  # fmt: skip
+
+    def in_tree_order(self, points: Points) -> Points:
+        """``points`` with the samples in the KD tree's leaf order, later samples last.
+
+        The sums do not depend on the order (up to rounding), but gathering the kept ones
+        does: in leaf order a query's kept samples lie in far fewer runs of memory.
+        """
+        if self._ordered is None or self._ordered[0] is not points:
+            order = np.concatenate([self.tree.indices, np.arange(self.built, len(points.xi))])
+            xi = points.xi[order]
+            self._ordered = (points, Points(
+                xi, np.ascontiguousarray(xi.T), points.width_sq[order],
+                points.inverse_width_sq[order], points.outputs[order], points.width_range,
+                points.rows[order],
+            ))  # fmt: skip
+        return self._ordered[1]
 
     def _balls(self, queries, max_var, reach):
         """(query, sample) pairs from ball queries on each width band's tree, sorted."""
