@@ -174,3 +174,14 @@ def test_singular_local_system_is_pseudo_inverted_not_raised():
     assert np.isfinite(mean).all() and np.isfinite(cov).all() and np.isfinite(jacobian).all()
     np.testing.assert_allclose(mean, [[1.9]], atol=1e-8)  # exact along the data's line
     np.testing.assert_allclose(jacobian.sum(), 3.0, atol=1e-8)
+
+
+def test_smallest_equals_numpy_min_for_every_length_and_position():
+    rng = np.random.default_rng(5)
+    for count in range(1, 12):
+        for position in range(count):
+            values = rng.uniform(1, 2, count)
+            values[position] = 0.5
+            assert lwr_kernels._smallest(values) == values.min() == 0.5
+    values = rng.normal(size=100003)
+    assert lwr_kernels._smallest(values) == values.min()

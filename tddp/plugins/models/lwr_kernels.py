@@ -307,12 +307,29 @@ def _candidate_sums(queries, query_var, rows, indptr, cols, cut, sums, sums_sq):
 
 @compiled
 def _smallest(values):
-    """min(values) for a non-empty array without NaN (a plain loop: numba's min is slower)."""
-    best = values[0]
-    for value in values:
-        if value < best:
-            best = value
-    return best
+    """min(values) for a non-empty array without NaN.
+
+    Four running minima instead of one: each comparison then waits for the one four
+    elements back, not for the previous one (numba's own min is a single chain).
+    """
+    count = len(values)
+    a = b = c = d = values[0]
+    k = 0
+    while k + 3 < count:
+        if values[k] < a:
+            a = values[k]
+        if values[k + 1] < b:
+            b = values[k + 1]
+        if values[k + 2] < c:
+            c = values[k + 2]
+        if values[k + 3] < d:
+            d = values[k + 3]
+        k += 4
+    while k < count:
+        if values[k] < a:
+            a = values[k]
+        k += 1
+    return min(min(a, b), min(c, d))
 
 
 #: Kept samples gathered per block of the pruned sums (the block stays in the L1/L2 cache).
