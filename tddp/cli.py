@@ -383,6 +383,7 @@ def experiment(
 ):
     """Run conditions × trials in parallel; resumes the trials a results folder lacks."""
     from tddp.experiments import load_experiment, plot_results, run_experiment
+    from tddp.experiments.schema import folder_name
 
     try:
         _load_plugins(plugins)
@@ -393,7 +394,7 @@ def experiment(
                 f"{len(spec.conditions)} conditions × {spec.spec.trials} trials"
             )
             return
-        directory = out or Path("runs") / spec.name
+        directory = out or Path("runs") / folder_name(spec.name, "experiment")
         report = run_experiment(
             spec,
             directory,

@@ -20,7 +20,7 @@ from tddp.core import layout, registry
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.loader import LineMap, Location, pydantic_problems
 from tddp.core.protocols import ProcessContext, StageContext
-from tddp.core.schema import Stage, TaskSpec
+from tddp.core.schema import MAX_DIMENSIONS, Stage, TaskSpec
 
 
 def _bounds_array(values: dict[str, Any] | None) -> np.ndarray:
@@ -150,6 +150,34 @@ def _missing_stage(name: str, stages: dict[str, Stage]) -> str:
     return f"stage {name!r} does not exist{hint} (stages: {', '.join(stages)})"
 
 
+def _cycle_problems(digraph: nx.DiGraph, order: list[str], lines: LineMap) -> list[str]:
+    """One message naming the stages on cycles and the stages of one cycle; [] for a DAG.
+
+    Linear in the graph's size: strongly connected components find every stage on some
+    cycle, and one cycle is found by a depth-first search (never enumerating cycles, of
+    which a dense graph of a dozen stages has millions).
+    """
+    involved = {
+        s
+        for component in nx.strongly_connected_components(digraph)
+        if len(component) > 1 or digraph.has_edge(*(next(iter(component)),) * 2)
+        for s in component
+    }
+    if not involved:
+        return []
+    start = min(involved, key=order.index)
+    cycle = [u for u, _ in nx.find_cycle(digraph, source=start)]
+    shown = " -> ".join([*cycle, cycle[0]])
+    names = sorted(involved, key=order.index)
+    return [
+        lines.message(
+            ("processes",),
+            f"Circular dependencies exist among the following {len(names)} stage(s): "
+            f"{', '.join(names)} (for example {shown}); processes must form a DAG",
+        )
+    ]
+
+
 def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     """Check the graph and build every model and reward; raises :class:`GraphError`."""
     lines = lines or LineMap()
@@ -209,6 +237,15 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
         bounds += [stages[name].action_bounds for name in action_slices]
         state_dim = sum(stages[name].dim for name in state_slices)
         offset = state_dim + sum(stages[name].action_dim for name in action_slices)
+        if offset > MAX_DIMENSIONS:
+            problems.append(
+                lines.message(
+                    loc + ("from",),
+                    f"the process's input has {offset} dimensions (its stages' states and "
+                    f"actions); at most {MAX_DIMENSIONS} (see 'Limits' in docs/task-files.md)",
+                )
+            )
+            continue
         out = stages[process.output]
         context = ProcessContext(
             name=f"{'+'.join(process.inputs)}->{process.output}",
@@ -232,17 +269,7 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             )
         )
 
-    cycles = list(nx.simple_cycles(digraph))
-    if cycles:
-        involved = sorted({s for cycle in cycles for s in cycle}, key=list(spec.stages).index)
-        shown = " -> ".join(cycles[0] + [cycles[0][0]])
-        problems.append(
-            lines.message(
-                ("processes",),
-                f"Circular dependencies exist among the following {len(involved)} stage(s): "
-                f"{', '.join(involved)} (for example {shown}); processes must form a DAG",
-            )
-        )
+    problems.extend(_cycle_problems(digraph, list(spec.stages), lines))
 
     fed = {name for p in processes for name in p.inputs}
     for name, info in stages.items():

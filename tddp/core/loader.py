@@ -27,7 +27,7 @@ def dotted(loc: Location) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += ("." if out else "") + str(part)
+            out += ("." if out else "") + _short(str(part))
     return out or "(top level)"
 
 
@@ -54,43 +54,141 @@ class LineMap:
         return f"{where}: {dotted(loc)}: {text}"
 
 
-def _walk(
-    node: yaml.Node, loc: Location, lines: dict[Location, int], problems: list[str], source: str
-) -> None:
-    lines.setdefault(loc, node.start_mark.line + 1)
-    if isinstance(node, yaml.MappingNode):
-        seen: dict[str, int] = {}
-        for key_node, value_node in node.value:
-            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else str(key_node)
-            line = key_node.start_mark.line + 1
-            if key in seen and key != "<<":
-                problems.append(
-                    f"{source}:{line}: {dotted(loc + (key,))}: duplicate key "
-                    f"(first given on line {seen[key]}); each name may appear once"
+# Limits on what a task or experiment file may be (docs/task-files.md, "Limits"). Safe
+# YAML loaders bound alias expansion the same way: a few hundred bytes of nested aliases
+# otherwise expand into gigabytes before any field is checked.
+MAX_DOCUMENT_BYTES = 1_048_576
+"""Largest file read (1 MiB); task files are a few kilobytes."""
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists, counted after alias expansion."""
+MAX_NODES = 100_000
+"""Most values (mappings, lists, scalars) in a document after alias expansion."""
+_KEY_CHARS = 80  # longer keys are shortened in messages
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= _KEY_CHARS else text[: _KEY_CHARS - 1] + "…"
+
+
+class _Loader(yaml.SafeLoader):
+    """The safe loader, refusing deep nesting while composing and locating bad scalars."""
+
+    def __init__(self, text: str):
+        super().__init__(text)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        # PyYAML composes recursively; refusing at MAX_DEPTH keeps the stack shallow.
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None,
+                    None,
+                    f"nested more than {MAX_DEPTH} levels deep",
+                    self.peek_event().start_mark,
                 )
-            seen.setdefault(key, line)
-            lines[loc + (key,)] = line
-            _walk(value_node, loc + (key,), lines, problems, source)
-    elif isinstance(node, yaml.SequenceNode):
-        for index, item in enumerate(node.value):
-            lines[loc + (index,)] = item.start_mark.line + 1
-            _walk(item, loc + (index,), lines, problems, source)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, OverflowError, TypeError, IndexError, KeyError) as error:
+            # e.g. an empty `!!int`, `2001-13-01` as a date or an integer of 5000 digits
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read this value: {error}", node.start_mark
+            ) from None
+
+
+class _Walk:
+    """Records each field's line; refuses duplicate keys, recursive aliases and bombs."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.lines: dict[Location, int] = {}
+        self.problems: list[str] = []
+        self.nodes = 0
+
+    def fatal(self, node: yaml.Node, loc: Location, text: str) -> ValidationError:
+        return ValidationError(f"{self.source}:{node.start_mark.line + 1}: {dotted(loc)}: {text}")
+
+    def run(self, root: yaml.Node) -> None:
+        # Iterative, so neither nesting nor a recursive alias can exhaust the stack.
+        stack: list[tuple[yaml.Node, Location, frozenset[int]]] = [(root, (), frozenset())]
+        while stack:
+            node, loc, above = stack.pop()
+            self.nodes += 1
+            if self.nodes > MAX_NODES:
+                raise self.fatal(
+                    node,
+                    loc,
+                    f"the document expands to more than {MAX_NODES} values (through "
+                    "aliases, *name); write the values out or use fewer aliases",
+                )
+            if len(loc) > MAX_DEPTH:
+                raise self.fatal(
+                    node, loc, f"nested more than {MAX_DEPTH} levels deep (through aliases)"
+                )
+            self.lines.setdefault(loc, node.start_mark.line + 1)
+            if not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+                continue
+            if id(node) in above:
+                raise self.fatal(
+                    node,
+                    loc,
+                    "recursive alias: this value contains itself (an alias *name inside "
+                    "the value its anchor &name marks)",
+                )
+            inner = above | {id(node)}
+            children: list[tuple[yaml.Node, Location]] = []
+            if isinstance(node, yaml.MappingNode):
+                seen: dict[str, int] = {}
+                for key_node, value_node in node.value:
+                    if isinstance(key_node, yaml.ScalarNode):
+                        key = key_node.value
+                    else:  # a mapping or list as a key; never printed whole (it may be huge)
+                        key = f"<{key_node.id} key>"
+                    line = key_node.start_mark.line + 1
+                    if key in seen and key != "<<":
+                        self.problems.append(
+                            f"{self.source}:{line}: {dotted(loc + (key,))}: duplicate key "
+                            f"(first given on line {seen[key]}); each name may appear once"
+                        )
+                    seen.setdefault(key, line)
+                    self.lines[loc + (key,)] = line
+                    children.append((value_node, loc + (key,)))
+            else:
+                for index, item in enumerate(node.value):
+                    self.lines[loc + (index,)] = item.start_mark.line + 1
+                    children.append((item, loc + (index,)))
+            stack.extend((child, where, inner) for child, where in reversed(children))
 
 
 def read_yaml(path: str | Path) -> tuple[Any, LineMap]:
     """Parse a YAML file safely; returns the data and its line map.
 
-    Raises :class:`ValidationError` for a missing, binary, empty or malformed file.
+    Raises :class:`ValidationError` for a missing, binary, empty, oversized or malformed
+    file (see :data:`MAX_DOCUMENT_BYTES`, :data:`MAX_DEPTH`, :data:`MAX_NODES`).
     """
     source = str(path)
     try:
-        raw = Path(path).read_bytes()
+        with open(path, "rb") as stream:
+            raw = stream.read(MAX_DOCUMENT_BYTES + 1)
     except FileNotFoundError:
         raise ValidationError(f"{source}: no such file") from None
     except IsADirectoryError:
         raise ValidationError(f"{source}: is a directory, expected a YAML task file") from None
     except OSError as error:
         raise ValidationError(f"{source}: cannot be read: {error.strerror}") from None
+    except ValueError as error:  # an embedded NUL byte in the path
+        raise ValidationError(f"{source!r}: not a usable file name: {error}") from None
+    if len(raw) > MAX_DOCUMENT_BYTES:
+        raise ValidationError(
+            f"{source}: larger than {MAX_DOCUMENT_BYTES} bytes; task and experiment files "
+            "are a few kilobytes (see 'Limits' in docs/task-files.md)"
+        )
     if b"\x00" in raw:
         raise ValidationError(f"{source}: is a binary file, expected YAML text")
     try:
@@ -104,17 +202,26 @@ def read_yaml(path: str | Path) -> tuple[Any, LineMap]:
 
 def parse_yaml(text: str, source: str = "<string>") -> tuple[Any, LineMap]:
     """Parse YAML text with the safe loader; see :func:`read_yaml`."""
-    loader = yaml.SafeLoader(text)
+    if len(text) > MAX_DOCUMENT_BYTES:
+        raise ValidationError(f"{source}: larger than {MAX_DOCUMENT_BYTES} characters")
+    loader = None
     try:
+        loader = _Loader(text)
         node = loader.get_single_node()
         if node is None:
             raise ValidationError(
                 f"{source}: the file is empty; expected a mapping with at least 'name' and 'stages'"
             )
-        lines: dict[Location, int] = {}
-        problems: list[str] = []
-        _walk(node, (), lines, problems, source)
+        walk = _Walk(source)
+        walk.run(node)
         data = loader.construct_document(node)
+    except yaml.reader.ReaderError as error:
+        # Raised while the text is first read (control characters such as ESC), unmarked.
+        line = text.count("\n", 0, max(error.position, 0)) + 1
+        raise ValidationError(
+            f"{source}:{line}: YAML syntax error: character #x{error.character:04x} is not "
+            "allowed in YAML text (a control character); remove it"
+        ) from None
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         line = f":{mark.line + 1}" if mark is not None else ""
@@ -122,11 +229,14 @@ def parse_yaml(text: str, source: str = "<string>") -> tuple[Any, LineMap]:
         raise ValidationError(f"{source}{line}: YAML syntax error: {what}") from None
     except yaml.YAMLError as error:
         raise ValidationError(f"{source}: YAML error: {error}") from None
+    except RecursionError:  # a last guard; MAX_DEPTH normally refuses first
+        raise ValidationError(f"{source}: nested too deeply to read") from None
     finally:
-        loader.dispose()
-    if problems:
-        raise ValidationError(problems, source)
-    return data, LineMap(source, lines)
+        if loader is not None:
+            loader.dispose()
+    if walk.problems:
+        raise ValidationError(walk.problems, source)
+    return data, LineMap(source, walk.lines)
 
 
 def pydantic_problems(

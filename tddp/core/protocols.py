@@ -19,7 +19,11 @@ import pydantic
 class PluginConfig(pydantic.BaseModel):
     """Base of every plugin's ``Config``: unknown keys are errors and configs are frozen."""
 
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+    # No infinities or NaNs in any option: they validate as floats, then crash the sampler
+    # or the optimiser, or turn every reward into NaN, mid-run.
+    model_config = pydantic.ConfigDict(
+        extra="forbid", frozen=True, arbitrary_types_allowed=True, allow_inf_nan=False
+    )
 
 
 @dataclass(frozen=True)

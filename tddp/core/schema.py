@@ -26,16 +26,49 @@ PluginBlock = Annotated[dict[str, Any], Field(description="{plugin: NAME, ...its
 
 _STRICT = pydantic.ConfigDict(extra="forbid", populate_by_name=True)
 
+# What a task may hold (docs/task-files.md, "Limits"): beyond these, models allocate
+# O(D²) arrays, sampling overflows or messages become unreadable before anything useful
+# could happen, so the file is refused at validation instead.
+MAX_NAME = 200
+"""Longest task, stage or dimension name (characters)."""
+MAX_DIMENSIONS = 1000
+"""Most state dimensions of a stage, action dimensions of a stage, or inputs of a process."""
+MAX_STAGES = 1000
+"""Most stages (and so processes) of a task."""
+MAX_BOUND = 1e100
+"""Largest magnitude of a bound: ranges and their squares stay finite in float64."""
+
+
+def check_name(name: Any, what: str) -> str:
+    """``name`` if it is a usable name, else a ``ValueError`` saying why."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{what} names must be non-empty strings, got {name!r}")
+    if len(name) > MAX_NAME:
+        raise ValueError(
+            f"{what} name {name[:40]!r}… is {len(name)} characters long; at most {MAX_NAME}"
+        )
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        raise ValueError(f"{what} name {name!r} contains a control character")
+    return name
+
 
 def _check_bounds(values: dict[str, Bound], what: str) -> dict[str, Bound]:
+    if len(values) > MAX_DIMENSIONS:
+        raise ValueError(
+            f"{len(values)} {what}s; at most {MAX_DIMENSIONS} (see 'Limits' in docs/task-files.md)"
+        )
     for name, bound in values.items():
-        if not name or not isinstance(name, str):
-            raise ValueError(f"{what} names must be non-empty strings, got {name!r}")
+        check_name(name, what)
         if bound is None:
             continue
         low, high = bound
         if math.isnan(low) or math.isnan(high):
             raise ValueError(f"{what} {name!r}: bounds must be numbers, got [{low}, {high}]")
+        if not (abs(low) <= MAX_BOUND and abs(high) <= MAX_BOUND):
+            raise ValueError(
+                f"{what} {name!r}: bounds must be finite and within ±{MAX_BOUND:g}, got "
+                f"[{low}, {high}]; leave a dimension unbounded with null"
+            )
         if not low < high:
             raise ValueError(f"{what} {name!r}: low must be below high, got [{low}, {high}]")
     return values
@@ -95,7 +128,10 @@ class Process(pydantic.BaseModel):
     model_config = _STRICT
 
     inputs: list[str] = Field(
-        alias="from", min_length=1, description="Input stages, in the order of concatenation."
+        alias="from",
+        min_length=1,
+        max_length=MAX_STAGES,
+        description="Input stages, in the order of concatenation.",
     )
     output: str = Field(alias="to", description="The stage this process produces.")
     model: PluginBlock = Field(description="Model plugin block, F_n.")
@@ -120,7 +156,9 @@ class TaskSpec(pydantic.BaseModel):
 
     model_config = _STRICT
 
-    name: str = Field(min_length=1, description="Task name; recorded with every episode.")
+    name: str = Field(
+        min_length=1, max_length=MAX_NAME, description="Task name; recorded with every episode."
+    )
     description: str = Field(default="", description="Free text for people.")
     stages: dict[str, Stage] = Field(min_length=1, description="Stages by name.")
     processes: list[Process] = Field(default_factory=list, description="Processes (edges).")
@@ -136,6 +174,27 @@ class TaskSpec(pydantic.BaseModel):
     @classmethod
     def _blocks(cls, value):
         return _check_block(value)
+
+    @pydantic.field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        return check_name(value, "task")
+
+    @pydantic.field_validator("stages")
+    @classmethod
+    def _stages(cls, value: dict[str, Stage]) -> dict[str, Stage]:
+        if len(value) > MAX_STAGES:
+            raise ValueError(f"{len(value)} stages; at most {MAX_STAGES}")
+        for name in value:
+            check_name(name, "stage")
+        return value
+
+    @pydantic.field_validator("processes")
+    @classmethod
+    def _processes(cls, value: list[Process]) -> list[Process]:
+        if len(value) > MAX_STAGES:
+            raise ValueError(f"{len(value)} processes; at most {MAX_STAGES}")
+        return value
 
 
 def field_docs() -> dict[str, str]:

@@ -30,7 +30,7 @@ from tddp.core.loader import (
 )
 from tddp.core.schema import TaskSpec
 from tddp.core.task import Task
-from tddp.experiments.schema import Condition, ExperimentSpec, folder_name
+from tddp.experiments.schema import Block, Condition, ExperimentSpec, folder_name
 
 
 @dataclass
@@ -141,9 +141,14 @@ def _resolve(
     where = ("conditions", name)
     task_file = spec.task if condition.task is None else condition.task
     task_loc = ("task",) if condition.task is None else where + ("task",)
-    path = (folder / task_file).resolve()
+    try:
+        path = (folder / task_file).resolve()
+        found = path.is_file()
+    except (OSError, ValueError) as error:  # a name too long, a loop of links
+        problems.append(lines.message(task_loc, f"not a usable task file name: {error}"))
+        return None
     if str(path) not in tasks:
-        if not path.is_file():
+        if not found:
             problems.append(lines.message(task_loc, f"no such task file: {path}"))
             return None
         try:
@@ -169,7 +174,24 @@ def _resolve(
     except ValidationError as error:
         problems.extend(error.problems)
         return None
+    if task_spec.environment is not None and not _environment_builds(
+        checked, merged_lines, problems
+    ):
+        return None
     return ResolvedCondition(name, folder_name(name), merged, str(path), checked)
+
+
+def _environment_builds(task: Task, lines: LineMap, problems: list[str]) -> bool:
+    """Build and close the condition's environment, as `tddp validate` does: what its
+    constructor refuses (stages it does not know, `initial` for a produced stage...)
+    is found before any trial starts."""
+    try:
+        task.environment().close()
+    except (ValueError, TypeError, TddpError) as error:
+        plugin = task.spec.environment["plugin"]
+        problems.append(lines.message(("environment",), f"environment {plugin!r}: {error}"))
+        return False
+    return True
 
 
 def _apply(merged, condition, where, task_file, lines, origins, problems) -> dict[str, Any]:
@@ -215,8 +237,28 @@ def _check_kind(spec: ExperimentSpec, lines: LineMap, problems: list[str]) -> No
         )
 
 
-def check_executor(block: Mapping[str, Any], lines: LineMap, loc: Location = ("executor",)):
-    """The executor block's config, or a located :class:`ValidationError`."""
+def check_executor(
+    block: Mapping[str, Any],
+    lines: LineMap,
+    loc: Location = ("executor",),
+    allow_address: bool = True,
+):
+    """The executor block's config, or a located :class:`ValidationError`.
+
+    With ``allow_address=False`` (an experiment file's own block) an ``address`` is
+    refused: executors exchange pickled data with that host, so which host is trusted is
+    said on the command line (``--address``) or in code, never by the file.
+    """
+    if not allow_address and block.get("address") is not None:
+        raise ValidationError(
+            lines.message(
+                loc + ("address",),
+                "an experiment file cannot name a cluster address: the executor exchanges "
+                "pickled data with that host, so only a host you trust may be named; give "
+                "--address on the command line (or load_experiment(..., allow_address=True)); "
+                "see 'Trust' in docs/experiments.md",
+            )
+        )
     try:
         return registry.config_of("executor", block)
     except PluginError as error:
@@ -225,8 +267,21 @@ def check_executor(block: Mapping[str, Any], lines: LineMap, loc: Location = ("e
         raise ValidationError(pydantic_problems(error, lines, loc)) from None
 
 
-def load_experiment(path: str | Path) -> Experiment:
+def _check_random_planner(block: Block, lines: LineMap, problems: list[str]) -> None:
+    loc = ("offline", "random_planner")
+    try:
+        registry.config_of("planner", block)
+    except PluginError as error:
+        problems.append(lines.message(loc + ("plugin",), str(error)))
+    except pydantic.ValidationError as error:
+        problems.extend(pydantic_problems(error, lines, loc))
+
+
+def load_experiment(path: str | Path, allow_address: bool = False) -> Experiment:
     """A checked :class:`Experiment` from a YAML file.
+
+    ``allow_address``: accept an ``executor.address`` written in the file (trusting the
+    file's author with the host it names; see docs/experiments.md, "Trust").
 
     Raises :class:`ValidationError` whose ``problems`` name file, line and field, for the
     experiment file and for every condition's merged task.
@@ -260,9 +315,11 @@ def load_experiment(path: str | Path) -> Experiment:
             )
         )
     try:
-        check_executor(spec.executor, lines)
+        check_executor(spec.executor, lines, allow_address=allow_address)
     except ValidationError as error:
         problems.extend(error.problems)
+    if spec.offline is not None:
+        _check_random_planner(spec.offline.random_planner, lines, problems)
     tasks: dict[str, tuple[Any, LineMap]] = {}
     resolved = []
     for name, condition in spec.conditions.items():

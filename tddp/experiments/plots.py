@@ -28,6 +28,7 @@ from tddp.core.learning import warm_start  # noqa: E402
 from tddp.core.task import load_task  # noqa: E402
 from tddp.experiments.conditions import dimension  # noqa: E402
 from tddp.experiments.run import RESULT  # noqa: E402
+from tddp.experiments.schema import folder_name  # noqa: E402
 
 FORMATS = ("png", "svg")
 
@@ -355,7 +356,7 @@ def plot_results(
     written = []
     for name, figure in draw(directory, surface).items():
         for suffix in FORMATS:
-            path = out / f"{experiment['name']}-{name}.{suffix}"
+            path = out / f"{folder_name(str(experiment['name']), 'experiment')}-{name}.{suffix}"
             figure.savefig(path, dpi=120)
             written.append(path)
         plt.close(figure)

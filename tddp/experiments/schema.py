@@ -16,10 +16,31 @@ from pydantic import Field, field_validator
 Block = dict[str, Any]
 _FOLDER = re.compile(r"[^A-Za-z0-9._+-]+")
 
+# Bounds on the counts of an experiment (docs/experiments.md, "Limits"): the trial list
+# is built before the first trial runs, so a count of 1e9 would fill memory, not run.
+MAX_TRIALS = 10_000
+"""Most trials per condition."""
+MAX_EPISODES = 1_000_000
+"""Most episodes of a learning run or a model set."""
+MAX_CONDITIONS = 1_000
+"""Most conditions (and model sets) of an experiment."""
+MAX_NAME = 200
+"""Longest experiment, condition or model set name (characters)."""
 
-def folder_name(condition: str) -> str:
-    """The folder of a condition's trials: ``Grad/Full`` -> ``Grad-Full``."""
-    return _FOLDER.sub("-", condition).strip("-.") or "condition"
+
+def folder_name(name: str, fallback: str = "condition") -> str:
+    """A safe file name for ``name``: ``Grad/Full`` -> ``Grad-Full``, ``../..`` -> fallback.
+
+    Only letters, digits and ``._+-`` remain, never a leading or trailing ``-`` or ``.``,
+    so the result can neither climb out of a folder nor name an absolute path.
+    """
+    return _FOLDER.sub("-", name).strip("-.")[:MAX_NAME] or fallback
+
+
+def _path_text(value: str | None) -> str | None:
+    if value is not None and any(ord(c) < 32 for c in value):
+        raise ValueError(f"a file name cannot contain control characters (NUL...), got {value!r}")
+    return value
 
 
 class Strict(pydantic.BaseModel):
@@ -29,7 +50,9 @@ class Strict(pydantic.BaseModel):
 class Online(Strict):
     """On-line learning from scratch (Fig. 8, 9): every trial learns for ``episodes``."""
 
-    episodes: int = Field(ge=1, description="Episodes of each trial's learning run.")
+    episodes: int = Field(
+        ge=1, le=MAX_EPISODES, description="Episodes of each trial's learning run."
+    )
 
 
 class Offline(Strict):
@@ -37,11 +60,12 @@ class Offline(Strict):
 
     model_sets: dict[str, int] = Field(
         min_length=1,
+        max_length=MAX_CONDITIONS,
         description="Model set name -> episodes of random actions it is learned from "
         "(the paper's Model-1: 90, Model-2: 30).",
     )
     test_episodes: int = Field(
-        default=1, ge=1, description="Planned episodes per trial and model set."
+        default=1, ge=1, le=MAX_EPISODES, description="Planned episodes per trial and model set."
     )
     shared_models: bool = Field(
         default=True,
@@ -57,8 +81,12 @@ class Offline(Strict):
     @classmethod
     def _positive(cls, value: dict[str, int]) -> dict[str, int]:
         for name, episodes in value.items():
-            if episodes < 1:
-                raise ValueError(f"model set {name!r}: needs at least 1 episode, got {episodes}")
+            if len(name) > MAX_NAME:
+                raise ValueError(f"model set name {name[:40]!r}…: at most {MAX_NAME} characters")
+            if not 1 <= episodes <= MAX_EPISODES:
+                raise ValueError(
+                    f"model set {name!r}: needs 1 to {MAX_EPISODES} episodes, got {episodes}"
+                )
         return value
 
 
@@ -79,6 +107,8 @@ class Condition(Strict):
     override: Block | None = Field(
         default=None, description="Any other part of the task, deep-merged."
     )
+
+    _task = field_validator("task")(_path_text)
 
 
 class Surface(Strict):
@@ -103,11 +133,16 @@ class Plots(Strict):
 
 
 class ExperimentSpec(Strict):
-    name: str = Field(min_length=1)
+    name: str = Field(
+        min_length=1,
+        max_length=MAX_NAME,
+        description="Experiment name; its results folder and figures are named after it "
+        "(made a safe file name).",
+    )
     description: str = ""
     task: str = Field(description="The task file (relative to the experiment file).")
     kind: Literal["offline", "online"]
-    trials: int = Field(ge=1, description="Trials per condition.")
+    trials: int = Field(ge=1, le=MAX_TRIALS, description="Trials per condition.")
     seed: int = Field(default=0, ge=0, description="Root seed of every trial's seed.")
     online: Online | None = None
     offline: Offline | None = None
@@ -115,11 +150,13 @@ class ExperimentSpec(Strict):
         default=None,
         description="Overrides applied to every condition before its own.",
     )
-    conditions: dict[str, Condition | None] = Field(min_length=1)
+    conditions: dict[str, Condition | None] = Field(min_length=1, max_length=MAX_CONDITIONS)
     executor: Block = Field(
         default_factory=lambda: {"plugin": "local"}, description="Executor plugin block."
     )
     plots: Plots = Field(default_factory=Plots)
+
+    _task = field_validator("task")(_path_text)
 
     @field_validator("executor")
     @classmethod
@@ -133,6 +170,8 @@ class ExperimentSpec(Strict):
     def _folders(cls, value: dict[str, Condition | None]) -> dict[str, Condition | None]:
         seen: dict[str, str] = {}
         for name in value:
+            if len(name) > MAX_NAME:
+                raise ValueError(f"condition name {name[:40]!r}…: at most {MAX_NAME} characters")
             folder = folder_name(name)
             if folder in seen:
                 raise ValueError(

@@ -75,6 +75,8 @@ class PouringEnvironment(tddp.Environment):
 
     def __init__(self, config: Config, task=None):
         super().__init__(config, task)
+        if task is not None:
+            self._check_stages(task)
         self.episode = PouringEpisode(
             material=config.material,
             receiver=config.receiver,
@@ -83,6 +85,29 @@ class PouringEnvironment(tddp.Environment):
             record=False,
         )
         self._next = None
+
+    def _check_stages(self, task) -> None:
+        """The task's stages, state and action names must be this decomposition's."""
+        wanted = stages.STAGE_DIMS[self.config.decomposition]
+        graph = task.graph
+        if list(graph.stages) != list(wanted):
+            raise ValueError(
+                f"pouring {self.config.decomposition}: the task's stages are "
+                f"{', '.join(graph.stages)}; this decomposition observes {', '.join(wanted)}"
+            )
+        for name, dims in wanted.items():
+            info = graph.stages[name]
+            if info.context.state_names != dims:
+                raise ValueError(
+                    f"pouring {self.config.decomposition}: stage {name!r} has state "
+                    f"{list(info.context.state_names)}; the environment observes {list(dims)}"
+                )
+            actions = stages.ACTION_NAMES.get(name, ())
+            if info.action_names != actions:
+                raise ValueError(
+                    f"pouring: stage {name!r} has action {list(info.action_names)}; the "
+                    f"environment takes {list(actions)}"
+                )
 
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         try:

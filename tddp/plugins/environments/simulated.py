@@ -81,6 +81,27 @@ class SimulatedEnvironment(Environment):
                         f"its truth under environment.truth.{stage}"
                     )
                 self.truth[stage] = process.model
+        for stage, state in config.initial.items():
+            if stage not in graph.stages or stage in graph.producer:
+                raise ValueError(
+                    f"initial given for {stage!r}, which is not a root stage (the stages "
+                    f"observed at the start: {', '.join(graph.roots)})"
+                )
+            task.state_vector(stage, state)  # names every missing or unknown dimension
+        for stage, std in config.noise.items():
+            if stage not in graph.producer:
+                raise ValueError(
+                    f"noise given for {stage!r}, which no process produces "
+                    f"(produced stages: {', '.join(graph.producer) or 'none'})"
+                )
+            values = np.asarray(std, float).reshape(-1)
+            dim = graph.stages[stage].dim
+            if values.size not in (1, dim) or isinstance(std, list) and values.size != dim:
+                raise ValueError(
+                    f"noise of {stage!r}: one std or {dim} (one per dimension), got {values.size}"
+                )
+            if np.any(values < 0):
+                raise ValueError(f"noise of {stage!r}: standard deviations must be >= 0")
         for stage in graph.roots:
             info = graph.stages[stage]
             if stage not in config.initial and np.isnan(info.context.state_bounds).any():

@@ -13,6 +13,7 @@ from typing import Any
 
 from pydantic import Field
 
+from tddp.core.errors import TddpError
 from tddp.core.registry import executor
 from tddp.plugins.executors.base import (
     Executor,
@@ -64,7 +65,12 @@ class DaskExecutor(Executor):
             return self._client
         distributed = _distributed()
         if self.config.address is not None:
-            self._client = distributed.Client(self.config.address)
+            try:
+                self._client = distributed.Client(self.config.address)
+            except (OSError, TimeoutError, ValueError) as error:
+                raise TddpError(
+                    f"dask: cannot reach the scheduler at {self.config.address!r}: {error}"
+                ) from None
         else:
             with single_threaded_environment():
                 self._cluster = distributed.LocalCluster(

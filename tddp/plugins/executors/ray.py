@@ -7,6 +7,7 @@ from typing import Any
 
 from pydantic import Field
 
+from tddp.core.errors import TddpError
 from tddp.core.registry import executor
 from tddp.plugins.executors.base import (
     SINGLE_THREAD,
@@ -65,7 +66,12 @@ class RayExecutor(Executor):
                 options["address"] = self.config.address
             else:
                 options["num_cpus"] = self.config.workers or default_workers()
-            ray.init(**options)
+            try:
+                ray.init(**options)
+            except (OSError, TimeoutError, ValueError) as error:  # ConnectionError is an OSError
+                raise TddpError(
+                    f"ray: cannot reach the cluster at {self.config.address!r}: {error}"
+                ) from None
             self._started = True
         return ray
 

@@ -40,6 +40,7 @@ from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
+from tddp.core.schema import MAX_DIMENSIONS
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
@@ -462,15 +463,36 @@ class LWRModel(Model):
                 inputs, outputs = data["inputs"], data["outputs"]
         except (OSError, ValueError, KeyError) as error:
             raise TddpError(f"{path}: not a readable lwr model file ({error})") from error
+        if not isinstance(meta, dict):
+            raise TddpError(f"{path}: not a readable lwr model file (its meta is not an object)")
         if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
             raise TddpError(
                 f"{path}: expected a {FILE_FORMAT} file of version "
                 f"{FILE_VERSION}, got {meta.get('format')!r} {meta.get('version')!r}"
             )
+        try:
+            return cls._from_file(meta, inputs, outputs)
+        except pydantic.ValidationError as error:
+            first = error.errors(include_url=False)[0]
+            where = ".".join(map(str, first["loc"])) or "config"
+            raise TddpError(
+                f"{path}: malformed lwr model file: meta.config.{where}: {first['msg']}"
+            ) from None
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError, TddpError) as error:
+            what = f"missing {error}" if isinstance(error, KeyError) else str(error)
+            raise TddpError(f"{path}: malformed lwr model file: {what}") from None
+
+    @classmethod
+    def _from_file(cls, meta: dict, inputs: np.ndarray, outputs: np.ndarray) -> LWRModel:
         config = cls.Config.model_validate(meta["config"])
         model_ = cls(config, _context_from_json(meta.get("context")))
         if model_.input_dim is None and meta.get("input_dim") is not None:
-            model_._set_dims(meta["input_dim"], meta["output_dim"])
+            dims = (meta["input_dim"], meta["output_dim"])
+            if not all(isinstance(d, int) and 1 <= d <= MAX_DIMENSIONS for d in dims):
+                raise ValueError(f"dimensions {dims}: expected integers 1..{MAX_DIMENSIONS}")
+            model_._set_dims(*dims)
+        if inputs.dtype.kind not in "fiu" or outputs.dtype.kind not in "fiu":
+            raise ValueError(f"samples of dtype {inputs.dtype}, {outputs.dtype}; expected numbers")
         if len(inputs):
             model_.update(inputs, outputs)
         return model_
@@ -502,6 +524,8 @@ def _context_from_json(fields: dict | None) -> ProcessContext | None:
     values = dict(fields)
     for key in ("inputs", "input_names", "output_names"):
         values[key] = tuple(values[key])
+        if len(values[key]) > MAX_DIMENSIONS:
+            raise ValueError(f"context.{key}: {len(values[key])} names; at most {MAX_DIMENSIONS}")
     for key in ("input_bounds", "output_bounds"):
         values[key] = np.array(
             [[np.nan if v is None else v for v in row] for row in values[key]], dtype=float

@@ -25,13 +25,16 @@ class CMAPlanner(Planner):
 
     class Config(PluginConfig):
         population: int | None = Field(
-            default=None, ge=2, description="Population size (default pycma's 4+3·ln K)."
+            default=None, ge=2, le=10_000, description="Population size (default pycma's 4+3·ln K)."
         )
         budget: int = Field(
             default=300, ge=1, description="Most J evaluations (the authors' maxfevals)."
         )
         sigma: float = Field(
-            default=0.5, gt=0, description="Initial step, as a fraction of each action range."
+            default=0.5,
+            gt=0,
+            le=10,
+            description="Initial step, as a fraction of each action range (at most 10).",
         )
         diagonal: bool = Field(
             default=False, description="Diagonal covariance only (pycma CMA_diagonal)."

@@ -15,7 +15,10 @@ class RandomPlanner(Planner):
     """Samples ``samples`` action sequences within the bounds, keeps the best by J."""
 
     class Config(PluginConfig):
-        samples: int = Field(default=100, ge=1, description="How many uniform samples (K).")
+        # Bounded: the samples are one (K, actions) array, evaluated in one batch.
+        samples: int = Field(
+            default=100, ge=1, le=100_000, description="How many uniform samples (K)."
+        )
 
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         candidates = problem.random(rng, self.config.samples)

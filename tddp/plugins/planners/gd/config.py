@@ -45,7 +45,7 @@ class GradientConfig(PluginConfig):
         ge=0,
         description="Best references used as extra gradient candidates (0 = only ∂J/∂a).",
     )
-    points: int = Field(default=6, ge=1, description="Reference points per stage.")
+    points: int = Field(default=6, ge=1, le=10_000, description="Reference points per stage.")
     database_points: int = Field(
         default=3, ge=0, description="Points replaced by database samples before each plan."
     )
@@ -69,6 +69,7 @@ class GradientConfig(PluginConfig):
     init_samples: int = Field(
         default=20,
         ge=1,
+        le=100_000,
         description="Random action sequences scored alongside the database ones.",
     )
     step_rule: StepRule = Field(
@@ -85,7 +86,7 @@ class GradientConfig(PluginConfig):
         default=0.2, gt=0, description="Largest line-search step (fraction of range)."
     )
     shrink: float = Field(default=0.5, gt=0, lt=1, description="Line-search step ratio.")
-    tries: int = Field(default=4, ge=1, description="Line-search step sizes.")
+    tries: int = Field(default=4, ge=1, le=100, description="Line-search step sizes.")
     extrapolate: bool = Field(
         default=True,
         description="The line search also tries the plan moved by 1, 2 and 4 times "
