@@ -99,6 +99,11 @@ class MergedLines(LineMap):
         for cut in range(len(loc), 0, -1):
             if loc[:cut] in self.origins:
                 return loc[:cut], self.origins[loc[:cut]]
+        # A check of a whole mapping (a stage's state) where a condition set one entry.
+        for task_loc, origin in self.origins.items() if loc else ():
+            extra = len(task_loc) - len(loc)
+            if extra > 0 and task_loc[: len(loc)] == loc and len(origin) > extra:
+                return loc, origin[:-extra]
         return None
 
     def line(self, loc: Location) -> int | None:
