@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -303,12 +304,26 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
         if default is None:
             return None
         spec = {**default, **spec}
-    figure, axes = plt.subplots(1, len(chosen), figsize=(5.2 * len(chosen), 4.4), squeeze=False)
-    for axis, result in zip(axes[0], chosen, strict=True):
-        database = _surface_database(Path(directory), result)
-        data = estimate_surface(
-            result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid", 25)
-        )
+    estimates = []
+    for result in chosen:
+        try:
+            database = _surface_database(Path(directory), result)
+            data = estimate_surface(
+                result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid", 25)
+            )
+        except TddpError as error:  # e.g. too few episodes for a learned model to predict
+            warnings.warn(
+                f"surface of {result['condition']} (trial {result['trial']}) not drawn: {error}",
+                stacklevel=2,
+            )
+            continue
+        estimates.append((result, data))
+    if not estimates:
+        return None
+    figure, axes = plt.subplots(
+        1, len(estimates), figsize=(5.2 * len(estimates), 4.4), squeeze=False
+    )
+    for axis, (result, data) in zip(axes[0], estimates, strict=True):
         mesh = axis.contourf(data["x"], data["y"], data["value"], levels=20, cmap="viridis")
         axis.scatter(
             data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",

@@ -5,6 +5,7 @@ choose the host the executor talks to."""
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import pytest
@@ -195,3 +196,26 @@ def test_a_hostile_name_writes_only_inside_the_results_folder(tmp_path, monkeypa
     figures = plot_results(results)
     assert figures and all(f.is_relative_to(results / "figures") for f in figures)
     assert all(f.name.startswith("escaped-") for f in figures)
+
+
+# -- plotting what can be plotted ----------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "task, episodes",
+    [(TASK, 2), (TASK.parents[1].parent / "examples" / "tasks" / "toy-chain.yaml", 3)],
+    ids=["too-few-episodes-for-lwr", "analytic-models-only"],
+)
+def test_plotting_draws_what_it_can_and_says_what_it_cannot(task, episodes, tmp_path):
+    path = tmp_path / "exp.yaml"
+    path.write_text(OFFLINE.replace(str(TASK), str(task)).replace("{M: 2}", f"{{M: {episodes}}}"))
+    out = tmp_path / "out"
+    report = run_experiment(load_experiment(path), out, {"plugin": "local", "workers": 0})
+    assert not report.failed
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        figures = plot_results(out)
+    assert any(f.name == "tiny-bars.png" for f in figures)
+    drawn = any("surface" in f.name for f in figures)
+    said = [str(w.message) for w in caught if "not drawn" in str(w.message)]
+    assert drawn or said, "the surface was neither drawn nor reported"
