@@ -215,7 +215,16 @@ def structural(data, rng, experiment: bool):
             value = pick(rng, ["a\x00b.yaml", "../" * 4000 + "t.yaml", "/dev/zero", "/etc"])
             conditions[next(iter(conditions))] = {"task": value}
     elif kind == "address":
-        data["executor"] = {"plugin": pick(rng, ["dask", "ray"]), "address": "tcp://10.0.0.1:1"}
+        data["executor"] = pick(
+            rng,
+            [
+                {"plugin": pick(rng, ["dask", "ray"]), "address": "tcp://10.0.0.1:1"},
+                {"plugin": ["local"]},
+                {"plugin": "nope"},
+                {"plugin": "local", "workers": 10**9},
+                "local",
+            ],
+        )
     elif kind == "override":
         conditions = data.get("conditions")
         if isinstance(conditions, dict) and conditions:

@@ -202,6 +202,8 @@ def config_of(kind: str, block: Mapping[str, Any]) -> tuple[Entry, pydantic.Base
         raise PluginError(f"a {kind} block must be a mapping with a 'plugin' key, got {block!r}")
     if "plugin" not in block:
         raise PluginError(f"a {kind} block needs a 'plugin' key naming a registered {kind}")
+    if not isinstance(block["plugin"], str):
+        raise PluginError(f"a {kind} plugin is named by a string, got {block['plugin']!r:.80}")
     options = {k: v for k, v in block.items() if k != "plugin"}
     entry = lookup(kind, block["plugin"])
     return entry, entry.factory.Config.model_validate(options)

@@ -68,6 +68,12 @@ def test_the_base_experiment_is_valid(tmp_path):
             "model_sets: {M: 2}\n  random_planner: {plugin: random, typo: 1}",
             r"offline\.random_planner\.typo: unknown key",
         ),
+        (
+            "model_sets: {M: 2}",
+            "model_sets: {M: 2}\n  random_planner: {plugin: [random]}",
+            r"offline\.random_planner\.plugin: a planner plugin is named by a string",
+        ),
+        ("  A:\n", "  A:\nexecutor: {plugin: {a: 1}}\n", r":9: executor\.plugin: .*by a string"),
         ("trials: 1", "trials: 1.0e+9", rf":4: trials: .*less than or equal to {MAX_TRIALS}"),
         ("trials: 1", "trials: 1000000000", r":4: trials: "),
         ("{M: 2}", "{M: 1000000000000}", r"model_sets: .*needs 1 to 1000000 episodes"),
