@@ -45,6 +45,7 @@ class DaskExecutor(Executor):
         workers: int | None = Field(
             default=None,
             ge=1,
+            le=1024,  # processes started on this machine
             description="Worker processes of the LocalCluster (default: the cores); "
             "with an address, the cluster's own workers are used.",
         )

@@ -42,6 +42,7 @@ class LocalExecutor(Executor):
         workers: int | None = Field(
             default=None,
             ge=0,
+            le=1024,  # processes started on this machine
             description="Worker processes (default: the cores this process may use); "
             "0 runs every item in this process, one after the other.",
         )

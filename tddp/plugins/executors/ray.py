@@ -40,6 +40,7 @@ class RayExecutor(Executor):
         workers: int | None = Field(
             default=None,
             ge=1,
+            le=1024,  # processes started on this machine
             description="CPUs of the local instance (default: the cores).",
         )
 
