@@ -21,7 +21,8 @@ Each case runs in a forked child (the parent imports tddp once) with ``RLIMIT_AS
 3 GB; the parent kills it at 20 s. Outcomes: ``valid`` (exit 0), ``refused`` (exit 1 or 2
 with a message, no traceback), ``traceback``, ``over-limit`` (killed at 20 s, or a
 ``MemoryError`` at 3 GB) and ``signal`` (the child died of a signal). Non-clean cases are
-kept under bench/results/fuzz-cases/ for replay; the counts go to bench/results/fuzz.json.
+kept under bench/results/NAME-cases/ for replay; the counts go to bench/results/NAME.json
+(``--name``, default ``fuzz``).
 """
 
 from __future__ import annotations
@@ -427,12 +428,13 @@ def main() -> None:
     parser.add_argument("--tasks", type=int, default=1000, help="Mutated task files.")
     parser.add_argument("--experiments", type=int, default=200, help="Mutated experiments.")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--name", default="fuzz", help="Results: bench/results/NAME.json.")
     args = parser.parse_args()
     os.environ.setdefault("_TYPER_STANDARD_TRACEBACK", "1")  # plain tracebacks, greppable
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     rng = np.random.default_rng(args.seed)
-    kept = RESULTS / "fuzz-cases"
+    kept = RESULTS / f"{args.name}-cases"
     shutil.rmtree(kept, ignore_errors=True)
     rows, details = [], []
     with tempfile.TemporaryDirectory(prefix="tddp-fuzz-") as scratch:
@@ -471,7 +473,7 @@ def main() -> None:
     clean = [r[2] + r[3] for r in rows]  # valid or refused
     print(f"clean (valid or refused): {dict(zip([r[0] for r in rows], clean, strict=True))}")
     report(
-        "fuzz",
+        args.name,
         columns,
         rows,
         {"seed": args.seed, "limits": {"seconds": SECONDS, "bytes": MEMORY}, "cases": details},
