@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -397,3 +398,53 @@ def test_malformed_model_files_give_a_clean_error(meta, match, tmp_path):
     np.savez(path, **arrays)
     with pytest.raises(TddpError, match=match):
         LWRModel.load(path)
+
+
+# -- any hostile value anywhere: refused, or it runs ------------------------------------
+
+HOSTILE_VALUES = st.sampled_from(
+    [float("inf"), float("-inf"), float("nan"), 1e308, -1e308, 1e12, 0, -1, 0.0, 2**64, "",
+     "x" * 300, None, [], {}, [1.0, -1.0], [float("nan"), 1.0], {"plugin": "os.system"},
+     {"plugin": [1]}, True, "\x1b[2J"]
+)  # fmt: skip
+
+
+def _locations(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _locations(value, prefix + (key,))
+    elif isinstance(node, list):
+        for index, value in enumerate(node):
+            yield from _locations(value, prefix + (index,))
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data(), HOSTILE_VALUES)
+def test_a_hostile_value_anywhere_is_refused_or_learns(data, value):
+    import copy
+
+    base = yaml.safe_load(TOY)
+    where = data.draw(st.sampled_from(list(_locations(base))[1:]))
+    mutated = copy.deepcopy(base)
+    parent = mutated
+    for part in where[:-1]:
+        parent = parent[part]
+    parent[where[-1]] = value
+    try:
+        task = tddp.load_task(mutated)
+        environment = task.environment()
+    except ValidationError as error:
+        assert all(p.startswith("<task>") for p in error.problems), error.problems
+        return
+    except (ValueError, TddpError) as error:  # what `tddp validate` reports for the environment
+        assert str(error)
+        return
+    environment.close()
+    # validated: two episodes must run (or be recorded as failed episodes), never raise
+    import tempfile
+
+    from tddp.core.learning import learn
+
+    with tempfile.TemporaryDirectory(prefix="tddp-hostile-") as scratch:
+        learn(task, 2, Path(scratch) / "episodes.sqlite", seed=0, progress=False)
