@@ -1,3 +1,3 @@
 """Standard planners."""
 
-from tddp.plugins.planners import cma, episode_cma, gd, random  # noqa: F401
+from tddp.plugins.planners import cma, episode_cma, gd, ilqr, random  # noqa: F401
