@@ -11,4 +11,5 @@ conditions:
   Sum/Grad:
   Sum/Grad/NoNoise: {planner: {noise: false}}
   Sum/CMA: {planner: {plugin: cma}}
+  Sum/iLQR: {planner: {plugin: ilqr}}
   UCB/Grad: {evaluation: {kind: ucb, f_ucb: 1.0}}

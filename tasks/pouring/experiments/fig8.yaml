@@ -10,4 +10,5 @@ conditions:
   Sum/Grad:                                      # the task's own: sum of E[R], gd with noise
   Sum/Grad/NoNoise: {planner: {noise: false}}
   Sum/CMA: {planner: {plugin: cma}}
+  Sum/iLQR: {planner: {plugin: ilqr}}                    # beyond the paper: Gauss-Newton steps, no noise
   UCB/Grad: {evaluation: {kind: ucb, f_ucb: 1.0}}
