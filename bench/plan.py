@@ -7,7 +7,9 @@ after. The true processes are fixed smooth nonlinear functions; LWR models are l
 from 90 (Model-1) and 30 (Model-2) random episodes of them, which also fill the database.
 For every condition × seed the plan is made on the learned models and its actions are
 scored on the true functions; the true optimum is found by a dense grid plus local
-refinement. Reports plan time (median, min, max) and true J (mean, min, max).
+refinement. Each condition first makes one untimed warm-up plan (imports, compiled
+kernels, caches), so that the times are those of a running planner. Reports plan
+time (median, min, max) and true J (mean, min, max).
 ``--profile N`` also prints the N most expensive functions (cumulative time, cProfile)
 of each condition's plan calls; the times then include the profiler's overhead.
 """
@@ -192,7 +194,10 @@ CONDITIONS = {
     "Grad/Single": ({"plugin": "gd", "criteria": ["evaluation"]}, True),
     "CMA/DBInit": ({"plugin": "cma"}, True),
     "CMA/NoDBInit": ({"plugin": "cma", "database_init": False}, True),
+    "iLQR/DBInit": ({"plugin": "ilqr"}, True),
 }
+#: Seed of the untimed plan made first in every condition (imports, compilation, caches).
+WARM_UP_SEED = 10_000
 
 
 def main(argv=None):
@@ -218,6 +223,8 @@ def main(argv=None):
             if block["plugin"] == "gd":
                 block = {**block, **extra}
             task, database = tasks[expectation]
+            warm_up = task.planner(block)
+            task.plan("x0", START, database=database, seed=WARM_UP_SEED, planner=warm_up)
             times, values, predicted = [], [], []
             profile = cProfile.Profile() if args.profile else None
             for seed in range(args.seeds):
