@@ -12,6 +12,9 @@ kernels, caches), so that the times are those of a running planner. Reports plan
 time (median, min, max) and true J (mean, min, max).
 ``--profile N`` also prints the N most expensive functions (cumulative time, cProfile)
 of each condition's plan calls; the times then include the profiler's overhead.
+Every condition is also compared with ``--baseline`` (Grad/Full) seed by seed: the mean
+paired difference of true J with a bootstrap 95 % interval, and the ratio of median
+times (the ``paired`` table).
 """
 
 from __future__ import annotations
@@ -200,12 +203,52 @@ CONDITIONS = {
 WARM_UP_SEED = 10_000
 
 
+def paired(values, base, rng, resamples=10_000):
+    """Mean paired difference values − base over seeds, with a bootstrap 95 % interval."""
+    diff = np.asarray(values) - np.asarray(base)
+    means = diff[rng.integers(0, len(diff), (resamples, len(diff)))].mean(axis=1)
+    return float(diff.mean()), np.percentile(means, [2.5, 97.5]).tolist()
+
+
+def comparisons(raw: dict, baseline: str, models: list[str]) -> list[dict]:
+    """Every condition against ``baseline`` on the same seeds: Δ true J and time ratio."""
+    rng = np.random.default_rng(0)
+    out = []
+    for model_name in models:
+        base = raw.get(f"{model_name} {baseline}")
+        if base is None:
+            continue
+        for key, run in raw.items():
+            name = key[len(model_name) + 1 :]
+            if not key.startswith(model_name + " ") or name == baseline:
+                continue
+            mean, interval = paired(run["true_j"], base["true_j"], rng)
+            out.append(
+                {
+                    "models": model_name,
+                    "condition": name,
+                    "baseline": baseline,
+                    "Δ true J": mean,
+                    "95 % CI": interval,
+                    "median time ratio": float(
+                        np.median(run["seconds"]) / np.median(base["seconds"])
+                    ),
+                }
+            )
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--samples", type=int, nargs="+", default=[90, 30])
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
     parser.add_argument("--extra", default="{}", help="JSON options added to every gd block")
+    parser.add_argument(
+        "--baseline",
+        default="Grad/Full",
+        help="condition the others are compared with, seed by seed (paired table)",
+    )
     parser.add_argument(
         "--profile", type=int, default=0, metavar="N", help="print the N costliest functions"
     )
@@ -214,9 +257,10 @@ def main(argv=None):
 
     extra = json.loads(args.extra)
     _, optimum = true_optimum(START)
-    rows, raw = [], {}
+    rows, raw, models = [], {}, []
     for samples in args.samples:
         model_name = {90: "Model-1", 30: "Model-2"}.get(samples, f"{samples} samples")
+        models.append(model_name)
         tasks = {flag: learned_task(samples, flag) for flag in (True, False)}
         for name in args.conditions:
             block, expectation = CONDITIONS[name]
@@ -272,13 +316,28 @@ def main(argv=None):
         "max true J",
         "mean predicted J",
     ]
+    paired_rows = comparisons(raw, args.baseline, models)
     report(
         "plan",
         columns,
         rows,
-        {"true_optimum": optimum, "seeds": args.seeds, "start": START.tolist(), "runs": raw},
+        {
+            "true_optimum": optimum,
+            "seeds": args.seeds,
+            "start": START.tolist(),
+            "paired": paired_rows,
+            "runs": raw,
+        },
     )
     print(f"true optimum J = {optimum:.4f}")
+    if paired_rows:
+        print(f"\npaired over {args.seeds} seeds against {args.baseline} (bootstrap 95 % CI):")
+        for row in paired_rows:
+            low, high = row["95 % CI"]
+            print(
+                f"  {row['models']} {row['condition']}: Δ true J {row['Δ true J']:+.4f} "
+                f"[{low:+.4f}, {high:+.4f}], median time × {row['median time ratio']:.2f}"
+            )
 
 
 if __name__ == "__main__":
