@@ -281,6 +281,6 @@ def test_the_learning_loop_runs_with_ilqr_and_starts_from_the_database(tmp_path)
         past = database_actions(problem, database, 10)
         assert len(past)
         planner = task.planner({"plugin": "ilqr", "init_samples": 1})
-        start, _ = planner.start(problem, database, np.random.default_rng(0))
+        [(start, _)] = planner.starts(problem, database, np.random.default_rng(0))
         values = problem.evaluate(np.vstack([start, past]), gradient=False).value
         assert values[0] >= values[1:].max()

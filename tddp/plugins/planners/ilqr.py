@@ -78,6 +78,11 @@ class GaussNewtonPlanner(Planner):
         init_samples: int = Field(
             default=20, ge=1, description="Random action sequences scored for the start."
         )
+        starts: int = Field(
+            default=1,
+            ge=1,
+            description="Iterate from this many of the best scored sequences; keep the best.",
+        )
 
     def plan(self, problem, stage, belief, database, rng):
         if problem.dim == 0:  # nothing left to choose
@@ -85,23 +90,28 @@ class GaussNewtonPlanner(Planner):
             return problem.to_plan(np.zeros(0), value, planner="ilqr")
         if not problem.ready:
             return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="ilqr")
-        start, from_database = self.start(problem, database, rng)
-        actions, value, info = self.iterate(problem, start)
-        info["from_database"] = from_database
+        best = None
+        for start, from_database in self.starts(problem, database, rng):
+            actions, value, info = self.iterate(problem, start)
+            if best is None or value > best[1]:
+                info["from_database"] = from_database
+                best = actions, value, info
+        actions, value, info = best
         return problem.to_plan(
             actions, value, iterations=info["iterations"], planner="ilqr", info=info
         )
 
-    def start(self, problem, database, rng) -> tuple[np.ndarray, bool]:
-        """The best of past and random action sequences under J; (K,), from the database."""
+    def starts(self, problem, database, rng) -> list[tuple[np.ndarray, bool]]:
+        """The ``starts`` best of past and random action sequences under J: [(actions (K,),
+        whether it came from the database)], best first."""
         config = self.config
         past = np.zeros((0, problem.dim))
         if config.database_init:
             past = database_actions(problem, database, config.init_episodes, config.init_min_reward)
         candidates = np.concatenate([past, problem.random(rng, config.init_samples)])
         values = problem.evaluate(candidates, gradient=False).value
-        best = int(np.argmax(values))
-        return candidates[best].copy(), bool(best < len(past))
+        order = np.argsort(-values, kind="stable")[: config.starts]
+        return [(candidates[i].copy(), bool(i < len(past))) for i in order]
 
     def iterate(self, problem, actions: np.ndarray) -> tuple[np.ndarray, float, dict[str, Any]]:
         """Gauss-Newton iterations from ``actions`` (K,). Returns (actions, J, info)."""
