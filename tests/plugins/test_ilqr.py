@@ -12,7 +12,6 @@ from scipy.optimize import minimize
 
 import tddp
 from tddp.core.evaluation import Criterion, ExpectedReward
-from tddp.core.plan_gd import database_actions
 from tddp.plugins.planners.ilqr_boxqp import box_qp
 from tddp.plugins.planners.ilqr_expansion import gauss_newton
 
@@ -129,7 +128,7 @@ def test_with_active_bounds_the_bounded_optimum_of_l_bfgs_b(graph, seed):
     on_bound = np.isclose(np.abs(reference), 0.2, atol=1e-9)
     assert on_bound.any(), "test task must have an active bound"
     planner = task.planner({"plugin": "ilqr"})
-    plan = planner.plan(problem, problem.stage, problem.belief, None, np.random.default_rng(seed))
+    plan = planner.plan(problem, None, np.random.default_rng(seed))
     assert plan.value >= value - 1e-9
     assert np.allclose(plan.vector, reference, atol=1e-5)
     assert np.all(np.abs(plan.vector) <= 0.2)
@@ -179,7 +178,7 @@ def nonlinear_task(noise):
 def test_on_nonlinear_function_models_it_never_ends_below_its_start(seed, noise):
     task, problem = known_problem(nonlinear_task(noise), seed)
     planner = task.planner()
-    plan = planner.plan(problem, problem.stage, problem.belief, None, np.random.default_rng(seed))
+    plan = planner.plan(problem, None, np.random.default_rng(seed))
     assert plan.value >= plan.info["start"]
     # The reported J is that of the returned actions, which are within the bounds.
     again = problem.evaluate(plan.vector[None], gradient=False).value[0]
@@ -259,11 +258,11 @@ class Delegating(Criterion):
 def test_ucb_tasks_plan_and_other_criteria_are_refused():
     task, problem = known_problem(chain_task(1, noise=1e-2, evaluation={"kind": "ucb"}))
     planner = task.planner({"plugin": "ilqr"})
-    plan = planner.plan(problem, problem.stage, problem.belief, None, np.random.default_rng(0))
+    plan = planner.plan(problem, None, np.random.default_rng(0))
     assert plan.value >= plan.info["start"]
     problem.criterion = Delegating()
     with pytest.raises(tddp.TddpError, match="expected-reward criteria"):
-        planner.plan(problem, problem.stage, problem.belief, None, np.random.default_rng(0))
+        planner.plan(problem, None, np.random.default_rng(0))
 
 
 def test_the_learning_loop_runs_with_ilqr_and_starts_from_the_database(tmp_path):
@@ -278,7 +277,7 @@ def test_the_learning_loop_runs_with_ilqr_and_starts_from_the_database(tmp_path)
         assert planned and all(p.planner == "ilqr" for p in plans)
         # The start is at least as good as every past action sequence under J.
         problem = task.problem("start", task.belief("start", {"p": 0.2}))
-        past = database_actions(problem, database, 10)
+        past = problem.past_actions(database, 10)
         assert len(past)
         planner = task.planner({"plugin": "ilqr", "init_samples": 1})
         [(start, _)] = planner.starts(problem, database, np.random.default_rng(0))

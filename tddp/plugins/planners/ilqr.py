@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core.plan_gd import database_actions
-from tddp.core.protocols import Planner
-from tddp.core.registry import PluginConfig, planner
+from tddp.core.protocols import Planner, PluginConfig
+from tddp.core.registry import planner
+from tddp.core.task import Plan, Problem
 from tddp.plugins.planners.ilqr_boxqp import box_qp
 from tddp.plugins.planners.ilqr_expansion import gauss_newton
 
@@ -84,12 +84,7 @@ class GaussNewtonPlanner(Planner):
             description="Iterate from this many of the best scored sequences; keep the best.",
         )
 
-    def plan(self, problem, stage, belief, database, rng):
-        if problem.dim == 0:  # nothing left to choose
-            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
-            return problem.to_plan(np.zeros(0), value, planner="ilqr")
-        if not problem.ready:
-            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True, planner="ilqr")
+    def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         best = None
         for start, from_database in self.starts(problem, database, rng):
             actions, value, info = self.iterate(problem, start)
@@ -101,19 +96,23 @@ class GaussNewtonPlanner(Planner):
             actions, value, iterations=info["iterations"], planner="ilqr", info=info
         )
 
-    def starts(self, problem, database, rng) -> list[tuple[np.ndarray, bool]]:
+    def starts(
+        self, problem: Problem, database, rng: np.random.Generator
+    ) -> list[tuple[np.ndarray, bool]]:
         """The ``starts`` best of past and random action sequences under J: [(actions (K,),
         whether it came from the database)], best first."""
         config = self.config
         past = np.zeros((0, problem.dim))
         if config.database_init:
-            past = database_actions(problem, database, config.init_episodes, config.init_min_reward)
+            past = problem.past_actions(database, config.init_episodes, config.init_min_reward)
         candidates = np.concatenate([past, problem.random(rng, config.init_samples)])
         values = problem.evaluate(candidates, gradient=False).value
         order = np.argsort(-values, kind="stable")[: config.starts]
         return [(candidates[i].copy(), bool(i < len(past))) for i in order]
 
-    def iterate(self, problem, actions: np.ndarray) -> tuple[np.ndarray, float, dict[str, Any]]:
+    def iterate(
+        self, problem: Problem, actions: np.ndarray
+    ) -> tuple[np.ndarray, float, dict[str, Any]]:
         """Gauss-Newton iterations from ``actions`` (K,). Returns (actions, J, info)."""
         config = self.config
         low, high = problem.bounds[:, 0], problem.bounds[:, 1]

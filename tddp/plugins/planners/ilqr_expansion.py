@@ -27,6 +27,7 @@ import numpy as np
 from tddp.core.errors import TddpError
 from tddp.core.evaluation import BatchEvaluation, ExpectedReward
 from tddp.core.expectation import expand, moments
+from tddp.core.task import Problem
 
 #: Below this standard deviation the UCB term is taken as flat (as the core's gradient).
 MIN_STD = 1e-12
@@ -42,7 +43,7 @@ class Quadratic:
     result: BatchEvaluation
 
 
-def sensitivities(problem, result: BatchEvaluation) -> dict[str, np.ndarray]:
+def sensitivities(problem: Problem, result: BatchEvaluation) -> dict[str, np.ndarray]:
     """∂x̄_n/∂a (D_n, K) of every predicted stage, from the rollout's Jacobians.
 
     Known stages (the belief) do not move with the actions (S = 0).
@@ -78,7 +79,7 @@ def term_hessian(criterion: ExpectedReward, stage, mean: np.ndarray, cov: np.nda
     return 0.5 * (hessian + hessian.T)
 
 
-def gauss_newton(problem, actions: np.ndarray) -> Quadratic:
+def gauss_newton(problem: Problem, actions: np.ndarray) -> Quadratic:
     """The quadratic model of J around ``actions`` (K,): one forward and one reverse pass,
     the sensitivities and the stages' term Hessians."""
     criterion = problem.criterion
