@@ -9,10 +9,12 @@ from scipy.optimize import lsq_linear
 
 import tddp
 from tddp.plugins.planners.gd.config import GradientConfig as PlanGDOptions
+from tddp.plugins.planners.gd.joint import joint_step_gd
 from tddp.plugins.planners.gd.plan import initial_guess, make_criteria, plan_gd
 from tddp.plugins.planners.gd.references import ReferenceSearch
 from tddp.plugins.planners.gd.step import (
     EXTRAPOLATION,
+    AdaDelta,
     criterion_rule,
     evaluate_point,
     reference_directions,
@@ -74,15 +76,27 @@ def widen_actions(spec, low=-4.0, high=4.0):
     return spec
 
 
-PLANNERS = [{"plugin": "gd", "step_rule": "linesearch"}, {"plugin": "cma", "budget": 3000}]
+PLANNERS = {
+    "gd": {"plugin": "gd", "step_rule": "linesearch"},
+    "gd-sequential": {"plugin": "gd", "step_rule": "linesearch", "sweep": "sequential"},
+    "cma": {"plugin": "cma", "budget": 3000},
+    "ilqr": {"plugin": "ilqr"},
+}
 #: Run to convergence: some chains are ill-conditioned for a first-order method.
-CONVERGED = [
-    {"plugin": "gd", "max_iterations": 200, "tolerance": 0.0},
-    {"plugin": "cma", "budget": 3000},
-]
+CONVERGED = {
+    "gd": {"plugin": "gd", "max_iterations": 200, "tolerance": 0.0},
+    "gd-sequential": {
+        "plugin": "gd",
+        "max_iterations": 200,
+        "tolerance": 0.0,
+        "sweep": "sequential",
+    },
+    "cma": {"plugin": "cma", "budget": 3000},
+    "ilqr": {"plugin": "ilqr"},
+}
 
 
-@pytest.mark.parametrize("planner", CONVERGED, ids=["gd", "cma"])
+@pytest.mark.parametrize("planner", CONVERGED.values(), ids=list(CONVERGED))
 @pytest.mark.parametrize("n_stages,seed", [(3, 1), (6, 4), (10, 2), (10, 7)])
 def test_lq_chain_reaches_the_closed_form_optimum(planner, n_stages, seed):
     task = tddp.load_task(widen_actions(chain_task(seed=seed, n_stages=n_stages)))
@@ -96,7 +110,7 @@ def test_lq_chain_reaches_the_closed_form_optimum(planner, n_stages, seed):
     assert plan.value <= best + 1e-9
 
 
-@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+@pytest.mark.parametrize("planner", PLANNERS.values(), ids=list(PLANNERS))
 def test_optimum_on_a_bound(planner):
     task = tddp.load_task(
         {
@@ -128,7 +142,7 @@ def test_optimum_on_a_bound(planner):
     assert plan.value == pytest.approx(best, abs=1e-3)
 
 
-@pytest.mark.parametrize("planner", PLANNERS, ids=["gd", "cma"])
+@pytest.mark.parametrize("planner", PLANNERS.values(), ids=list(PLANNERS))
 @pytest.mark.parametrize("build", [two_branch_task, branch_merge_task], ids=["branch", "merge"])
 def test_branches_and_merges(planner, build):
     task = tddp.load_task(build(seed=5))
@@ -251,23 +265,29 @@ def test_options_reject_unknown_step_rule():
         PlanGDOptions(step_rule="newton")
 
 
+@pytest.mark.parametrize("sweep", ["joint", "sequential"])
 @pytest.mark.parametrize("rule", ["fixed", "adadelta"])
-def test_other_step_rules_improve_from_random(rule):
+def test_other_step_rules_improve_from_random(rule, sweep):
     task = tddp.load_task(chain_task(seed=1, n_stages=6))
     state = [0.3] * task.graph.stages["s0"].dim
     problem, _, best = closed_form_optimum(task, "s0", state)
-    plan = task.plan("s0", state, seed=0, planner=task.planner({"plugin": "gd", "step_rule": rule}))
+    block = {"plugin": "gd", "step_rule": rule, "sweep": sweep}
+    plan = task.plan("s0", state, seed=0, planner=task.planner(block))
     start = problem.evaluate(problem.random(np.random.default_rng(0), 50), gradient=False)
     assert plan.value > start.value.max()
     assert plan.value == pytest.approx(best, abs=0.05)
 
 
+@pytest.mark.parametrize("sweep", ["joint", "sequential"])
 @pytest.mark.parametrize("n_stages,seed", [(6, 4), (6, 7), (10, 2)])
-def test_default_gd_reaches_the_closed_form_optimum_at_the_default_iteration_cap(n_stages, seed):
+def test_default_gd_reaches_the_closed_form_optimum_at_the_default_iteration_cap(
+    n_stages, seed, sweep
+):
     task = tddp.load_task(widen_actions(chain_task(seed=seed, n_stages=n_stages)))
     state = np.full(task.graph.stages["s0"].dim, 0.3)
     _, _, best = closed_form_optimum(task, "s0", state)
-    plan = task.plan("s0", state, seed=seed, planner=task.planner({"plugin": "gd"}))
+    block = {"plugin": "gd", "sweep": sweep}
+    plan = task.plan("s0", state, seed=seed, planner=task.planner(block))
     assert plan.value == pytest.approx(best, abs=1e-3)
     assert plan.value <= best + 1e-9
 
@@ -278,7 +298,8 @@ def test_pattern_moves_close_the_gap_that_stage_wise_steps_leave_in_a_coupled_va
     _, _, best = closed_form_optimum(task, "s0", state)
     gaps = {}
     for extrapolate in (True, False):
-        planner = task.planner({"plugin": "gd", "extrapolate": extrapolate})
+        block = {"plugin": "gd", "extrapolate": extrapolate, "sweep": "sequential"}
+        planner = task.planner(block)
         gaps[extrapolate] = best - task.plan("s0", state, seed=4, planner=planner).value
     assert gaps[True] < 1e-3 < gaps[False]
 
@@ -332,8 +353,9 @@ def test_step_gd_puts_the_pattern_moves_in_the_first_stage_batch():
     assert new.value >= problem.evaluate(optimum[None], gradient=False).value[0] - 1e-9
 
 
-def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search():
-    options = PlanGDOptions()
+@pytest.mark.parametrize("sweep", ["joint", "sequential"])
+def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search(sweep):
+    options = PlanGDOptions(sweep=sweep)
     assert options.step_rule == "hybrid"
     names = options.criteria
     rules = [criterion_rule(options, j == len(names) - 1) for j in range(len(names))]
@@ -354,9 +376,14 @@ def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search
     search.prepare(["s0", *task.graph.descendants("s0")], {"s0": state}, rng)
     criteria = make_criteria(problem, names, search)
     result = plan_gd(problem, criteria, problem.random(rng, 1)[0], options, rng, search)
-    # AdaDelta: one step per candidate direction (1 + 2 references); the line search:
-    # `tries` sizes per direction, plus the pattern moves in a sweep's first batch.
-    adadelta, line_search = 3, 3 * options.tries
+    # Sequential, AdaDelta: one step per candidate direction (1 + 2 references); the line
+    # search: `tries` sizes per direction, plus the pattern moves in a sweep's first batch.
+    # Joint: AdaDelta steps also shortened `tries` times; the line search's directions
+    # scaled per stage and jointly.
+    if sweep == "sequential":
+        adadelta, line_search = 3, 3 * options.tries
+    else:
+        adadelta, line_search = 3 * options.tries, 2 * 3 * options.tries
     first_fine = sizes.index(line_search)
     assert set(sizes[1:first_fine]) <= {1, adadelta}
     assert adadelta in sizes[1:first_fine]
@@ -365,3 +392,32 @@ def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search
     before = max(h["evaluation"] for h in result.history[:-1])
     assert result.history[-1]["start"] == before
     assert result.value >= before
+
+
+@pytest.mark.parametrize("rule", ["linesearch", "adadelta", "fixed"])
+def test_a_joint_sweep_is_one_evaluation_a_sequential_one_is_one_per_action_stage(rule):
+    task = tddp.load_task(chain_task(seed=3, n_stages=12, action_every=1))
+    problem = task.problem("s0", task.belief("s0", [0.3] * task.graph.stages["s0"].dim))
+    rng = np.random.default_rng(0)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["s0", *task.graph.descendants("s0")], {}, rng)
+    point = evaluate_point(problem, problem.random(rng, 1)[0], problem.criterion)
+    calls = {}
+    original = problem.evaluate
+
+    def counting(flat, *args, **kwargs):
+        calls[sweep] += 1
+        return original(flat, *args, **kwargs)
+
+    problem.evaluate = counting
+    for sweep, function in (("joint", joint_step_gd), ("sequential", step_gd)):
+        calls[sweep] = 0
+        options = PlanGDOptions(step_rule=rule, sweep=sweep)
+        adadelta = AdaDelta.start(problem.dim, 0.95, 1e-3) if rule == "adadelta" else None
+        scales = {s: options.initial_step for s in problem.plan_stages}
+        new, _ = function(
+            problem, problem.criterion, point, options, search, adadelta, scales, rule
+        )
+        assert new.value >= point.value  # a sweep never makes the plan worse
+    assert calls == {"joint": 1, "sequential": len(problem.plan_stages)}
+    assert len(problem.plan_stages) == 11

@@ -129,7 +129,7 @@ def test_gd_reads_the_real_database(tmp_path):
             assert plan.actions["start"]["u"] == pytest.approx(0.8, abs=0.01)
 
 
-@pytest.mark.parametrize("name", ["gd", "cma", "random"])
+@pytest.mark.parametrize("name", ["gd", "cma", "ilqr", "random"])
 def test_no_remaining_actions_gives_an_empty_plan(name):
     task = tddp.load_task(chain_task(seed=0, n_stages=4))
     last = task.stages[-1]
@@ -143,7 +143,7 @@ def test_no_remaining_actions_gives_an_empty_plan(name):
         assert direct.actions == {} and direct.value == plan.value
 
 
-@pytest.mark.parametrize("name", ["gd", "cma"])
+@pytest.mark.parametrize("name", ["gd", "cma", "ilqr"])
 def test_unknown_stage_is_a_clear_error(name):
     task = tddp.load_task(chain_task(seed=0, n_stages=4))
     with pytest.raises(tddp.TddpError, match=r"no stage 's9'.*did you mean"):
@@ -159,7 +159,7 @@ class UnreadyLinear(LinearModel):
 register("model", "test-unready-linear", UnreadyLinear)
 
 
-@pytest.mark.parametrize("name", ["gd", "cma"])
+@pytest.mark.parametrize("name", ["gd", "cma", "ilqr"])
 def test_models_that_cannot_predict_give_a_random_plan(name):
     spec = chain_task(seed=0, n_stages=3)
     spec["processes"][0]["model"]["plugin"] = "test-unready-linear"

@@ -20,6 +20,7 @@ CRITERIA = ("ref", "sum", "ucb", "evaluation")
 STEP_RULES = ("hybrid", "linesearch", "fixed", "adadelta")
 CriterionName = Literal["ref", "sum", "ucb", "evaluation"]
 StepRule = Literal["hybrid", "linesearch", "fixed", "adadelta"]
+Sweep = Literal["joint", "sequential"]
 
 
 class GradientConfig(PluginConfig):
@@ -78,6 +79,12 @@ class GradientConfig(PluginConfig):
         "fine-tunes the best plan with the line search; linesearch: normalised "
         "directions at initial_step·shrink^k, k < tries, one batch; fixed: normalised "
         "step `step`; adadelta.",
+    )
+    sweep: Sweep = Field(
+        default="joint",
+        description="joint: every action stage moves at once from one forward and "
+        "backward pass, O(N) per sweep; sequential: Alg. 1 as written, stage by stage "
+        "backwards with a new evaluation after each, O(N²) per sweep.",
     )
     step: float = Field(
         default=0.03, gt=0, description="Fixed step (fraction of the action range)."

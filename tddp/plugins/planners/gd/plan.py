@@ -1,12 +1,13 @@
 """PlanGD (Alg. 2) and its initial guess.
 
-* :func:`plan_gd`: a sequence of criteria, StepGD repeated until no improvement or an
-  iteration cap, the best plan under the evaluation criterion kept across criteria,
-  Gaussian restart noise between equal criteria (line C). With the default ``hybrid``
-  step rule every criterion but the last takes AdaDelta steps and the last fine-tunes
-  the best plan with the line search, whose sweeps also try a pattern move along the
-  last two sweeps' displacement. A criterion that starts from the best plan re-scores
-  that plan's stored rollout instead of querying the models.
+* :func:`plan_gd`: a sequence of criteria, StepGD (a joint or a sequential sweep, option
+  ``sweep``) repeated until no improvement or an iteration cap, the best plan under the
+  evaluation criterion kept across criteria, Gaussian restart noise between equal
+  criteria (line C). With the default ``hybrid`` step rule every criterion but the last
+  takes AdaDelta steps and the last fine-tunes the best plan with the line search, whose
+  sweeps also try a pattern move along the last two sweeps' displacement. A criterion
+  that starts from the best plan re-scores that plan's stored rollout instead of
+  querying the models.
 * :func:`initial_guess`: past action sequences from the database plus random samples,
   scored by the first criterion.
 """
@@ -21,6 +22,7 @@ import numpy as np
 from tddp.core.evaluation import Criterion, ExpectedReward
 from tddp.core.task import Problem
 from tddp.plugins.planners.gd.config import GradientConfig
+from tddp.plugins.planners.gd.joint import joint_step_gd
 from tddp.plugins.planners.gd.references import ReferenceSearch
 from tddp.plugins.planners.gd.step import (
     MIN_STEP,
@@ -60,6 +62,7 @@ def plan_gd(
     iterations, evaluations = 0, 1
     from_best = True
     history = []
+    sweep = joint_step_gd if options.sweep == "joint" else step_gd
     for j, (name, criterion) in enumerate(criteria):
         last = j == len(criteria) - 1
         rule = criterion_rule(options, last)
@@ -77,7 +80,7 @@ def plan_gd(
         scales = {s: options.initial_step for s in problem.plan_stages}
         move = older = None
         for _ in range(options.max_iterations):
-            new, count = step_gd(
+            new, count = sweep(
                 problem, criterion, point, options, search, adadelta, scales, rule, move
             )
             if rule == "linesearch" and options.extrapolate:
