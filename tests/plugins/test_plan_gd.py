@@ -9,7 +9,7 @@ from scipy.optimize import lsq_linear
 
 import tddp
 from tddp.plugins.planners.gd.config import GradientConfig as PlanGDOptions
-from tddp.plugins.planners.gd.joint import joint_step_gd
+from tddp.plugins.planners.gd.joint import candidate_directions, joint_step_gd
 from tddp.plugins.planners.gd.plan import initial_guess, make_criteria, plan_gd
 from tddp.plugins.planners.gd.references import ReferenceSearch
 from tddp.plugins.planners.gd.step import (
@@ -421,3 +421,18 @@ def test_a_joint_sweep_is_one_evaluation_a_sequential_one_is_one_per_action_stag
         assert new.value >= point.value  # a sweep never makes the plan worse
     assert calls == {"joint": 1, "sequential": len(problem.plan_stages)}
     assert len(problem.plan_stages) == 11
+
+
+def test_joint_reference_directions_equal_the_per_stage_ones():
+    task = tddp.load_task(branch_merge_task(seed=4))
+    problem = task.problem("root", task.belief("root", [0.1, -0.2]))
+    rng = np.random.default_rng(2)
+    search = ReferenceSearch(task.graph, points=3)
+    search.prepare(["root", *task.graph.descendants("root")], {}, rng)
+    point = evaluate_point(problem, problem.random(rng, 1)[0], problem.criterion)
+    count = 4  # more than the points: the last point repeats, as in ``best``
+    joint = candidate_directions(problem, point, search, count)
+    np.testing.assert_array_equal(joint[0], problem.join(point.gradient)[0])
+    for stage in problem.plan_stages:
+        expected = reference_directions(problem, point, stage, search, count)
+        np.testing.assert_allclose(joint[1:, problem.slices[stage]], expected, rtol=1e-12)

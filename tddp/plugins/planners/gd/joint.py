@@ -31,7 +31,6 @@ from tddp.plugins.planners.gd.step import (
     Point,
     _point,
     criterion_rule,
-    reference_directions,
 )
 
 #: Directions shorter than this (range-scaled) count as zero.
@@ -41,13 +40,26 @@ ZERO = 1e-15
 def candidate_directions(
     problem: Problem, point: Point, search: ReferenceSearch | None, count: int
 ) -> np.ndarray:
-    """(1 + count, K): the evaluation gradient, then each rank's reference direction."""
+    """(1 + count, K): the evaluation gradient, then each rank's reference direction.
+
+    Rank i's direction at stage n is Σ_p ∂F̃_{A,p}ᵀ 2W(x*_{o,i} − x̄_o) over the processes
+    p that a_n feeds (as ``reference_directions``), all ranks in one product.
+    """
     directions = np.zeros((1 + count, problem.dim))
     directions[0] = problem.join(point.gradient)[0]
-    if count:
-        for stage in problem.plan_stages:
-            where = problem.slices[stage]
-            directions[1:, where] = reference_directions(problem, point, stage, search, count)
+    if not count:
+        return directions
+    graph = problem.graph
+    for stage in problem.plan_stages:
+        where = problem.slices[stage]
+        for process in graph.consumers[stage]:
+            output = process.output
+            if process.index not in point.jacobians or output not in search.points:
+                continue
+            jacobian = point.jacobians[process.index][:, process.action_slices[stage]]
+            ranks = np.minimum(np.arange(count), search.count - 1)
+            errors = search.points[output].states[ranks] - point.means[output]  # (count, D)
+            directions[1:, where] += errors @ (2.0 * search.weight_matrix(output)).T @ jacobian
     return directions
 
 
