@@ -7,9 +7,11 @@ Stages s0 … s{N-1} hold a 2-D state and a 1-D action each; s{N} holds the rewa
 process is the same noisy linear model (a damped rotation driven through its second
 dimension, noise 1e-4·I), the reward is quadratic at the end stage only. For every N
 the table gives the time of one evaluation (J and ∂J/∂a of one action sequence, best of
-20), the median plan time over ``--seeds`` plans per planner (exploration noise off) and
-the mean predicted J over the same plans; the last row holds each column's fitted slope
-of log(time) against log(N). ``--profile K`` prints the K costliest functions
+20), the median wall and CPU (process) time of ``--seeds`` plans per planner
+(exploration noise off; CPU time is less disturbed by other loads on a shared machine)
+and the mean predicted J over the same plans; the last row holds each column's fitted
+slope of log(time) against log(N). ``gd-sequential`` (Alg. 1's stage-by-stage sweep, O(N²) per
+sweep) can be added to the planners. ``--profile K`` prints the K costliest functions
 (cumulative, cProfile) of one gd plan at ``--profile-stages``.
 """
 
@@ -38,6 +40,7 @@ TARGET = {"p": 0.5, "v": 0.2}
 START = {"p": 0.0, "v": 0.0}
 PLANNERS = {
     "gd": {"plugin": "gd", "noise": False},
+    "gd-sequential": {"plugin": "gd", "noise": False, "sweep": "sequential"},
     "ilqr": {"plugin": "ilqr"},
     "cma": {"plugin": "cma"},
 }
@@ -92,7 +95,9 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stages", type=int, nargs="+", default=[5, 10, 20, 50, 100])
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=list(PLANNERS))
+    parser.add_argument(
+        "--planners", nargs="+", default=["gd", "ilqr", "cma"], choices=list(PLANNERS)
+    )
     parser.add_argument("--profile", type=int, default=0, metavar="K")
     parser.add_argument("--profile-stages", type=int, default=50)
     parser.add_argument("--name", default="chain", help="results/NAME.json")
@@ -103,29 +108,37 @@ def main(argv=None) -> None:
         task = tddp.load_task(chain_spec(stages))
         evaluate_ms = evaluate_seconds(task, stages) * 1e3
         row = [stages, evaluate_ms]
-        values = []
+        values, cpu_row = [], []
         for name in args.planners:
             planner = task.planner(PLANNERS[name])
             task.plan("s0", START, seed=0, planner=planner)  # warm-up (imports, caches)
-            times, predicted = [], []
+            times, cpu, predicted = [], [], []
             for seed in range(args.seeds):
+                began = time.process_time()
                 plan = task.plan("s0", START, seed=seed, planner=task.planner(PLANNERS[name]))
+                cpu.append(time.process_time() - began)
                 times.append(plan.seconds)
                 predicted.append(plan.value)
-            raw[f"{name} N={stages}"] = {"seconds": times, "predicted_j": predicted}
+            raw[f"{name} N={stages}"] = {
+                "seconds": times,
+                "cpu_seconds": cpu,
+                "predicted_j": predicted,
+            }
             row.append(float(np.median(times)))
+            cpu_row.append(float(np.median(cpu)))
             values.append(float(np.mean(predicted)))
             print(
                 f"  N={stages} {name}: {np.median(times):.3f} s, J {np.mean(predicted):.5f}",
                 file=sys.stderr,
             )
-        rows.append(row + values)
+        rows.append(row + cpu_row + values)
     ns = [r[0] for r in rows]
-    slopes = ["slope", slope(ns, [r[1] for r in rows])]
-    slopes += [slope(ns, [r[2 + i] for r in rows]) for i in range(len(args.planners))]
-    slopes += [""] * len(args.planners)
+    count = len(args.planners)
+    slopes = ["slope"] + [slope(ns, [r[1 + i] for r in rows]) for i in range(1 + 2 * count)]
+    slopes += [""] * count
     columns = ["N", "evaluate ms"]
     columns += [f"{name} plan s" for name in args.planners]
+    columns += [f"{name} cpu s" for name in args.planners]
     columns += [f"{name} predicted J" for name in args.planners]
     report(
         args.name,

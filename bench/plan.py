@@ -190,6 +190,7 @@ def learned_task(samples: int, expectation: bool, seed: int = 0):
 
 CONDITIONS = {
     "Grad/Full": ({"plugin": "gd"}, True),
+    "Grad/Full/Sequential": ({"plugin": "gd", "sweep": "sequential"}, True),
     "Grad/Light": ({"plugin": "gd", "criteria": ["ref", "evaluation"]}, True),
     "Grad/NoLWRex": ({"plugin": "gd"}, False),
     "Grad/NoDBInit": ({"plugin": "gd", "database_init": False}, True),
