@@ -9,7 +9,11 @@ from scipy.optimize import lsq_linear
 
 import tddp
 from tddp.plugins.planners.gd.config import GradientConfig as PlanGDOptions
-from tddp.plugins.planners.gd.joint import candidate_directions, joint_step_gd
+from tddp.plugins.planners.gd.joint import (
+    ADADELTA_LENGTHS,
+    candidate_directions,
+    joint_step_gd,
+)
 from tddp.plugins.planners.gd.plan import initial_guess, make_criteria, plan_gd
 from tddp.plugins.planners.gd.references import ReferenceSearch
 from tddp.plugins.planners.gd.step import (
@@ -378,12 +382,12 @@ def test_hybrid_runs_adadelta_then_fine_tunes_the_best_plan_with_the_line_search
     result = plan_gd(problem, criteria, problem.random(rng, 1)[0], options, rng, search)
     # Sequential, AdaDelta: one step per candidate direction (1 + 2 references); the line
     # search: `tries` sizes per direction, plus the pattern moves in a sweep's first batch.
-    # Joint: AdaDelta steps also shortened `tries` times; the line search's directions
-    # scaled per stage and jointly.
+    # Joint: AdaDelta steps whole and shortened; the line search's directions scaled per
+    # stage and jointly.
     if sweep == "sequential":
         adadelta, line_search = 3, 3 * options.tries
     else:
-        adadelta, line_search = 3 * options.tries, 2 * 3 * options.tries
+        adadelta, line_search = 3 * ADADELTA_LENGTHS, 2 * 3 * options.tries
     first_fine = sizes.index(line_search)
     assert set(sizes[1:first_fine]) <= {1, adadelta}
     assert adadelta in sizes[1:first_fine]

@@ -10,8 +10,8 @@ search and ``fixed`` rule each candidate comes in two scalings, each times every
 size: *per stage* (every stage moves the step along its unit direction, as Alg. 1
 normalises each stage) and *joint* (the stages keep their gradients' proportions, the
 stage with the largest gradient moving the step). AdaDelta steps are per coordinate and
-need no scaling; they are tried whole and shortened by ``shrink``^k, k < ``tries``
-(one failed joint step would otherwise end the criterion). The pattern move
+need no scaling; they are tried whole and times ``shrink`` (one failed joint step would
+otherwise end the criterion). The pattern move
 (``extrapolate``) and the step-size memory are shared by the whole plan. All candidates
 are one batched evaluation; the best is kept if it improves the criterion, so a sweep
 never makes the plan worse.
@@ -33,6 +33,9 @@ from tddp.plugins.planners.gd.step import (
     criterion_rule,
 )
 
+#: AdaDelta steps are tried whole and times ``shrink``: one failed joint step would end
+#: a criterion, and more lengths cost more than they gain (bench/plan.py).
+ADADELTA_LENGTHS = 2
 #: Directions shorter than this (range-scaled) count as zero.
 ZERO = 1e-15
 
@@ -102,7 +105,7 @@ def joint_step_gd(
     if adadelta is not None:
         # Where one stage's AdaDelta step fails, a sequential sweep still moves the
         # others; a joint step fails as a whole, so it also comes shortened.
-        sizes = options.shrink ** np.arange(options.tries)
+        sizes = options.shrink ** np.arange(ADADELTA_LENGTHS)
         steps = (sizes[:, None, None] * adadelta.steps(slice(None), gradients)[None]).reshape(
             -1, problem.dim
         )
