@@ -8,8 +8,9 @@ from 90 (Model-1) and 30 (Model-2) random episodes of them, which also fill the 
 For every condition × seed the plan is made on the learned models and its actions are
 scored on the true functions; the true optimum is found by a dense grid plus local
 refinement. Each condition first makes one untimed warm-up plan (imports, compiled
-kernels, caches), so that the times are those of a running planner. Reports plan
-time (median, min, max) and true J (mean, min, max).
+kernels, caches), so that the times are those of a running planner; then the seeds
+are planned in turn by every condition, so that all share the machine's load alike.
+Reports plan time (median, min, max) and true J (mean, min, max).
 ``--profile N`` also prints the N most expensive functions (cumulative time, cProfile)
 of each condition's plan calls; the times then include the profiler's overhead.
 Every condition is also compared with ``--baseline`` (Grad/Full) seed by seed: the mean
@@ -263,27 +264,33 @@ def main(argv=None):
         model_name = {90: "Model-1", 30: "Model-2"}.get(samples, f"{samples} samples")
         models.append(model_name)
         tasks = {flag: learned_task(samples, flag) for flag in (True, False)}
+        blocks = {}
         for name in args.conditions:
             block, expectation = CONDITIONS[name]
             if block["plugin"] == "gd":
                 block = {**block, **extra}
+            blocks[name] = block, *tasks[expectation]
             task, database = tasks[expectation]
             warm_up = task.planner(block)
             task.plan("x0", START, database=database, seed=WARM_UP_SEED, planner=warm_up)
-            times, values, predicted = [], [], []
-            profile = cProfile.Profile() if args.profile else None
-            for seed in range(args.seeds):
+        runs = {name: {"seconds": [], "true_j": [], "predicted_j": []} for name in blocks}
+        profiles = {name: cProfile.Profile() for name in blocks} if args.profile else {}
+        # Seed by seed, every condition in turn: they share the machine's load alike.
+        for seed in range(args.seeds):
+            for name, (block, task, database) in blocks.items():
                 planner = task.planner(block)  # fresh: references start anew per trial
+                profile = profiles.get(name)
                 if profile is not None:
                     profile.enable()
                 began = time.perf_counter()
                 plan = task.plan("x0", START, database=database, seed=seed, planner=planner)
-                times.append(time.perf_counter() - began)
+                runs[name]["seconds"].append(time.perf_counter() - began)
                 if profile is not None:
                     profile.disable()
-                values.append(float(true_j(START, plan.vector)[0]))
-                predicted.append(plan.value)
-            times, values = np.array(times), np.array(values)
+                runs[name]["true_j"].append(float(true_j(START, plan.vector)[0]))
+                runs[name]["predicted_j"].append(plan.value)
+        for name, run in runs.items():
+            times, values = np.array(run["seconds"]), np.array(run["true_j"])
             rows.append(
                 [
                     model_name,
@@ -294,17 +301,17 @@ def main(argv=None):
                     values.mean(),
                     values.min(),
                     values.max(),
-                    np.mean(predicted),
+                    np.mean(run["predicted_j"]),
                 ]
             )
-            raw[f"{model_name} {name}"] = {"seconds": times.tolist(), "true_j": values.tolist()}
+            raw[f"{model_name} {name}"] = run
             print(
                 f"  {model_name} {name}: {np.median(times):.3f} s, J {values.mean():.4f}",
                 file=sys.stderr,
             )
-            if profile is not None:
+            if name in profiles:
                 print(f"-- profile: {model_name} {name}, {args.seeds} plans", file=sys.stderr)
-                stats = pstats.Stats(profile, stream=sys.stderr)
+                stats = pstats.Stats(profiles[name], stream=sys.stderr)
                 stats.sort_stats("cumulative").print_stats(args.profile)
     columns = [
         "models",
