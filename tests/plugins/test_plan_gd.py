@@ -440,3 +440,15 @@ def test_joint_reference_directions_equal_the_per_stage_ones():
     for stage in problem.plan_stages:
         expected = reference_directions(problem, point, stage, search, count)
         np.testing.assert_allclose(joint[1:, problem.slices[stage]], expected, rtol=1e-12)
+
+
+def test_with_one_action_stage_both_sweeps_make_the_same_plan():
+    task = tddp.load_task(chain_task(seed=5, n_stages=4, action_every=10))
+    state = [0.3] * task.graph.stages["s0"].dim
+    assert len(task.problem("s0", task.belief("s0", state)).plan_stages) == 1
+    plans = [
+        task.plan("s0", state, seed=2, planner=task.planner({"plugin": "gd", "sweep": sweep}))
+        for sweep in ("joint", "sequential")
+    ]
+    np.testing.assert_array_equal(plans[0].vector, plans[1].vector)
+    assert plans[0].value == plans[1].value

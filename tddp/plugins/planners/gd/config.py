@@ -84,7 +84,8 @@ class GradientConfig(PluginConfig):
         default="joint",
         description="joint: every action stage moves at once from one forward and "
         "backward pass, O(N) per sweep; sequential: Alg. 1 as written, stage by stage "
-        "backwards with a new evaluation after each, O(N²) per sweep.",
+        "backwards with a new evaluation after each, O(N²) per sweep. A plan with one "
+        "action stage always takes the sequential sweep (the same stage, visited once).",
     )
     step: float = Field(
         default=0.03, gt=0, description="Fixed step (fraction of the action range)."

@@ -62,7 +62,9 @@ def plan_gd(
     iterations, evaluations = 0, 1
     from_best = True
     history = []
-    sweep = joint_step_gd if options.sweep == "joint" else step_gd
+    # With one action stage both sweeps visit it once; Alg. 1's is the cheaper form.
+    joint = options.sweep == "joint" and len(problem.plan_stages) > 1
+    sweep = joint_step_gd if joint else step_gd
     for j, (name, criterion) in enumerate(criteria):
         last = j == len(criteria) - 1
         rule = criterion_rule(options, last)
