@@ -13,18 +13,26 @@ and the mean predicted J over the same plans; the last row holds each column's f
 slope of log(time) against log(N). ``gd-sequential`` (Alg. 1's stage-by-stage sweep, O(N²) per
 sweep) can be added to the planners. ``--profile K`` prints the K costliest functions
 (cumulative, cProfile) of one gd plan at ``--profile-stages``.
+
+BLAS runs on one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say otherwise):
+on a shared 2-core machine a multi-threaded factorisation of a K×K matrix stalls
+whenever the other core is busy (ilqr's box QP at K = 100 took 30× longer).
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -146,6 +154,7 @@ def main(argv=None) -> None:
         rows + ([slopes] if len(rows) > 1 else []),
         {
             "seeds": args.seeds,
+            "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "planners": {name: PLANNERS[name] for name in args.planners},
             "runs": raw,
         },

@@ -16,19 +16,27 @@ of each condition's plan calls; the times then include the profiler's overhead.
 Every condition is also compared with ``--baseline`` (Grad/Full) seed by seed: the mean
 paired difference of true J with a bootstrap 95 % interval, and the ratio of median
 times (the ``paired`` table).
+
+BLAS runs on one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say otherwise):
+on a shared 2-core machine a multi-threaded factorisation of a K×K matrix stalls
+whenever the other core is busy (ilqr's box QP at K = 100 took 30× longer).
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-from scipy.optimize import minimize
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -332,6 +340,7 @@ def main(argv=None):
         {
             "true_optimum": optimum,
             "seeds": args.seeds,
+            "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "start": START.tolist(),
             "paired": paired_rows,
             "runs": raw,
