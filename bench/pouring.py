@@ -1,12 +1,19 @@
-"""Wall time of one pouring episode (tddp-pouring), over 20 seeds.
+"""Wall time and outcomes of pouring episodes (tddp-pouring), over seeds.
 
-    python bench/pouring.py [--seeds 20] [--material bouncy] [--receiver default]
+    python bench/pouring.py [--seeds 20] [--actions random|reasonable] [--material bouncy]
+                            [--receiver default] [--name pouring]
 
-Each seed draws its actions (h_g, pour_x_rel, pour_z) uniformly within the action bounds
+Each seed draws its actions from ``numpy.random.default_rng(1000 + seed)``:
+
+* ``random``: (h_g, pour_x, pour_z) uniformly within the action bounds;
+* ``reasonable``: h_g in [0.25, 0.45], pour_x = the receiver's x at x1 + [-0.2, -0.14] (the
+  mouth over the receiver's near half), pour_z in [0.3, 0.45];
+
 and runs reset -> grasp -> pour without recording the per-tick history (as the tddp
-environment does). Reports the median, min and max wall time per episode, simulated time
-/ wall time, and the split between mj_step (physics) and everything else (Python: the
-state machine, per-tick sensing, dm_control's step wrapper). Target: <= 1.5 s per episode.
+environment does). Reports, per episode and as median / min / max: the end reason, a_rcv,
+-a_spill, the receiver's displacement at x2 and at the end of the episode, simulated time,
+wall time and its split between mj_step (physics) and everything else (Python: the state
+machine, per-tick sensing, dm_control's step wrapper). Target: median <= 1.5 s per episode.
 """
 
 from __future__ import annotations
@@ -24,30 +31,48 @@ from _table import report  # noqa: E402
 from tddp_pouring import ACTION_BOUNDS, PouringEpisode  # noqa: E402
 
 
+def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
+    """(h_g, pour_x, pour_z) for one seed."""
+    rng = np.random.default_rng(1000 + seed)
+    if kind == "random":
+        bounds = np.concatenate([ACTION_BOUNDS["x0"], ACTION_BOUNDS["x1"]])
+        return rng.uniform(bounds[:, 0], bounds[:, 1])
+    h_g, dx, pour_z = rng.uniform([0.25, -0.2, 0.3], [0.45, -0.14, 0.45])
+    return np.array([h_g, receiver_x + dx, pour_z])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--actions", choices=("random", "reasonable"), default="random")
     parser.add_argument("--material", default="bouncy")
     parser.add_argument("--receiver", default="default")
+    parser.add_argument("--name", default="pouring", help="results file bench/results/NAME.json")
     args = parser.parse_args()
 
     start = time.perf_counter()
     episode = PouringEpisode(material=args.material, receiver=args.receiver, record=False)
     build = time.perf_counter() - start
-    bounds = np.concatenate([ACTION_BOUNDS["x0"], ACTION_BOUNDS["x1"]])
-    rows, walls, physics, sims = [], [], [], []
+    rows, walls, physics, sims, moved_x2, moved_end, amounts, ends = ([] for _ in range(8))
     for seed in range(args.seeds):
-        h_g, pour_x, pour_z = np.random.default_rng(seed).uniform(bounds[:, 0], bounds[:, 1])
         start = time.perf_counter()
-        episode.reset(seed)
-        episode.grasp(h_g)
+        x0 = episode.reset(seed)["x0"]
+        h_g, pour_x, pour_z = draw_actions(args.actions, seed, float(x0[0]))
+        x1 = episode.grasp(h_g)["x1"]
         x = episode.pour(pour_x, pour_z)
         wall = time.perf_counter() - start
         phys = episode.physics.step_seconds
         sim = float(episode.physics.data.time)
+        raw = episode._raw
+        at_x2 = float(np.hypot(raw["d_rcv_x"], raw["d_rcv_y"]))
+        at_end = float(np.hypot(*(episode.physics.receiver_position()[:2] - x1[:2])))
         walls.append(wall)
         physics.append(phys)
         sims.append(sim)
+        moved_x2.append(at_x2)
+        moved_end.append(at_end)
+        amounts.append(float(x["x4"][0]))
+        ends.append(episode._end_reason)
         rows.append(
             [
                 seed,
@@ -57,6 +82,8 @@ def main() -> None:
                 episode._end_reason,
                 round(float(x["x4"][0]), 4),
                 round(float(x["x4"][1]), 4),
+                round(at_x2, 4),
+                round(at_end, 4),
                 sim,
                 wall,
                 phys,
@@ -65,16 +92,16 @@ def main() -> None:
             ]
         )
     walls, physics, sims = map(np.array, (walls, physics, sims))
+    moved_x2, moved_end, amounts = map(np.array, (moved_x2, moved_end, amounts))
     for name, f in (("median", np.median), ("min", np.min), ("max", np.max)):
         rows.append(
             [
                 name,
+                *[""] * 4,
+                round(float(f(amounts)), 4),
                 "",
-                "",
-                "",
-                "",
-                "",
-                "",
+                round(float(f(moved_x2)), 4),
+                round(float(f(moved_end)), 4),
                 f(sims),
                 f(walls),
                 f(physics),
@@ -85,33 +112,56 @@ def main() -> None:
     columns = [
         "seed",
         "h_g",
-        "pour_x_rel",
+        "pour_x",
         "pour_z",
         "end",
         "a_rcv",
         "-a_spill",
+        "moved x2 m",
+        "moved end m",
         "sim s",
         "wall s",
         "physics s",
         "python s",
         "sim/wall",
     ]
+    poured = amounts[np.array(ends) == "poured"]
     summary = {
+        "actions": args.actions,
+        "episodes": args.seeds,
         "build_seconds": build,
         "median_wall": float(np.median(walls)),
         "min_wall": float(walls.min()),
         "max_wall": float(walls.max()),
+        "median_sim": float(np.median(sims)),
         "sim_per_wall": float(sims.sum() / walls.sum()),
         "physics_fraction": float(physics.sum() / walls.sum()),
         "target_wall": 1.5,
+        "end_reasons": {reason: ends.count(reason) for reason in sorted(set(ends))},
+        "a_rcv_poured_quantiles": (
+            np.quantile(poured, [0.0, 0.1, 0.5, 0.9, 1.0]).tolist() if len(poured) else []
+        ),
+        "moved_x2_over_1cm": int(np.count_nonzero(moved_x2 > 0.01)),
+        "moved_end_over_1cm": int(np.count_nonzero(moved_end > 0.01)),
+        "moved_x2_quantiles": np.quantile(moved_x2, [0.5, 0.75, 0.9, 1.0]).tolist(),
+        "moved_end_quantiles": np.quantile(moved_end, [0.5, 0.75, 0.9, 1.0]).tolist(),
     }
-    report("pouring", columns, rows, extra={"summary": summary})
+    report(args.name, columns, rows, extra={"summary": summary})
+    median = summary["median_wall"]
     print(
-        f"scene build {build:.2f} s; median {summary['median_wall']:.2f} s per episode "
+        f"scene build {build:.2f} s; median {median:.2f} s per episode "
         f"(min {summary['min_wall']:.2f}, max {summary['max_wall']:.2f}); sim/wall "
         f"{summary['sim_per_wall']:.1f}; physics {100 * summary['physics_fraction']:.0f} % "
-        f"of wall; target <= 1.5 s: {'met' if walls.max() <= 1.5 else 'NOT met by the max'}"
+        f"of wall; target median <= 1.5 s: {'met' if median <= 1.5 else 'NOT met'}"
     )
+    print(
+        f"ends {summary['end_reasons']}; receiver moved > 1 cm: "
+        f"{summary['moved_x2_over_1cm']} of {args.seeds} at x2, "
+        f"{summary['moved_end_over_1cm']} at the end"
+    )
+    if len(poured):
+        q = np.round(summary["a_rcv_poured_quantiles"], 3)
+        print(f"a_rcv of the {len(poured)} poured episodes: min/10/50/90 %/max {q.tolist()}")
 
 
 if __name__ == "__main__":

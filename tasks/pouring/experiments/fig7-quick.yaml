@@ -21,4 +21,4 @@ conditions:
   CMA/NoDBInit: {planner: {plugin: cma, database_init: false}}
   iLQR/DBInit: {planner: {plugin: ilqr, database_init: true}}
 plots:   # Fig. 10-style view of the planned J at x1 from Model-1, with and without LWRex
-  surface: {stage: x1, x: rcv_x, y: pour_x_rel, conditions: [Grad/Full, Grad/NoLWRex]}
+  surface: {stage: x1, x: rcv_x, y: pour_x, conditions: [Grad/Full, Grad/NoLWRex]}

@@ -35,6 +35,8 @@ class PouringPhysics(dm_mujoco.Physics):
         self._slide_x = int(named.jnt_qposadr["slide_x"])
         self._slide_z = int(named.jnt_qposadr["slide_z"])
         self._tip = int(named.jnt_qposadr["tip"])
+        self._slide_x_dof = int(named.jnt_dofadr["slide_x"])
+        self._slide_z_dof = int(named.jnt_dofadr["slide_z"])
         self._rcv_qpos = int(named.jnt_qposadr["receiver"])
         self._rcv_dof = int(named.jnt_dofadr["receiver"])
         self._rcv_body = int(m.name2id("receiver", "body"))
@@ -63,6 +65,11 @@ class PouringPhysics(dm_mujoco.Physics):
             [scene.PIVOT_START[0] + q[self._slide_x], scene.PIVOT_START[1] + q[self._slide_z]]
         )
 
+    def pour_point_speed(self) -> float:
+        """Speed of the pouring point in the x-z plane (m/s)."""
+        v = self.data.qvel
+        return float(np.hypot(v[self._slide_x_dof], v[self._slide_z_dof]))
+
     def tip_angle(self) -> float:
         """Rotation of the source about +y (rad); positive tips the mouth towards +x."""
         return float(self.data.qpos[self._tip])
@@ -85,7 +92,7 @@ class PouringPhysics(dm_mujoco.Physics):
         return np.linalg.norm(self.data.qvel[self._ball_dofs].reshape(-1, 3), axis=1)
 
     def in_source_frame(self, points: np.ndarray) -> np.ndarray:
-        """(N, 3) points in the source frame: origin at the pouring point, mouth at z = 0."""
+        """(N, 3) points in the source frame: origin at the pouring point, walls' top at z = 0."""
         c, s = np.cos(self.tip_angle()), np.sin(self.tip_angle())
         px, pz = self.pour_point()
         dx, dz = points[:, 0] - px, points[:, 2] - pz
@@ -104,7 +111,7 @@ class PouringPhysics(dm_mujoco.Physics):
             & (local[:, 0] <= -t)
             & (np.abs(local[:, 1]) <= d / 2)
             & (local[:, 2] >= -h)
-            & (local[:, 2] <= 0.0)
+            & (local[:, 2] <= scene.LIP)  # up to the lips' top: balls under a lip are inside
         )
 
     def inside_receiver(self, local: np.ndarray) -> np.ndarray:

@@ -1,17 +1,21 @@
 <!-- The pouring scene of tddp-pouring (Yamaguchi & Atkeson 2015, Sec. IV, Fig. 4), in
      MuJoCo units (m, kg, s). A template: its brace fields are filled by scene.py, which also
      appends the balls. Slow world as in the original ODE simulator: g = 1 m/s^2.
-     Collision bits: balls 1/3; source, receiver, floor 2/3; gripper 4/2 (ignores balls). -->
+     Surfaces other than the balls have friction {friction} (the ODE mu); the balls are
+     frictionless (condim 1). Collision bits: balls 1/3; source, receiver, floor 2/3;
+     gripper 4/2 (ignores balls). -->
 <mujoco model="pouring">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{timestep}" gravity="0 0 -1" integrator="implicitfast"
+  <!-- Elliptic friction cones: with the pyramidal default, a box on the floor at friction
+       0.001 jitters and hops (measured: the resting receiver rose 5 cm within 1 s). -->
+  <option timestep="{timestep}" gravity="0 0 -1" integrator="implicitfast" cone="elliptic"
           iterations="50" tolerance="1e-6"/>
   <visual>
     <global offwidth="640" offheight="480"/>
     <quality shadowsize="1024"/>
   </visual>
   <default>
-    <geom contype="2" conaffinity="3" friction="0.3 0.005 0.0001" rgba="0.7 0.7 0.75 1"/>
+    <geom contype="2" conaffinity="3" friction="{friction} 0.005 0.0001" rgba="0.7 0.7 0.75 1"/>
     <default class="ball">
       <geom type="sphere" size="{ball_radius}" mass="{ball_mass}" contype="1" conaffinity="3"
             condim="1" priority="1" solref="{ball_solref}" solimp="0.9 0.95 0.001"
@@ -58,6 +62,8 @@
         <geom name="src_wall_nx" class="source" type="box" size="{src_px_size}" pos="{src_nx_pos}"/>
         <geom name="src_wall_py" class="source" type="box" size="{src_py_size}" pos="{src_py_pos}"/>
         <geom name="src_wall_ny" class="source" type="box" size="{src_py_size}" pos="{src_ny_pos}"/>
+        <!-- the four mouth lips: plates from the inner top edges, leaning 45 deg inwards -->
+{src_lips}
         <!-- the gripper blocks: a joint-less child body, moved to the grasp height at reset -->
         <body name="gripper" pos="0 0 {gripper_z0}">
           <geom name="gripper_px" class="gripper" type="box" size="{grip_size}" pos="{grip_px_pos}"/>
@@ -66,7 +72,8 @@
       </body>
     </body>
 
-    <!-- The receiver: a free box on the floor; body origin at the centre of its base. -->
+    <!-- The receiver: a free box on the floor; body origin at the centre of its base. Its mass
+         and the near-frictionless surfaces make a push send it sliding, as in ODE. -->
     <body name="receiver" pos="{rcv_x0} 0 0">
       <freejoint name="receiver"/>
       <inertial pos="0 0 {rcv_com_z}" mass="{rcv_mass}" diaginertia="{rcv_inertia}"/>

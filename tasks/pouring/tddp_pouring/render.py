@@ -78,7 +78,7 @@ def plot_paths(result: EpisodeResult, path: Path, receiver: str = "default") -> 
     side.set_ylim(bottom=-0.02)
     h_g, (px, pz) = result.actions["a0"][0], result.actions["a1"]
     fig.suptitle(
-        f"seed {result.seed}: h_g={h_g:.2f}, pour_x_rel={px:.2f}, pour_z={pz:.2f}; "
+        f"seed {result.seed}: h_g={h_g:.2f}, pour_x={px:.2f}, pour_z={pz:.2f}; "
         f"end: {result.end_reason}; x4={np.round(result.observations['x4'], 3)}"
     )
     fig.tight_layout()
@@ -121,7 +121,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("pouring-pictures"))
     parser.add_argument("--h-g", type=float, default=0.3, help="grasp height (m)")
-    parser.add_argument("--pour-x", type=float, default=-0.15, help="pour_x_rel (m)")
+    parser.add_argument(
+        "--pour-x", type=float, default=0.55, help="pour_x, world (m); seed 0's receiver is at 0.72"
+    )
     parser.add_argument("--pour-z", type=float, default=0.35, help="pour_z (m)")
     parser.add_argument("--material", default="bouncy", choices=sorted(scene.MATERIALS))
     parser.add_argument("--receiver", default="default", choices=sorted(scene.RECEIVERS))

@@ -1,8 +1,10 @@
 """The MJCF scene: geometry constants, materials, receiver sizes, and the XML it compiles to.
 
-Sizes follow the original ODE simulator (source 0.3 x 0.3 x 0.5 m inside, receiver
-0.3 x 0.4 x 0.2 m, 100 spheres of radius 0.025 m). Walls are 2 cm thick and placed outward,
-so the interiors keep the ODE sizes; thin walls let balls tunnel (see the README).
+Sizes follow the original ODE simulator: source 0.3 x 0.3 x 0.5 m inside with four mouth
+lips of 0.03 m leaning 45 deg inwards, receiver 0.3 x 0.4 x 0.2 m, 100 spheres of radius
+0.025 m. Walls are 2 cm thick and placed outward, so the interiors keep the ODE sizes; thin
+walls let balls tunnel (see the README). Surfaces have the ODE friction 0.001 and the
+receiver the ODE mass ratio to a ball, so a push sends it sliding.
 """
 
 from __future__ import annotations
@@ -19,6 +21,13 @@ BALL_RADIUS = 0.025
 N_BALLS = 100
 BALL_MASS = 0.005
 GRIPPER_GAP = 0.01  # m; contacts within this distance are detected but exert no force
+FRICTION = 0.001  # sliding friction of the containers and the floor, the ODE mu
+LIP = 0.03  # m, rise and reach of each of the source's four 45 deg mouth lips (ODE size2h)
+LIP_THICKNESS = 0.01  # m; balls at the mouth are slow, so a thinner plate does not tunnel
+
+# The ODE receiver is built of 5 mm plates at density 100, the balls at density 1.
+ODE_PLATE = 0.005  # m
+ODE_DENSITY_RATIO = 100.0
 
 SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT = 0.3, 0.3, 0.5  # inside, x / y / z
 GRIPPER_HALF = (0.0525, 0.175, 0.05)  # half sizes of each gripper block
@@ -34,12 +43,20 @@ MATERIALS = {
 
 @dataclass(frozen=True)
 class ReceiverSize:
-    """Inside sizes of the receiver (m) and its mass (kg)."""
+    """Inside sizes of the receiver (m); its mass follows from them (:attr:`mass`)."""
 
     width: float  # x
     depth: float  # y
     height: float  # z, floor to rim
-    mass: float = 1.0
+
+    @property
+    def mass(self) -> float:
+        """kg: the ODE receiver's mass relative to a ball (5 mm plates at 100 times the balls'
+        density), scaled to this scene's ball mass; 15.3 kg for the default receiver."""
+        w, d, h, t = self.width, self.depth, self.height, ODE_PLATE
+        plates = w * d * t + 2 * d * h * t + 2 * w * h * t  # m^3
+        ball = 4.0 / 3.0 * np.pi * BALL_RADIUS**3
+        return float(BALL_MASS * ODE_DENSITY_RATIO * plates / ball)
 
 
 RECEIVERS = {
@@ -60,6 +77,40 @@ def restitution(material: str) -> float:
 
 def _vec(*values: float) -> str:
     return " ".join(f"{v:.6g}" for v in values)
+
+
+def _lips() -> str:
+    """MJCF geoms of the four mouth lips, in the source frame (pouring point at the origin).
+
+    As in the ODE scene, each plate starts at a wall's inner top edge and leans 45 deg
+    inwards, rising LIP and reaching LIP into the mouth, so the opening narrows from 0.3 to
+    0.24 m; the plate's thickness lies on its upper, outer side."""
+    w, d, t = SOURCE_WIDTH, SOURCE_DEPTH, WALL
+    x_mid = -t - w / 2
+    c = np.sqrt(0.5)
+    along, across = np.sqrt(2.0) * LIP / 2, LIP_THICKNESS / 2
+    lines = []
+    # (name, inner top edge (x, y), outward unit (x, y), half length along the edge)
+    for name, (ex, ey), (ox, oy), half in (
+        ("px", (-t, 0.0), (1.0, 0.0), d / 2),
+        ("nx", (-t - w, 0.0), (-1.0, 0.0), d / 2),
+        ("py", (x_mid, d / 2), (0.0, 1.0), w / 2),
+        ("ny", (x_mid, -d / 2), (0.0, -1.0), w / 2),
+    ):
+        # centre: half a length up the inward 45 deg line, half a thickness outward-up
+        inward = c * (along - across)
+        pos = (ex - ox * inward, ey - oy * inward, c * (along + across))
+        if ox:  # plate in the x-z plane, rotated about y; box axes: (along, edge, thickness)
+            size, axis = (along, half, across), (0.0, 1.0, 0.0)
+            angle = ox * np.pi / 4
+        else:  # rotated about x; box axes: (edge, along, thickness)
+            size, axis = (half, along, across), (1.0, 0.0, 0.0)
+            angle = -oy * np.pi / 4
+        lines.append(
+            f'        <geom name="src_lip_{name}" class="source" type="box" '
+            f'size="{_vec(*size)}" pos="{_vec(*pos)}" axisangle="{_vec(*axis, angle)}"/>'
+        )
+    return "\n".join(lines)
 
 
 def ball_start_positions() -> np.ndarray:
@@ -87,6 +138,8 @@ def scene_xml(material: str = "bouncy", receiver: str = "default") -> str:
         ball_mass=BALL_MASS,
         ball_solref=_vec(*MATERIALS[material]),
         gripper_gap=GRIPPER_GAP,
+        friction=FRICTION,
+        src_lips=_lips(),
         pivot_x0=PIVOT_START[0],
         pivot_z0=PIVOT_START[1],
         src_com_x=x_mid,

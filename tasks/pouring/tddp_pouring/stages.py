@@ -4,9 +4,10 @@ Task files are written against these constants. Units: metres, seconds, radians;
 in the ODE simulator's unit (0.0055 per ball, so 100 balls are 0.55).
 
 * ``a0 = (h_g,)``: grasp height of the gripper blocks' centre above the source's inner floor.
-* ``a1 = (pour_x_rel, pour_z)``: the pouring point (the hinge at the mouth edge) during
-  flow control; x relative to the receiver's base centre observed in x1, z the height above
-  the floor (the receiver's base is on the floor, so this is also relative to it).
+* ``a1 = (pour_x, pour_z)``: the pouring point (the hinge at the mouth edge) during flow
+  control, in world coordinates as the paper's (p_pourx, p_pourz): the best ``pour_x``
+  depends on the receiver's position (Fig. 10). The receiver's base is on the floor, so
+  ``pour_z`` is also the height above it.
 * ``<...>`` terms of the paper are passed through ``arctan``.
 """
 
@@ -37,13 +38,16 @@ STAGE_DIMS: dict[str, dict[str, tuple[str, ...]]] = {
     },
 }
 STAGES = STAGE_DIMS["st5"]
-ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x_rel", "pour_z")}
+ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x", "pour_z")}
+# pour_x covers the receiver's whole range and both sides of it (the authors' later script
+# used [0.2, 1.2]); below pour_z 0.25 the tipped source meets the receiver's rim.
 ACTION_BOUNDS = {
     "x0": np.array([[0.05, 0.45]]),
-    "x1": np.array([[-0.55, 0.35], [0.25, 0.8]]),
+    "x1": np.array([[0.2, 1.2], [0.25, 0.8]]),
 }
-# Default receiver randomisation: base centre uniform in these ranges (m).
-RECEIVER_X_RANGE = (0.5, 0.8)
+# Default receiver randomisation: base centre uniform in these ranges (m). 0.4 m in x is
+# several widths of the band of pour_x that fills the receiver.
+RECEIVER_X_RANGE = (0.5, 0.9)
 RECEIVER_Y_RANGE = (-0.1, 0.1)
 
 

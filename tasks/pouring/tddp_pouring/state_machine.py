@@ -8,12 +8,13 @@ Phases, one control tick = 0.025 s in the g = 1 m/s^2 world, rates as in the ODE
 2. ``grasp``: the gripper blocks move to the grasp height h_g; observe x1.
 3. ``approach``: interpolate the pouring point to the pre-pour point (a1 + 0.2 m up) while
    tipping to 45 deg; then ``shift`` down at 0.1 m/s, stopping when the source or gripper
-   touches the receiver; observe x2.
+   touches the receiver; hold until the servos have settled on the reached targets;
+   observe x2.
 4. ``flow control``: tip at 0.7 dtheta per tick to 90 deg, then at 0.2 dtheta per tick
    while nothing flows, hold while it flows; the height follows a1 at 0.06 m/s, or backs
-   off towards the pre-pour point on contact. Ends when the target amount is received,
-   too much is spilled, the source stays empty at the maximum angle, or at the time
-   limit; observe x3.
+   off towards the pre-pour point on contact. Ends as sm1 when the target amount is
+   received, 5 balls are spilled or 40 s have passed, or when the source stays empty at
+   the maximum angle; observe x3.
 5. ``return``: tip back at dtheta per tick while lifting at 0.1 m/s, let the balls
    settle; observe x4.
 """
@@ -48,11 +49,17 @@ class Skill:
     theta_flow: float = math.pi / 2
     theta_max: float = 0.9 * math.pi
     dtheta_max: float = 0.02  # rad per tick
+    # sm1's tipping commands target = current angle + k dtheta_max to the ODE servo, whose
+    # velocity is servo_gain x (target - current): the source turns at servo_gain k dtheta_max
+    # rad/s (k = 0.7 before 90 deg, 0.2 after) and stops while balls flow.
+    servo_gain: float = 10.0  # 1/s
     shift_speed: float = 0.1  # m/s
     height_speed: float = 0.06  # m/s
+    settle_speed: float = 0.002  # m/s, pouring point's speed below which x2 is observed
+    settle_limit: float = 2.0  # s, longest wait for it
     target_amount: float = 0.3
-    spill_limit: int = 10  # balls (the later dplD14 setting; 5 stops on stray bounces)
-    pour_time_limit: float = 15.0  # s of flow control
+    spill_limit: int = 5  # balls, as sm1
+    pour_time_limit: float = 40.0  # s of flow control, as sm1
     empty_patience: float = 2.0  # s at theta_max without flow
     settle_end: float = 1.5  # s after tipping back
 
@@ -170,12 +177,13 @@ class PouringEpisode:
         self.stage = "x1"
         return {"x1": x1}
 
-    def pour(self, pour_x_rel: float, pour_z: float) -> dict[str, np.ndarray]:
-        """Move, tip with flow control, return; returns ``{"x2", "x3", "x4"}``."""
+    def pour(self, pour_x: float, pour_z: float) -> dict[str, np.ndarray]:
+        """Move the pouring point to ``(pour_x, pour_z)`` (world, m), tip with flow control,
+        return; returns ``{"x2", "x3", "x4"}``."""
         self._expect("x1", "pour")
-        self._actions["a1"] = np.array([pour_x_rel, pour_z], float)
+        self._actions["a1"] = np.array([pour_x, pour_z], float)
         sk, physics, task = self.skill, self.physics, self.task
-        target_x = self._rcv1[0] + pour_x_rel
+        target_x = float(pour_x)
         pre_z = pour_z + sk.pre_pour_lift
         task.receiver_peak_speed = 0.0
 
@@ -194,6 +202,12 @@ class PouringEpisode:
         while self._targets[1] > pour_z and not physics.holder_touches_receiver():
             self._targets[1] = max(pour_z, self._targets[1] - step)
             self._tick()
+        # x2 is the reached pouring point, not the servos' lag behind a moving target
+        self._mark("settle_pour")
+        for _ in range(self._ticks(sk.settle_limit)):
+            if physics.pour_point_speed() <= sk.settle_speed:
+                break
+            self._tick()
         rcv2 = physics.receiver_position()
         pour2 = physics.pour_point()
         d_rcv = rcv2[:2] - self._rcv1[:2]
@@ -210,7 +224,7 @@ class PouringEpisode:
 
         # flow control
         self._mark("flow_control")
-        task.reset_flow_filter(physics)
+        task.start_flow_filter()
         theta, idle, reason, started = self._targets[2], 0.0, "timeout", False
         step_down = sk.height_speed * scene.CONTROL_TIMESTEP
         for _ in range(self._ticks(sk.pour_time_limit)):
@@ -223,10 +237,12 @@ class PouringEpisode:
                 break
             flowing = counts["flow"] > 0
             started = started or flowing
+            # while balls flow, hold the target (a position servo under the balls' load
+            # would sag if its target were the sensed angle, as sm1 sets its velocity servo's)
             if not flowing:  # fast until the first flow (or 90 deg), then slowly
                 fast = not started and theta < sk.theta_flow
-                rate = 0.7 if fast else 0.2
-                theta = min(theta + rate * sk.dtheta_max, sk.theta_max)
+                rate = (0.7 if fast else 0.2) * sk.dtheta_max * sk.servo_gain  # rad/s
+                theta = min(theta + rate * scene.CONTROL_TIMESTEP, sk.theta_max)
             idle = idle + scene.CONTROL_TIMESTEP if (theta >= sk.theta_max and not flowing) else 0.0
             if idle >= sk.empty_patience:
                 reason = "empty"
@@ -238,7 +254,10 @@ class PouringEpisode:
             self._targets[2] = theta
             self._tick()
         rcv3 = physics.receiver_position()
-        flow_rel = task.flow_position - rcv3[:2]
+        flow = task.flow_position
+        if flow is None:  # nothing flowed low enough to observe: the pouring point
+            flow = np.array([physics.pour_point()[0], rcv3[1]])
+        flow_rel = flow - rcv3[:2]
         self._raw.update(flow_x_rel=flow_rel[0], flow_y_rel=flow_rel[1])
         x3 = np.array(
             [
@@ -273,7 +292,7 @@ class PouringEpisode:
 
     def _expect(self, stage: str, call: str) -> None:
         if self.stage != stage:
-            order = "reset(seed) -> grasp(h_g) -> pour(pour_x_rel, pour_z)"
+            order = "reset(seed) -> grasp(h_g) -> pour(pour_x, pour_z)"
             raise ValueError(
                 f"{call}() called out of order (the episode is at "
                 f"{self.stage or 'not reset'}; the order is {order})"
@@ -285,8 +304,9 @@ class PouringEpisode:
             raise ValueError("result() needs a finished episode (reset, grasp, pour)")
         task = self.task
         n = scene.N_BALLS
-        classes = np.array(task.history_classes, np.int8).reshape(-1, n)
-        positions = np.array(task.history_positions, np.float32).reshape(-1, n, 3)
+        ticks = len(task.history_time)  # 0 unless the episode was recorded
+        classes = np.array(task.history_classes, np.int8).reshape(ticks, n)
+        positions = np.array(task.history_positions, np.float32).reshape(ticks, n, 3)
         return EpisodeResult(
             seed=self.seed,
             actions=dict(self._actions),
@@ -295,7 +315,7 @@ class PouringEpisode:
             classes=classes,
             positions=positions,
             times=np.array(task.history_time),
-            qpos=np.array(task.history_qpos).reshape(len(task.history_time), -1),
+            qpos=np.array(task.history_qpos, float).reshape(ticks, self.physics.model.nq),
             phases=dict(self._phases),
             counts=dict(self._counts),
             end_reason=self._end_reason,
@@ -309,7 +329,7 @@ class PouringEpisode:
 def run_episode(
     seed: int,
     h_g: float,
-    pour_x_rel: float,
+    pour_x: float,
     pour_z: float,
     episode: PouringEpisode | None = None,
     **options,
@@ -319,5 +339,5 @@ def run_episode(
     episode = episode or PouringEpisode(**options)
     episode.reset(seed)
     episode.grasp(h_g)
-    episode.pour(pour_x_rel, pour_z)
+    episode.pour(pour_x, pour_z)
     return episode.result()

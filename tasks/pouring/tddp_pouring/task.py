@@ -14,7 +14,7 @@ from dm_control.suite import base
 from tddp_pouring import scene
 from tddp_pouring.physics import BOUNCE, FLOW, RCV, SPILL, SRC
 
-FLOW_FILTER = 0.1  # low-pass gain per tick of the flow position and variance
+FLOW_SAMPLES = 50  # sm1: the flow filter keeps at most this many low flow-ball positions
 MOUTH_TOLERANCE = 3 * scene.BALL_RADIUS  # a crossing this close to the rim is through the mouth
 
 
@@ -39,8 +39,7 @@ class PouringTask(base.Task):
         physics.step_seconds = 0.0
         n = scene.N_BALLS
         self.classes = np.full(n, SRC, dtype=np.int8)
-        self.flow_position = np.array([scene.PIVOT_START[0], 0.0])
-        self.flow_variance = 0.0
+        self.start_flow_filter()
         self.tunnelled = 0
         self.receiver_peak_speed = 0.0
         self._in_source = np.ones(n, bool)
@@ -53,9 +52,32 @@ class PouringTask(base.Task):
     def before_step(self, action, physics) -> None:
         physics.set_targets(*action)
 
-    def reset_flow_filter(self, physics) -> None:
-        self.flow_position = np.array([physics.pour_point()[0], 0.0])
+    def start_flow_filter(self) -> None:
+        """Empty the flow filter (sm1's ``term_flow_*``); flow control starts it."""
+        self.flow_position: np.ndarray | None = None  # (2,) world x, y once flow is seen
         self.flow_variance = 0.0
+        self._flow_samples = np.zeros((0, 2))
+        self._flow_observations = 0
+
+    def _filter_flow(self, xy: np.ndarray) -> None:
+        """sm1's flow filter over the (K, 2) low flow-ball positions of one tick: a shuffled
+        pool of at most 50 positions; its centre starts at the first pool's centre and is
+        low-passed with gain 0.5 / (0.1 k + 1) at the k-th observation; the variance is
+        the running maximum of the pool's mean squared distance, capped at 1 m^2."""
+        pool = np.concatenate([self._flow_samples, xy])
+        pool = pool[self.random.permutation(len(pool))[:FLOW_SAMPLES]]
+        self._flow_samples = pool
+        if not len(pool):
+            return
+        centre = pool.mean(axis=0)
+        variance = float(np.mean(np.sum((pool - centre) ** 2, axis=1)))
+        self._flow_observations += 1
+        if self.flow_position is None:
+            self.flow_position = centre
+        else:
+            gain = 0.5 / (0.1 * self._flow_observations + 1.0)
+            self.flow_position = self.flow_position + gain * (centre - self.flow_position)
+        self.flow_variance = min(max(self.flow_variance, variance), 1.0)
 
     def after_step(self, physics) -> None:
         positions = physics.ball_positions()
@@ -83,14 +105,12 @@ class PouringTask(base.Task):
         classes[spill] = SPILL
         self.classes = classes
 
-        # Flow centre and variance (sm1): flow balls below rim + 0.1 m, low-passed.
+        # Flow centre and variance (sm1's filter): flow balls below the receiver's rim
+        # + 0.1 m, where sm1 used z < 0.1 m in world: balls are classed rcv as soon as they
+        # are inside the receiver here, so the filter looks at them just before they enter.
         low = flow & (positions[:, 2] < physics.receiver_position()[2] + rim + 0.1)
-        if low.any():
-            xy = positions[low, :2]
-            centre = xy.mean(axis=0)
-            variance = float(np.mean(np.sum((xy - centre) ** 2, axis=1)))
-            self.flow_position += FLOW_FILTER * (centre - self.flow_position)
-            self.flow_variance += FLOW_FILTER * (variance - self.flow_variance)
+        if low.any() or len(self._flow_samples):
+            self._filter_flow(positions[low, :2])
         self.receiver_peak_speed = max(self.receiver_peak_speed, physics.receiver_speed())
         if self.record:
             self.history_classes.append(classes)

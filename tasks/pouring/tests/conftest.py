@@ -1,4 +1,4 @@
-"""Shared episodes: each runs once per test session (a full episode takes about 0.5 s)."""
+"""Shared episodes: each runs once per test session (a full episode takes 1-3 s)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import pytest
 
 from tddp_pouring import PouringEpisode, run_episode
 
-# Actions (h_g, pour_x_rel, pour_z) for the physics checks, at seed 0.
-LOW_OVER = (0.45, -0.1, 0.25)  # high grasp, low and directly over the receiver
-BESIDE = (0.3, -0.55, 0.4)  # far beside the receiver (on the source's side)
-PUSH = (0.05, 0.1, 0.25)  # low grasp, low, close to the receiver's centre
+# Actions (h_g, pour_x, pour_z) for the physics checks, at seed 0 (receiver base at x 0.72).
+OVER = (0.3, 0.55, 0.35)  # mouth over the receiver's near half, 0.13 m above its rim
+BESIDE = (0.3, 0.2, 0.4)  # far beside the receiver (on the source's side)
+PUSH = (0.05, 0.82, 0.25)  # low grasp, low, close to the receiver's centre
 
 
 @pytest.fixture(scope="session")
@@ -18,8 +18,8 @@ def episode() -> PouringEpisode:
 
 
 @pytest.fixture(scope="session")
-def low_over(episode):
-    return run_episode(0, *LOW_OVER, episode=episode)
+def over(episode):
+    return run_episode(0, *OVER, episode=episode)
 
 
 @pytest.fixture(scope="session")

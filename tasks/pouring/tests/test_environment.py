@@ -11,9 +11,9 @@ import pytest
 import tddp
 
 import tddp_pouring
-from tddp_pouring import ACTION_BOUNDS, ACTION_NAMES, STAGE_DIMS, run_episode, stages
+from tddp_pouring import ACTION_BOUNDS, ACTION_NAMES, STAGE_DIMS, run_episode, scene, stages
 
-from .conftest import LOW_OVER
+from .conftest import OVER
 
 
 def make(**options):
@@ -25,11 +25,11 @@ def test_entry_point_names_the_package():
     assert any(p.name == "pouring" and p.value == "tddp_pouring" for p in points)
 
 
-def test_same_seed_gives_identical_observations(episode, low_over):
-    again = run_episode(0, *LOW_OVER, episode=episode)
-    for stage, state in low_over.observations.items():
+def test_same_seed_gives_identical_observations(episode, over):
+    again = run_episode(0, *OVER, episode=episode)
+    for stage, state in over.observations.items():
         assert np.array_equal(state, again.observations[stage]), stage
-    assert np.array_equal(low_over.positions, again.positions)
+    assert np.array_equal(over.positions, again.positions)
 
 
 def test_different_seeds_give_different_receiver_positions(episode):
@@ -51,7 +51,7 @@ def test_environment_protocol():
         assert list(first) == ["x0"]
         second = env.step("x0", np.array([0.3]))
         assert list(second) == ["x1"]
-        rest = env.step("x1", np.array([-0.15, 0.4]))
+        rest = env.step("x1", np.array([0.55, 0.4]))
         assert sorted(rest) == [s for s in sorted(dims) if s not in ("x0", "x1")]
         observed[decomposition] = {**first, **second, **rest}
         for stage, state in observed[decomposition].items():
@@ -64,12 +64,12 @@ def test_environment_protocol():
         assert np.array_equal(state, expected[stage]), stage
 
 
-def test_st4_and_st3_are_the_st5_stages_combined(low_over):
-    x2, x4 = low_over.observations["x2"], low_over.observations["x4"]
-    st4 = stages.decompose(low_over.observations, "st4")
+def test_st4_and_st3_are_the_st5_stages_combined(over):
+    x2, x4 = over.observations["x2"], over.observations["x4"]
+    st4 = stages.decompose(over.observations, "st4")
     assert sorted(st4) == ["x0", "x1", "x2", "x3"]
     assert st4["x3"] == pytest.approx([x4[0] + x4[1]])
-    st3 = stages.decompose(low_over.observations, "st3")
+    st3 = stages.decompose(over.observations, "st3")
     penalty = -(x2[0] ** 2 + x2[1] ** 2 + x2[2] ** 2)
     assert st3["x2"] == pytest.approx([x4[0] + x4[1] + penalty])
 
@@ -108,7 +108,9 @@ def test_bad_pouring_position_and_order_are_rejected():
     env.step("x0", [0.3])
     low, high = ACTION_BOUNDS["x1"][1]
     with pytest.raises(tddp.TddpError, match=rf"x1.pour_z = 0.1 is outside its bounds \[{low:g}"):
-        env.step("x1", [0.0, 0.1])
+        env.step("x1", [0.6, 0.1])
+    with pytest.raises(tddp.TddpError, match=r"x1.pour_x = 0 is outside its bounds \[0.2, 1.2\]"):
+        env.step("x1", [0.0, 0.4])
     with pytest.raises(tddp.TddpError, match="takes no action"):
         env.step("x2", [])
 
@@ -118,6 +120,15 @@ def test_config_is_validated():
         make(colour="red")
     with pytest.raises(pydantic.ValidationError, match="receiver_x_range"):
         make(receiver_x_range=(0.9, 0.5))
+
+
+def test_result_without_recording_has_empty_histories():
+    result = run_episode(2, *OVER, record=False)
+    n = scene.N_BALLS
+    assert result.classes.shape == (0, n) and result.positions.shape == (0, n, 3)
+    assert result.qpos.shape[0] == 0 and len(result.times) == 0
+    assert sorted(result.observations) == ["x0", "x1", "x2", "x3", "x4"]
+    assert result.end_reason in {"poured", "spilled", "timeout", "empty"}
 
 
 def test_module_constants_agree():

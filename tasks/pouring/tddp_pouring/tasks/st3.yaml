@@ -4,13 +4,13 @@ name: pouring-st3
 description: Pouring 100 bouncing spheres; St3 decomposition of Sec. IV-C.
 stages:
   x0:
-    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1]}
+    state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
     action: {h_g: [0.05, 0.45]}
   x1:
-    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
-    action: {pour_x_rel: [-0.55, 0.35], pour_z: [0.25, 0.8]}
+    state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
+    action: {pour_x: [0.2, 1.2], pour_z: [0.25, 0.8]}   # world coordinates (m)
   x2:
-    state: {total: null}
+    state: {total: [-7.96, 0.55]}   # a_rcv − a_spill ∈ [−0.55, 0.55] minus 3 arctan² terms
     reward: {plugin: linear, weight: {total: 1.0}}
 processes:
   - {from: [x0], to: x1, model: {plugin: lwr}}

@@ -3,18 +3,25 @@ name: pouring-st4
 description: Pouring 100 bouncing spheres; St4 decomposition of Sec. IV-C.
 stages:
   x0:
-    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1]}
+    state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
     action: {h_g: [0.05, 0.45]}
   x1:
-    state: {rcv_x: [0.5, 0.8], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
-    action: {pour_x_rel: [-0.55, 0.35], pour_z: [0.25, 0.8]}
+    state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
+    action: {pour_x: [0.2, 1.2], pour_z: [0.25, 0.8]}   # world coordinates (m)
   x2:
-    state: {d_rcv_x: null, d_rcv_y: null, v_rcv: null, pour_x_rel: null, pour_z_rel: null}
+    state:   # bounds: arctan's range for the receiver's displacement (a push sends it
+             # sliding, up to 2 m before x2); peak speed under the source's 0.6 m/s; the
+             # pouring point minus the receiver over a1's bounds and a pushed receiver
+      d_rcv_x: [-1.5708, 1.5708]
+      d_rcv_y: [-1.5708, 1.5708]
+      v_rcv: [0.0, 0.6]
+      pour_x_rel: [-1.5, 0.7]
+      pour_z_rel: [0.2, 1.0]
     reward:
       plugin: quadratic
       weight: {d_rcv_x: 1.0, d_rcv_y: 1.0, v_rcv: 1.0}
   x3:
-    state: {amount: null}
+    state: {amount: [-0.55, 0.55]}   # a_rcv − a_spill, 0.0055 per ball, 100 balls
     reward: {plugin: linear, weight: {amount: 1.0}}
 processes:
   - {from: [x0], to: x1, model: {plugin: lwr}}
