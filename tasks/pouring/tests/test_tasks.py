@@ -9,6 +9,8 @@ import pytest
 import tddp
 from tddp.core import suites
 
+from tddp_pouring import stages
+
 TASKS = Path(__file__).parents[1]
 
 
@@ -24,6 +26,20 @@ def test_task_files_validate_and_match_the_environment(name):
         }
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("name", ["st5", "st4", "st3"])
+def test_every_state_has_declared_bounds_holding_the_observed_states(name, over, beside, push):
+    """The task files declare each state's known range (LWR scales inputs by them)."""
+    task = tddp.load_task(TASKS / f"{name}.yaml")
+    for result in (over, beside, push):
+        observed = stages.decompose(result.observations, name)
+        for stage in task.graph.order:
+            bounds = task.graph.stages[stage].context.state_bounds
+            assert np.all(np.isfinite(bounds)) and np.all(bounds[:, 0] < bounds[:, 1]), stage
+            state = observed[stage]
+            inside = (bounds[:, 0] - 1e-9 <= state) & (state <= bounds[:, 1] + 1e-9)  # round-off
+            assert np.all(inside), (stage, state)
 
 
 def test_suite_lists_every_variant_and_each_loads():
