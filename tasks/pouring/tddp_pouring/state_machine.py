@@ -8,14 +8,14 @@ Phases, one control tick = 0.025 s in the g = 1 m/s^2 world, rates as in the ODE
 2. ``grasp``: the gripper blocks move to the grasp height h_g; observe x1.
 3. ``approach``: interpolate the pouring point to the pre-pour point (a1 + 0.2 m up) while
    tipping to 45 deg; then ``shift`` down at 0.1 m/s, stopping when the source or gripper
-   touches the receiver; hold until the servos have settled on the reached targets;
+   touches the receiver; hold until the pouring point has settled (speed <= 2 mm/s);
    observe x2.
-4. ``flow control``: tip at 0.7 dtheta per tick to 90 deg, then at 0.2 dtheta per tick
-   while nothing flows, hold while it flows; the height follows a1 at 0.06 m/s, or backs
-   off towards the pre-pour point on contact. Ends as sm1 when the target amount is
-   received, 5 balls are spilled or 40 s have passed, or when the source stays empty at
-   the maximum angle; observe x3.
-5. ``return``: tip back at dtheta per tick while lifting at 0.1 m/s, let the balls
+4. ``flow control``: tip at 0.14 rad/s to 90 deg, then at 0.04 rad/s while nothing flows
+   (sm1's 0.7 and 0.2 dtheta_max per tick through the ODE velocity servo), hold while it
+   flows; the height follows a1 at 0.06 m/s, or backs off towards the pre-pour point on
+   contact. Ends as sm1 when the target amount is received, 5 balls are spilled or 40 s
+   have passed, or when the source stays empty at the maximum angle; observe x3.
+5. ``return``: tip back at dtheta_max per tick while lifting at 0.1 m/s, let the balls
    settle; observe x4.
 """
 

@@ -60,7 +60,9 @@ def test_unknown_suite_suggests_a_close_name():
 
 def test_st5_learns_from_scratch(tmp_path):
     """README's main job, seeded: 40 episodes of St5 with LWR and gd. Measured (seed 0): the
-    first 10 episodes average −0.05 and the last 10 +0.31; we require +0.15 of the gap."""
+    first 10 episodes average −0.31 (two of them shove the receiver away: −1.21, −1.32), the
+    last 10 −0.01; we require +0.15 of the gap. With absolute pouring positions, 40 episodes
+    teach to avoid pushing the receiver, not yet to fill it (3 of 40 rewards above 0.05)."""
     task = tddp.load_task(TASKS / "st5.yaml")
     result = tddp.learn(task, 40, tmp_path / "st5.sqlite", seed=0, progress=False)
     rewards = np.array(result.rewards)
