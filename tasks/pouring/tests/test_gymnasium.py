@@ -34,7 +34,9 @@ def test_an_episode_is_two_steps_and_returns_the_papers_reward():
     _, reward, terminated, _, info = env.step(env.action_space.sample())
     assert terminated
     assert "failure" in info or reward == pytest.approx(sum(info["stage_rewards"].values()))
-    assert -1.0 <= reward <= 0.55 + 1e-9  # a_rcv − a_spill and the receiver penalty
+    # a_rcv − a_spill and the receiver penalty: St3's declared bounds (a shoved receiver
+    # slides far, so the penalty can pass −1)
+    assert -7.96 <= reward <= 0.55 + 1e-9
     env.close()
 
 
