@@ -41,6 +41,7 @@ import numpy as np
 from tddp.core import registry
 from tddp.core.database import Database
 from tddp.core.errors import TddpError
+from tddp.core.files import atomic_open
 from tddp.core.learning import episode_seeds, learn, open_database, run_episode, warm_start
 from tddp.core.task import load_task
 from tddp.experiments.conditions import Experiment, check_executor
@@ -81,13 +82,8 @@ def model_seed(root: int, trial: int | None = None) -> int:
 # -- small helpers -----------------------------------------------------------------------
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically: a reader sees the old file or the whole new one."""
-    path = Path(path)
-    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    with open(partial, "w", encoding="utf-8") as handle:
+    with atomic_open(path) as handle:
         json.dump(data, handle, indent=1, default=_jsonable)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(partial, path)
 
 
 def _jsonable(value: Any) -> Any:
@@ -449,16 +445,14 @@ def summary_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 def write_summary(directory: Path, results: list[Mapping[str, Any]]) -> Path:
     path = directory / "summary.csv"
-    partial = path.with_name(".summary.csv.partial")
     order = {}
-    with open(partial, "w", newline="", encoding="utf-8") as handle:
+    with atomic_open(path, newline="") as handle:
         writer = csv.DictWriter(handle, SUMMARY_COLUMNS)
         writer.writeheader()
         for result in sorted(
             results, key=lambda r: (order.setdefault(r["condition"], len(order)), r["trial"])
         ):
             writer.writerows(summary_rows(result))
-    os.replace(partial, path)
     return path
 
 

@@ -1,0 +1,68 @@
+"""A process's (inputs, outputs) samples from the finished episodes of a database."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tddp.core import layout
+from tddp.core.database.records import VECTOR_DTYPE
+from tddp.core.errors import DatabaseError
+
+if TYPE_CHECKING:
+    from tddp.core.database.store import Database
+
+
+def process_samples(
+    database: Database, inputs: list[str], output: str, action_stages: list[str] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """X (M, D_in) and Y (M, D_out) of one process: see ``Database.samples``."""
+    action_set = set(action_stages or ())
+    acting = [stage for stage in inputs if stage in action_set]
+    wanted = list(dict.fromkeys([*inputs, output]))
+    marks = ", ".join("?" * len(wanted))
+    rows = database._query(
+        "SELECT e.episode_index, o.stage, o.state_dim, o.state, o.action_dim, o.action "
+        "FROM observations AS o JOIN episodes AS e ON e.id = o.episode "
+        f"WHERE e.status IN ('done', 'failed') AND o.stage IN ({marks}) "
+        "ORDER BY e.episode_index",
+        wanted,
+    )
+    by_episode: dict[int, dict[str, tuple]] = {}
+    for index, stage, *vectors in rows:
+        by_episode.setdefault(index, {})[stage] = vectors
+    complete = [
+        (index, seen)
+        for index, seen in by_episode.items()
+        if all(stage in seen for stage in wanted)
+        and all(seen[stage][3] is not None for stage in acting)
+    ]
+    if not complete:
+        return np.zeros((0, 0)), np.zeros((0, 0))
+    states = {stage: _column(database, complete, stage, 0) for stage in inputs}
+    actions = {stage: _column(database, complete, stage, 2) for stage in acting}
+    state_slices, action_slices = layout.slices(
+        inputs,
+        {stage: v.shape[1] for stage, v in states.items()},
+        {stage: v.shape[1] for stage, v in actions.items()},
+    )
+    x = layout.assemble(state_slices, action_slices, states, actions, batch=len(complete))
+    y = _column(database, complete, output, 0)
+    return x, y
+
+
+def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
+    """The vectors of ``stage`` (at=0: state, at=2: action) of every episode, as (M, D)."""
+    dims = {seen[stage][at] for _, seen in complete}
+    if len(dims) != 1:
+        which = "action" if at else "state"
+        found = {seen[stage][at]: index for index, seen in complete}
+        raise DatabaseError(
+            f"the {which} of stage {stage!r} has different dimensions in different "
+            f"episodes of {database.path} (dimension: an episode index having it = {found}); "
+            "samples cannot be stacked"
+        )
+    (dim,) = dims
+    blob = b"".join(seen[stage][at + 1] for _, seen in complete)
+    return np.frombuffer(blob, dtype=VECTOR_DTYPE).astype(np.float64).reshape(-1, dim)
