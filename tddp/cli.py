@@ -13,6 +13,7 @@ from rich.table import Table
 
 from tddp.core import registry
 from tddp.core.errors import TddpError, ValidationError
+from tddp.reporting import RECENT, RewardSummary, number
 
 app = typer.Typer(
     add_completion=False,
@@ -31,15 +32,7 @@ PluginsOption = typer.Option(
 
 
 def _load_plugins(modules: list[str] | None) -> None:
-    for module in modules or []:
-        try:
-            registry.load_module(module)
-        except TddpError:
-            raise
-        except Exception as error:
-            raise TddpError(
-                f"--plugins {module}: failed to import: {type(error).__name__}: {error}"
-            ) from None
+    registry.load_modules(modules)
 
 
 def _fail(error: Exception) -> None:
@@ -201,11 +194,12 @@ def learn(
         table = Table("episodes", "mean reward", "min", "max", title="learning curve")
         for start in range(0, len(rewards), 10):
             block = rewards[start : start + 10]
+            summary = RewardSummary.of(block)
             table.add_row(
                 f"{start + 1}-{start + len(block)}",
-                _mean(block),
-                f"{min(block):.4g}",
-                f"{max(block):.4g}",
+                number(summary.mean),
+                number(summary.min),
+                number(summary.max),
             )
         console.print(table)
 
@@ -323,13 +317,13 @@ def suite_run(
         title=f"suite {name}, seed {seed}",
     )
     for key, (rewards, failed), seconds in rows:
-        first, last = rewards[:10], rewards[-10:]
+        summary = RewardSummary.of(rewards)
         table.add_row(
             key,
             str(len(rewards) + failed),
-            _mean(first),
-            _mean(last),
-            f"{max(rewards):.4g}" if rewards else "-",
+            number(RewardSummary.of(rewards[:RECENT]).mean),
+            number(summary.last10),
+            number(summary.max),
             str(failed),
             f"{seconds:.1f}",
         )
@@ -343,10 +337,6 @@ def _rewards(path: Path) -> tuple[list[float], int]:
         rows = database.episodes()
     rewards = [r.total_reward for r in rows if r.status == "done" and r.total_reward is not None]
     return rewards, sum(r.status == "failed" for r in rows)
-
-
-def _mean(values: list[float]) -> str:
-    return f"{sum(values) / len(values):.4g}" if values else "-"
 
 
 def _executor_block(name, workers, address, experiment) -> dict | None:

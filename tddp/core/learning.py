@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import logging
 import math
-import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy as np
 from tddp.core.database import Database
 from tddp.core.errors import EpisodeFailure, TddpError
 from tddp.core.task import Task
+from tddp.reporting import EpisodeCallback, EpisodeProgress, mode_of
 
 log = logging.getLogger("tddp.learn")
 
@@ -237,70 +237,80 @@ def learn(
     result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", database)))
     if not todo:
         return result
-    env = task.environment()
     planner = planner or task.planner()
     carried = db.latest_state("planner")
     if carried is not None and hasattr(planner, "restore"):
         planner.restore(carried)
-    recent = [row.total_reward for row in db.episodes("done")][-10:]
-    mode = (
-        ("bar" if sys.stderr.isatty() else "log")
-        if progress is None
-        else ("bar" if progress else "none")
-    )
-    bar = _Progress(episodes, result.skipped, mode)
-    try:
-        with bar:
-            for index in todo:
-                env_seed = episode_seeds(seed, index)[0]
-                episode_id = db.begin_episode(index, env_seed)
-                outcome = run_episode(task, env, db, index, seed, planner, episode_id)
-                result.episodes.append(outcome)
-                if outcome.total_reward is not None:
-                    recent = (recent + [outcome.total_reward])[-10:]
-                bar.advance(outcome, float(np.mean(recent)) if recent else float("nan"))
-                if callback is not None:
-                    callback(outcome)
-    finally:
-        env.close()
+    recent = [row.total_reward for row in db.episodes("done")]
+    bar = EpisodeProgress(episodes, result.skipped, mode_of(progress), recent)
+    hooks: list[EpisodeCallback] = [bar]
+    if callback is not None:
+        hooks.append(_FunctionCallback(callback))
+    with bar:
+        result.episodes = run_episodes(task, todo, seed, db, planner=planner, callbacks=hooks)
     return result
 
 
-class _Progress:
-    """A rich progress bar on a terminal; plain log lines otherwise."""
+@dataclass
+class _FunctionCallback:
+    function: Callable[[EpisodeResult], None]
 
-    def __init__(self, total: int, done: int, mode: str):
-        self.total, self.done, self.mode = total, done, mode
-        self._progress = None
+    def on_episode(self, outcome: EpisodeResult) -> None:
+        self.function(outcome)
 
-    def __enter__(self):
-        if self.mode == "bar":
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-            self._progress = Progress(
-                TextColumn("episode"),
-                MofNCompleteColumn(),
-                BarColumn(),
-                TextColumn("{task.fields[status]}"),
-                transient=False,
+def run_episodes(
+    task: Task,
+    indices: Sequence[int],
+    seed: int,
+    record: Database,
+    *,
+    planner=None,
+    models: Database | None = None,
+    stored_index: Callable[[int], int] | None = None,
+    update: bool = True,
+    callbacks: Sequence[EpisodeCallback] = (),
+) -> list[EpisodeResult]:
+    """The episode runner: episodes ``indices`` of a run, each begun, run and recorded.
+
+    The one loop behind :func:`learn` and an experiment's test episodes. One environment
+    serves every episode and is closed at the end.
+
+    Args:
+        task: the task (its environment and, by default, its planner).
+        indices: episode indices; each gives the episode's seeds (:func:`episode_seeds`).
+        seed: the run's root seed.
+        record: the database each episode is written to.
+        planner: the planner plugin (default the task's own).
+        models: the database the planner reads (default ``record``).
+        stored_index: the index an episode is recorded under (default its own index).
+        update: whether the learned models learn from each episode.
+        callbacks: objects whose ``on_episode(outcome)`` is called after every episode.
+
+    Returns:
+        One :class:`EpisodeResult` per index, in order.
+    """
+    planner = planner or task.planner()
+    env = task.environment()
+    outcomes = []
+    try:
+        for index in indices:
+            stored = index if stored_index is None else stored_index(index)
+            episode_id = record.begin_episode(stored, episode_seeds(seed, index)[0])
+            outcome = run_episode(
+                task,
+                env,
+                record if models is None else models,
+                index,
+                seed,
+                planner,
+                episode_id,
+                update=update,
+                record=record,
             )
-            self._progress.__enter__()
-            self._task = self._progress.add_task(
-                "learn", total=self.total, completed=self.done, status=""
-            )
-        return self
-
-    def advance(self, outcome: EpisodeResult, average: float) -> None:
-        reward = "failed" if outcome.total_reward is None else f"{outcome.total_reward:.4g}"
-        text = f"reward {reward}  avg10 {average:.4g}"
-        if self._progress is not None:
-            self._progress.update(self._task, advance=1, status=text)
-        elif self.mode == "log":
-            line = f"episode {outcome.index + 1}/{self.total}  {text}  ({outcome.seconds:.2f} s)"
-            if outcome.reason:
-                line += f"  failed: {outcome.reason}"
-            print(line, file=sys.stderr, flush=True)
-
-    def __exit__(self, *exc):
-        if self._progress is not None:
-            self._progress.__exit__(*exc)
+            outcomes.append(outcome)
+            for callback in callbacks:
+                callback.on_episode(outcome)
+    finally:
+        env.close()
+    return outcomes

@@ -21,7 +21,7 @@ from typing import Any
 
 import pydantic
 
-from tddp.core.errors import PluginError
+from tddp.core.errors import PluginError, TddpError
 from tddp.core.protocols import PluginConfig  # noqa: F401  (plugins import it from here too)
 
 KINDS = ("model", "reward", "planner", "environment", "executor")
@@ -170,6 +170,22 @@ def load_module(path_or_name: str) -> None:
             importlib.import_module(path_or_name)
     finally:
         _current_origin = None
+
+
+def load_modules(modules: list[str] | None) -> None:
+    """Import plugin modules (the command line's ``--plugins``, an experiment's workers).
+
+    A module that fails to import raises a :class:`PluginError` naming it and the error.
+    """
+    for module in modules or []:
+        try:
+            load_module(module)
+        except TddpError:
+            raise
+        except Exception as error:
+            raise PluginError(
+                f"--plugins {module}: failed to import: {type(error).__name__}: {error}"
+            ) from None
 
 
 def lookup(kind: str, name: str) -> Entry:

@@ -29,7 +29,6 @@ import os
 import platform
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -42,9 +41,10 @@ from tddp.core import registry
 from tddp.core.database import Database
 from tddp.core.errors import TddpError
 from tddp.core.files import atomic_open
-from tddp.core.learning import episode_seeds, learn, open_database, run_episode, warm_start
+from tddp.core.learning import learn, open_database, run_episodes, warm_start
 from tddp.core.task import load_task
 from tddp.experiments.conditions import Experiment, check_executor
+from tddp.reporting import RewardSummary, TrialProgress, mode_of
 
 RESULT = "result.json"
 VERSIONED = (
@@ -131,11 +131,6 @@ def git_revision() -> str | None:
     return revision + ("+dirty" if status else "") if revision else None
 
 
-def _load_plugins(modules: list[str]) -> None:
-    for module in modules:
-        registry.load_module(module)
-
-
 def episode_records(database: Database) -> list[dict[str, Any]]:
     """Every finished episode of a database: index, status, reward, plan and wall seconds."""
     out = []
@@ -159,7 +154,7 @@ def episode_records(database: Database) -> list[dict[str, Any]]:
 # -- what runs in the workers ------------------------------------------------------------
 def run_model_set(item: Mapping[str, Any]) -> dict[str, Any]:
     """Learn a random-action database: ``item["episodes"]`` episodes into ``item["database"]``."""
-    _load_plugins(item["plugins"])
+    registry.load_modules(item["plugins"])
     path = Path(item["database"])
     path.parent.mkdir(parents=True, exist_ok=True)
     task = load_task(item["task"])
@@ -175,7 +170,7 @@ def run_model_set(item: Mapping[str, Any]) -> dict[str, Any]:
 def run_trial(item: Mapping[str, Any]) -> dict[str, Any]:
     """One trial (in a worker): learn or plan its episodes, then write its result.json."""
     began = time.perf_counter()
-    _load_plugins(item["plugins"])
+    registry.load_modules(item["plugins"])
     directory = Path(item["directory"])
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "db.sqlite"
@@ -246,20 +241,16 @@ def _offline_trial(item: Mapping[str, Any], path: Path) -> dict[str, Any]:
             record = open_database(task, path)
             try:
                 done = record.done_indices()
-                env = task.environment()
-                planner = task.planner()
-                try:
-                    for test in range(tests):
-                        index = position * tests + test
-                        if index in done:
-                            continue
-                        episode = record.begin_episode(index, episode_seeds(item["seed"], test)[0])
-                        run_episode(
-                            task, env, models, test, item["seed"], planner, episode,
-                            update=False, record=record,
-                        )  # fmt: skip
-                finally:
-                    env.close()
+                todo = [t for t in range(tests) if position * tests + t not in done]
+                run_episodes(
+                    task,
+                    todo,
+                    item["seed"],
+                    record,
+                    models=models,
+                    stored_index=lambda test, position=position: position * tests + test,
+                    update=False,
+                )
                 episodes = [e for e in episode_records(record) if e["index"] // tests == position]
             finally:
                 record.close()
@@ -385,15 +376,10 @@ def trial_score(result: Mapping[str, Any]) -> float:
     """One number per trial: the mean reward of its last 10 episodes (on-line) or of its
     test episodes over all model sets (off-line); failed episodes are left out."""
     if result["kind"] == "online":
-        rewards = [e["reward"] for e in result["episodes"] if e["reward"] is not None][-10:]
-    else:
-        rewards = [
-            e["reward"]
-            for s in result["model_sets"].values()
-            for e in s["episodes"]
-            if e["reward"] is not None
-        ]
-    return float(np.mean(rewards)) if rewards else float("nan")
+        return RewardSummary.of(e["reward"] for e in result["episodes"]).last10
+    return RewardSummary.of(
+        e["reward"] for s in result["model_sets"].values() for e in s["episodes"]
+    ).mean
 
 
 SUMMARY_COLUMNS = (
@@ -421,8 +407,9 @@ def summary_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     )
     rows = []
     for model_set, episodes in groups.items():
-        rewards = [e["reward"] for e in episodes if e["reward"] is not None]
+        rewards = RewardSummary.of(e["reward"] for e in episodes)
         plans = [e["plan_seconds"] for e in episodes]
+        given = rewards.count > 0
         rows.append(
             {
                 "condition": result["condition"],
@@ -431,10 +418,10 @@ def summary_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "model_set": model_set,
                 "episodes": len(episodes),
                 "failed": sum(e["status"] == "failed" for e in episodes),
-                "mean_reward": np.mean(rewards) if rewards else "",
-                "min_reward": min(rewards) if rewards else "",
-                "max_reward": max(rewards) if rewards else "",
-                "last10_reward": np.mean(rewards[-10:]) if rewards else "",
+                "mean_reward": rewards.mean if given else "",
+                "min_reward": rewards.min if given else "",
+                "max_reward": rewards.max if given else "",
+                "last10_reward": rewards.last10 if given else "",
                 "mean_plan_seconds": np.mean(plans) if plans else "",
                 "max_plan_seconds": max(plans) if plans else "",
                 "seconds": round(result["seconds"], 3),
@@ -516,7 +503,9 @@ def run_experiment(
             if m["database"] in needed and not Path(m["database"]).with_suffix(".json").is_file()
         ]
         with registry.make("executor", block, None) as pool:
-            bar = _TrialProgress(len(trial_items), len(done), progress, results)
+            bar = TrialProgress(
+                len(trial_items), len(done), mode_of(progress), trial_score, results
+            )
             with bar:
                 if model_todo:
                     bar.note(f"learning {len(model_todo)} random-action model database(s)")
@@ -544,75 +533,3 @@ def run_experiment(
     write_summary(directory, results)
     report.seconds = time.perf_counter() - began
     return report
-
-
-class _TrialProgress:
-    """A progress bar over trials with the best and mean trial score so far."""
-
-    def __init__(self, total: int, done: int, mode: bool | None, results: list):
-        self.total, self.done = total, done
-        self.mode = ("bar" if sys.stderr.isatty() else "log") if mode is None else mode
-        self.mode = {True: "bar", False: "none"}.get(self.mode, self.mode)
-        self.scores = {
-            (r["condition"], r["trial"]): (r["condition"], trial_score(r)) for r in results
-        }
-        self._progress = None
-
-    def _status(self) -> str:
-        scores = [(c, s) for c, s in self.scores.values() if math.isfinite(s)]
-        if not scores:
-            return ""
-        best = max(scores, key=lambda cs: cs[1])
-        mean = float(np.mean([s for _, s in scores]))
-        return f"best {best[1]:.4g} ({best[0]})  mean {mean:.4g}"
-
-    def __enter__(self):
-        if self.mode == "bar":
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
-
-            self._progress = Progress(
-                TextColumn("trials"),
-                MofNCompleteColumn(),
-                BarColumn(),
-                TimeElapsedColumn(),
-                TextColumn("{task.fields[status]}"),
-            )
-            self._progress.__enter__()
-            self._task = self._progress.add_task(
-                "trials", total=self.total, completed=self.done, status=self._status()
-            )
-        return self
-
-    def note(self, text: str) -> None:
-        if self._progress is not None:
-            self._progress.console.print(text, markup=False, highlight=False)
-        elif self.mode == "log":
-            print(text, file=sys.stderr, flush=True)
-
-    def advance(self, result: Mapping[str, Any]) -> None:
-        self.done += 1
-        score = trial_score(result)
-        self.scores[(result["condition"], result["trial"])] = (result["condition"], score)
-        if self._progress is not None:
-            self._progress.update(self._task, advance=1, status=self._status())
-        elif self.mode == "log":
-            print(
-                f"trial {self.done}/{self.total}: {result['condition']} #{result['trial']} "
-                f"score {score:.4g} ({result['seconds']:.1f} s)  {self._status()}",
-                file=sys.stderr,
-                flush=True,
-            )
-
-    def failed(self, where: tuple[str, int], error: str) -> None:
-        last = error.strip().splitlines()[-1] if error.strip() else "?"
-        self.note(f"trial {where[0]} #{where[1]} failed: {last}")
-
-    def __exit__(self, *exc):
-        if self._progress is not None:
-            self._progress.__exit__(*exc)

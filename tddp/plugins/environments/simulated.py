@@ -147,12 +147,9 @@ class SimulatedEnvironment(Environment):
                 continue
             if not all(s in self.actions for s in process.action_slices):
                 continue
-            x = np.concatenate(
-                [self.states[s] for s in process.inputs]
-                + [self.actions[s] for s in process.action_slices]
-            )
-            dim = x.size
-            mean, cov, _ = self.truth[out].predict(x[None], np.zeros((1, dim, dim)))
+            x = process.assemble(self.states, self.actions, batch=1)
+            dim = x.shape[1]
+            mean, cov, _ = self.truth[out].predict(x, np.zeros((1, dim, dim)))
             state = mean[0] + psd_sqrt(cov[0]) @ self.rng.standard_normal(mean.shape[1])
             if out in self.config.noise:
                 state = state + np.asarray(
