@@ -14,6 +14,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Architecture: architecture.md
   - Tutorials:
       - 1. A task in YAML: tutorials/1-yaml-task.md
       - 2. The same task in Python: tutorials/2-python-task.md

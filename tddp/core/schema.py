@@ -1,4 +1,4 @@
-"""The task definition: pydantic models equal to the YAML task-file format (DESIGN §3).
+"""The task definition: pydantic models equal to the YAML task-file format (docs/task-files.md).
 
 A task built in Python from these classes and the same task loaded from YAML are the
 same object and evaluate identically::

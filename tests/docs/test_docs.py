@@ -38,3 +38,19 @@ def test_task_file_reference_lists_every_schema_field():
     text = (DOCS / "task-files.md").read_text()
     missing = [field for field in field_docs() if f"`{field}`" not in text]
     assert not missing, f"docs/task-files.md does not describe {missing}"
+
+
+def test_architecture_page_is_linked_and_names_every_layer():
+    import tomllib
+
+    nav = yaml.safe_load((ROOT / "mkdocs.yml").read_text().split("\nexclude_docs")[0])["nav"]
+    assert {"Architecture": "architecture.md"} in nav
+    assert "(architecture.md)" in (DOCS / "index.md").read_text()
+    page = (DOCS / "architecture.md").read_text()
+    assert "```mermaid" in page
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = [c for c in config["contracts"] if c["type"] == "layers"]
+    assert layers
+    for layer in layers[0]["layers"]:
+        for module in layer.split("|"):
+            assert f"`{module.strip()}`" in page, f"docs/architecture.md misses {module}"

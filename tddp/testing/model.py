@@ -1,4 +1,4 @@
-"""Contract checks a plugin author runs on their own plugins.
+"""``check_model``: the model protocol, with Jacobians against central differences.
 
 ``check_model(model, inputs)`` exercises any object that follows the model protocol
 (``tddp.Model``): shapes, finite outputs, symmetric positive semi-definite covariances,
@@ -11,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
-__all__ = ["ModelReport", "check_model"]
 
 
 @dataclass
