@@ -28,8 +28,8 @@ from tddp.core.errors import TddpError  # noqa: E402
 from tddp.core.learning import warm_start  # noqa: E402
 from tddp.core.task import load_task  # noqa: E402
 from tddp.experiments.conditions import dimension  # noqa: E402
-from tddp.experiments.run import RESULT  # noqa: E402
 from tddp.experiments.schema import folder_name  # noqa: E402
+from tddp.experiments.trials import RESULT  # noqa: E402
 
 FORMATS = ("png", "svg")
 

@@ -12,7 +12,7 @@ import pytest
 from tddp.core import registry
 from tddp.core.errors import TddpError
 from tddp.experiments import load_experiment, run_experiment
-from tddp.experiments.run import model_seed, trial_seed
+from tddp.experiments.items import model_seed, trial_seed
 
 DATA = Path(__file__).parent / "data"
 INLINE = {"plugin": "local", "workers": 0}

@@ -2,10 +2,10 @@
 
 ``map(function, items)`` yields one :class:`Outcome` per item, in the order the items
 complete (not the order given). ``function`` is a module-level function (it is pickled by
-reference and imported in the workers) and every item is plain data (dicts, lists,
-numbers, strings). An exception raised by ``function`` does not stop the others: it comes
-back as the item's ``error`` (the formatted traceback). ``close()`` releases the workers
-(also on leaving a ``with`` block).
+reference and imported in the workers) and every item is picklable data (dicts, lists,
+numbers, strings, pydantic models). An exception raised by ``function`` does not stop the
+others: it comes back as the item's ``error`` (the formatted traceback). ``close()``
+releases the workers (also on leaving a ``with`` block).
 """
 
 from __future__ import annotations

@@ -1,0 +1,191 @@
+"""What runs in an experiment's workers: a model set's random-action database, a trial.
+
+Each writes its result atomically (``<database>.json``, the trial's ``result.json``) when it
+is complete, so that a run killed midway is resumed, never half-trusted.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tddp.core import registry
+from tddp.core.database import Database
+from tddp.core.files import atomic_open
+from tddp.core.learning import learn, open_database, run_episodes, warm_start
+from tddp.core.task import load_task
+from tddp.experiments.items import ModelSetItem, TrialItem
+
+RESULT = "result.json"
+VERSIONED = (
+    "tddp",
+    "numpy",
+    "scipy",
+    "pydantic",
+    "networkx",
+    "cma",
+    "numba",
+    "tddp-pouring",
+    "mujoco",
+    "dm-control",
+    "dask",
+    "distributed",
+    "ray",
+)
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically: a reader sees the old file or the whole new one."""
+    with atomic_open(path) as handle:
+        json.dump(data, handle, indent=1, default=_jsonable)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return repr(value)
+
+
+def _number(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def episode_records(database: Database) -> list[dict[str, Any]]:
+    """Every finished episode of a database: index, status, reward, plan and wall seconds."""
+    out = []
+    for row in database.episodes():
+        if row.status == "running":
+            continue
+        plans = database.plans(row.id)
+        out.append(
+            {
+                "index": row.index,
+                "status": row.status,
+                "reward": _number(row.total_reward),
+                "plan_seconds": float(sum(p.seconds for p in plans)),
+                "seconds": None if row.ended is None else float(row.ended - row.started),
+                "reason": row.reason,
+            }
+        )
+    return out
+
+
+def run_model_set(item: ModelSetItem) -> dict[str, Any]:
+    """Learn a random-action database: ``item.episodes`` episodes into ``item.database``."""
+    registry.load_modules(item.plugins)
+    path = Path(item.database)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    task = load_task(item.task)
+    planner = task.planner(item.random_planner)
+    result = learn(task, item.episodes, path, item.seed, planner=planner, progress=False)
+    with Database(path, readonly=True) as database:
+        count = len(database.done_indices())
+    done = {"episodes": count, "seed": item.seed, "ran": len(result.episodes)}
+    write_json(path.with_suffix(".json"), done)
+    return done
+
+
+def run_trial(item: TrialItem) -> dict[str, Any]:
+    """One trial (in a worker): learn or plan its episodes, then write its result.json."""
+    began = time.perf_counter()
+    registry.load_modules(item.plugins)
+    directory = Path(item.directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / "db.sqlite"
+    result: dict[str, Any] = {
+        "experiment": item.experiment,
+        "condition": item.condition,
+        "trial": item.trial,
+        "kind": item.kind,
+        "seed": item.seed,
+        "key": item.key,
+        "configuration": {
+            "task": item.task,
+            "task_file": item.task_file,
+            "online": item.online,
+            "offline": None if item.offline is None else item.offline.public(),
+        },
+        "database": "db.sqlite",
+    }
+    if item.kind == "online":
+        task = load_task(item.task)
+        learn(task, item.online["episodes"], path, item.seed, progress=False)
+        with Database(path, readonly=True) as database:
+            result["episodes"] = episode_records(database)
+    else:
+        result["model_sets"] = _offline_trial(item, path)
+    result.update(
+        versions=versions(),
+        git=item.git,
+        host=socket.gethostname(),
+        seconds=time.perf_counter() - began,
+        finished=time.time(),
+    )
+    write_json(directory / RESULT, result)
+    return result
+
+
+def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
+    offline = item.offline
+    tests = offline.test_episodes
+    out = {}
+    for position, model_set in enumerate(offline.model_sets):
+        if not model_set.shared:
+            run_model_set(
+                ModelSetItem(
+                    plugins=item.plugins,
+                    task=item.task,
+                    database=model_set.database,
+                    episodes=model_set.episodes,
+                    seed=model_set.seed,
+                    random_planner=offline.random_planner,
+                )
+            )
+        task = load_task(item.task)  # fresh models for every set
+        with Database(model_set.database, readonly=True) as models:
+            samples = warm_start(task, models)
+            record = open_database(task, path)
+            try:
+                done = record.done_indices()
+                todo = [t for t in range(tests) if position * tests + t not in done]
+                run_episodes(
+                    task,
+                    todo,
+                    item.seed,
+                    record,
+                    models=models,
+                    stored_index=lambda test, position=position: position * tests + test,
+                    update=False,
+                )
+                episodes = [e for e in episode_records(record) if e["index"] // tests == position]
+            finally:
+                record.close()
+        directory = Path(item.directory).parents[2]
+        out[model_set.name] = {
+            "samples": samples,
+            "random_episodes": model_set.episodes,
+            "database": os.path.relpath(model_set.database, directory),
+            "episodes": episodes,
+        }
+    return out
