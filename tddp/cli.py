@@ -1,4 +1,9 @@
-"""The ``tddp`` command line."""
+"""The ``tddp`` command line (typer, rich).
+
+One module on purpose (about 440 lines): every command is a short function over the
+public surface, and typer's declared options and help texts make up most of it; split,
+the commands would only be harder to compare with each other and with docs/cli.md.
+"""
 
 from __future__ import annotations
 

@@ -74,7 +74,7 @@ def expand(reward, mean: np.ndarray, cov: np.ndarray | None = None) -> Expansion
     """Quadratic expansion of a reward plugin at ``mean`` (B, D).
 
     Uses the plugin's ``expansion``/``gradient``/``hessian`` where it has them, else
-    :func:`numeric_expansion` with :func:`numeric_steps`.
+    `numeric_expansion` with `numeric_steps`.
     """
     if hasattr(reward, "expansion"):
         value, gradient, hessian = reward.expansion(mean)

@@ -1,4 +1,4 @@
-"""The graph of stages and processes, built and checked from a :class:`TaskSpec`.
+"""The graph of stages and processes, built and checked from a [`TaskSpec`][tddp.TaskSpec].
 
 Vectors follow the stages' declared order. A process's input vector is its input
 stages' states concatenated in the order of ``from``, followed by those stages'
@@ -68,7 +68,7 @@ class ProcessInfo:
         actions: Mapping[str, np.ndarray],
         batch: int | None = None,
     ) -> np.ndarray:
-        """The input vectors (B, D_in): see :func:`tddp.core.layout.assemble`."""
+        """The input vectors (B, D_in): see `tddp.core.layout.assemble`."""
         return layout.assemble(self.state_slices, self.action_slices, states, actions, batch)
 
     def assemble_covariance(self, covs: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
@@ -77,7 +77,7 @@ class ProcessInfo:
 
 
 class Graph:
-    """Stages, processes and their order; built by :func:`build_graph`."""
+    """Stages, processes and their order; built by `build_graph`."""
 
     def __init__(
         self, stages: dict[str, StageInfo], processes: list[ProcessInfo], digraph: nx.DiGraph
@@ -179,7 +179,7 @@ def _cycle_problems(digraph: nx.DiGraph, order: list[str], lines: LineMap) -> li
 
 
 def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
-    """Check the graph and build every model and reward; raises :class:`GraphError`."""
+    """Check the graph and build every model and reward; raises [`GraphError`][tddp.GraphError]."""
     lines = lines or LineMap()
     problems: list[str] = []
     stages: dict[str, StageInfo] = {}

@@ -2,10 +2,10 @@
 
 A process's input is its input stages' states concatenated in the order of ``from``,
 followed by the actions of those input stages that have one, in the same order
-(docs/architecture.md). :func:`slices` says where each part sits; everything that
+(docs/architecture.md). `slices` says where each part sits; everything that
 builds such vectors — the forward pass, the reference search, the model update of the
-learning loop and the database's samples — calls :func:`assemble`. The covariance of a
-belief over that input is block-diagonal (:func:`assemble_covariance`), with zero blocks
+learning loop and the database's samples — calls `assemble`. The covariance of a
+belief over that input is block-diagonal (`assemble_covariance`), with zero blocks
 for the actions: they are chosen, not uncertain.
 """
 
@@ -60,7 +60,7 @@ def assemble(
     """The input vectors (B, D_in) from each stage's state and action.
 
     Args:
-        state_slices: where each input stage's state goes (from :func:`slices`).
+        state_slices: where each input stage's state goes (from `slices`).
         action_slices: where each acting stage's action goes.
         states: stage -> state, (B, D) or (D,) (broadcast over the batch).
         actions: stage -> action, (B, A) or (A,).

@@ -39,7 +39,7 @@ class EpisodeResult:
 
 @dataclass
 class Result:
-    """What :func:`learn` did: one :class:`EpisodeResult` per episode index run now."""
+    """What [`learn`][tddp.learn] did: one `EpisodeResult` per episode index run now."""
 
     episodes: list[EpisodeResult] = field(default_factory=list)
     skipped: int = 0  # already in the database
@@ -273,12 +273,12 @@ def run_episodes(
 ) -> list[EpisodeResult]:
     """The episode runner: episodes ``indices`` of a run, each begun, run and recorded.
 
-    The one loop behind :func:`learn` and an experiment's test episodes. One environment
+    The one loop behind [`learn`][tddp.learn] and an experiment's test episodes. One environment
     serves every episode and is closed at the end.
 
     Args:
         task: the task (its environment and, by default, its planner).
-        indices: episode indices; each gives the episode's seeds (:func:`episode_seeds`).
+        indices: episode indices; each gives the episode's seeds (`episode_seeds`).
         seed: the run's root seed.
         record: the database each episode is written to.
         planner: the planner plugin (default the task's own).
@@ -288,7 +288,7 @@ def run_episodes(
         callbacks: objects whose ``on_episode(outcome)`` is called after every episode.
 
     Returns:
-        One :class:`EpisodeResult` per index, in order.
+        One `EpisodeResult` per index, in order.
     """
     planner = planner or task.planner()
     env = task.environment()

@@ -123,7 +123,7 @@ class Environment:
 
     ``reset(seed) -> {stage: state (D,)}`` for the stages observed at the start;
     ``step(stage, action (A,)) -> {stage: state}`` for every newly observed stage
-    (several where action-less stages follow). Raise :class:`EpisodeFailure` for a
+    (several where action-less stages follow). Raise [`EpisodeFailure`][tddp.EpisodeFailure] for a
     broken episode.
     """
 
@@ -147,7 +147,7 @@ class Planner:
     """Chooses the actions of a stage and every later stage.
 
     ``plan(problem, database, rng) -> Plan``; ``problem`` is the task's
-    :class:`tddp.core.task.Problem`: the stage planned from (``problem.stage``), the known
+    [`tddp.core.task.Problem`][tddp.Problem]: the stage planned from (``problem.stage``), the known
     states (``problem.belief``, ``{stage: (mean, cov)}``), the action bounds and
     evaluation in batches. ``database`` (or ``None``) holds past episodes. ``Task.plan``
     answers the cases with nothing to search itself (no action left: an empty plan; a
@@ -173,4 +173,4 @@ class Planner:
         return {}
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
-        """Take back a :meth:`state`."""
+        """Take back a `state`."""

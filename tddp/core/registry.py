@@ -3,7 +3,7 @@
 Plugins register with the decorators of this module (re-exported as ``tddp.model`` etc.).
 Installed distributions add plugins through the entry-point group ``tddp.plugins``; those
 are imported lazily, on the first lookup of a name that is not registered yet (or by
-:func:`load_entry_points`), never at ``import tddp``.
+`load_entry_points`), never at ``import tddp``.
 """
 
 from __future__ import annotations
@@ -175,7 +175,8 @@ def load_module(path_or_name: str) -> None:
 def load_modules(modules: list[str] | None) -> None:
     """Import plugin modules (the command line's ``--plugins``, an experiment's workers).
 
-    A module that fails to import raises a :class:`PluginError` naming it and the error.
+    A module that fails to import raises a [`PluginError`][tddp.PluginError] naming it and
+    the error.
     """
     for module in modules or []:
         try:
@@ -228,9 +229,16 @@ def config_of(kind: str, block: Mapping[str, Any]) -> tuple[Entry, pydantic.Base
 def make(kind: str, block: Mapping[str, Any], context: Any = None) -> Any:
     """Build the plugin that ``block`` names: ``factory(config, context)``.
 
-    ``context`` is kind-specific: a [`ProcessContext`][tddp.ProcessContext] for models, a
-    [`StageContext`][tddp.StageContext] for rewards, the task for environments and
-    planners, ``None`` for executors.
+    Args:
+        kind: ``model``, ``reward``, ``planner``, ``environment`` or ``executor``.
+        block: ``{"plugin": name, **options}``; the options are validated by the
+            plugin's ``Config``.
+        context: a [`ProcessContext`][tddp.ProcessContext] for models, a
+            [`StageContext`][tddp.StageContext] for rewards, the task for environments
+            and planners, ``None`` for executors.
+
+    Returns:
+        The plugin instance.
     """
     entry, config = config_of(kind, block)
     return entry.factory(config, context)

@@ -1,7 +1,7 @@
 """Suites: named collections of task variants that a plugin ships (as dm_control's suite).
 
 A plugin registers a suite with ``@tddp.suite("name")`` on a function returning
-``{variant name: task}`` (a path, a dict or a :class:`TaskSpec`). ``tddp suite list``
+``{variant name: task}`` (a path, a dict or a [`TaskSpec`][tddp.TaskSpec]). ``tddp suite list``
 shows them; ``tddp suite run NAME [VARIANT]`` runs a short learning run of each.
 Suites from installed plugins are found through the ``tddp.plugins`` entry points.
 """

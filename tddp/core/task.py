@@ -1,4 +1,7 @@
-"""The task: a validated definition, its graph, and evaluation/planning in dict form."""
+"""The task: a validated definition, its graph, and evaluation/planning in dict form.
+
+``Plan`` and ``Problem`` are defined in `tddp.core.problem` and importable from here.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +9,7 @@ import hashlib
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,26 +19,22 @@ import pydantic
 from tddp.core import registry
 from tddp.core.errors import PluginError, TddpError, ValidationError
 from tddp.core.evaluation import (
-    BatchEvaluation,
     Criterion,
     ExpectedReward,
-    evaluate,
-    forward,
 )
 from tddp.core.graph import Graph, build_graph
 from tddp.core.loader import LineMap, pydantic_problems, read_yaml, require_mapping
+from tddp.core.problem import Belief, Plan, Problem
 from tddp.core.protocols import Planner
 from tddp.core.schema import TaskSpec
 
 if TYPE_CHECKING:
     from tddp.core.database import Database
 
-Belief = Mapping[str, tuple[np.ndarray, np.ndarray]]
-
 
 @dataclass
 class Evaluation:
-    """The result of :meth:`Task.evaluate` for one action sequence.
+    """The result of [`Task.evaluate`][tddp.Task.evaluate] for one action sequence.
 
     ``gradient`` has the nesting of the actions (``{stage: {action name: ∂J/∂a}}``);
     ``beliefs`` maps every predicted stage to ``(mean (D,), cov (D, D))``; ``expected``
@@ -47,133 +46,6 @@ class Evaluation:
     beliefs: dict[str, tuple[np.ndarray, np.ndarray]]
     expected: dict[str, float]
     variance: dict[str, float]
-
-
-@dataclass
-class Plan:
-    """Actions for the planned stage and every later stage, and the predicted J.
-
-    ``actions`` has the nesting ``{stage: {action name: value}}``; ``vector`` is the
-    same actions as a flat array in :attr:`Problem.slices` order.
-    """
-
-    actions: dict[str, dict[str, float]]
-    value: float
-    seconds: float = 0.0
-    iterations: int = 0
-    planner: str = ""
-    vector: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    random: bool = False  # chosen at random because a model could not predict yet
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-class Problem:
-    """Planning from one stage: the action stages as one flat vector, evaluated in batches.
-
-    ``evaluate(flat (B, K))`` returns a :class:`BatchEvaluation` whose ``gradient`` maps
-    each action stage to (B, A); :meth:`flat_gradient` joins them into (B, K).
-    """
-
-    def __init__(self, task: Task, stage: str, belief: Belief):
-        self.task = task
-        self.graph = task.graph
-        self.stage = stage
-        self.belief = dict(belief)
-        self.plan_stages = self.graph.action_stages(stage)
-        self.slices: dict[str, slice] = {}
-        offset = 0
-        for name in self.plan_stages:
-            dim = self.graph.stages[name].action_dim
-            self.slices[name] = slice(offset, offset + dim)
-            offset += dim
-        self.dim = offset
-        self.bounds = (
-            np.concatenate([self.graph.stages[s].action_bounds for s in self.plan_stages])
-            if self.plan_stages
-            else np.zeros((0, 2))
-        )
-        self.criterion = task.criterion
-
-    @property
-    def ready(self) -> bool:
-        """Whether every model this plan depends on can predict."""
-        below = set(self.graph.descendants(self.stage))
-        return all(p.model.ready for p in self.graph.processes if p.output in below)
-
-    def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
-        flat = np.asarray(flat, float)
-        flat = flat[None] if flat.ndim == 1 else flat
-        if flat.ndim != 2 or flat.shape[1] != self.dim:
-            raise TddpError(f"action vectors: expected shape (B, {self.dim}), got {flat.shape}")
-        return {name: flat[:, where] for name, where in self.slices.items()}
-
-    def join(self, actions: Mapping[str, np.ndarray]) -> np.ndarray:
-        parts = [
-            np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
-            for name in self.plan_stages
-        ]
-        return np.concatenate(parts, axis=1) if parts else np.zeros((1, 0))
-
-    def clip(self, flat: np.ndarray) -> np.ndarray:
-        return np.clip(flat, self.bounds[:, 0], self.bounds[:, 1])
-
-    def random(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """``count`` action vectors uniform within the bounds (count, K)."""
-        return rng.uniform(self.bounds[:, 0], self.bounds[:, 1], size=(count, self.dim))
-
-    def evaluate(
-        self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
-    ) -> BatchEvaluation:
-        actions = self.split(flat)
-        rollout = forward(self.graph, self.stage, self.belief, actions)
-        result = evaluate(self.graph, rollout, criterion or self.criterion, gradient)
-        rows = np.shape(flat)[0] if np.ndim(flat) == 2 else 1
-        if not actions and rows != len(result.value):
-            # No action left to vary: every candidate has the same J; keep the (B,) shape.
-            result = replace(
-                result,
-                value=np.repeat(result.value, rows),
-                expected={s: np.repeat(v, rows) for s, v in result.expected.items()},
-                variance={s: np.repeat(v, rows) for s, v in result.variance.items()},
-            )
-        return result
-
-    def past_actions(
-        self, database, episodes: int = 10, min_reward: float | None = None
-    ) -> np.ndarray:
-        """Past action sequences from this stage on (M, K), clipped to the bounds.
-
-        Read from the ``episodes`` best episodes of ``database`` (those with at least
-        ``min_reward``); episodes that did not act at every planned stage, or acted with
-        another action shape, are left out. ``(0, K)`` without a database.
-        """
-        if database is None or self.dim == 0:
-            return np.zeros((0, self.dim))
-        rows = []
-        for row in database.best_episodes(episodes, min_reward=min_reward):
-            taken = database.actions_from(row.id, list(self.plan_stages))
-            if any(s not in taken or taken[s] is None for s in self.plan_stages):
-                continue
-            try:
-                rows.append(self.join({s: np.asarray(taken[s], float) for s in taken})[0])
-            except ValueError:
-                continue  # recorded under a different action shape
-        if not rows:
-            return np.zeros((0, self.dim))
-        return self.clip(np.array(rows))
-
-    def flat_gradient(self, result: BatchEvaluation) -> np.ndarray:
-        return self.join(result.gradient)
-
-    def to_plan(self, flat: np.ndarray, value: float, **info: Any) -> Plan:
-        flat = np.asarray(flat, float).reshape(self.dim)
-        actions = {
-            name: dict(
-                zip(self.graph.stages[name].action_names, map(float, flat[where]), strict=True)
-            )
-            for name, where in self.slices.items()
-        }
-        return Plan(actions=actions, value=float(value), vector=flat.copy(), **info)
 
 
 class Task:
@@ -257,8 +129,22 @@ class Task:
             raise TddpError(f"action of stage {stage!r}: expected {info.action_dim} values")
         return vector
 
-    def belief(self, stage: str, state, observed: Mapping[str, Any] | None = None) -> dict:
-        """Known states as beliefs with zero covariance (the planned-from state is exact)."""
+    def belief(
+        self,
+        stage: str,
+        state: Mapping[str, float] | np.ndarray,
+        observed: Mapping[str, Any] | None = None,
+    ) -> dict:
+        """Known states as beliefs with zero covariance (the planned-from state is exact).
+
+        Args:
+            stage: the stage planned from.
+            state: its state, ``{dimension: value}`` or a vector (D,).
+            observed: other stages already observed, ``{stage: state}``.
+
+        Returns:
+            ``{stage: (mean (D,), cov (D, D) of zeros)}`` for ``stage`` and ``observed``.
+        """
         out = {}
         for name, value in {**(observed or {}), stage: state}.items():
             vector = self.state_vector(name, value)
@@ -273,12 +159,26 @@ class Task:
     def evaluate(
         self,
         stage: str,
-        state,
+        state: Mapping[str, float] | np.ndarray,
         actions: Mapping[str, Mapping[str, float]],
         observed: Mapping[str, Any] | None = None,
         criterion: Criterion | None = None,
     ) -> Evaluation:
-        """J from ``stage`` for one action sequence, with ∂J/∂a, beliefs, E[R], var[R]."""
+        """J from ``stage`` for one action sequence, with ∂J/∂a, beliefs, E[R], var[R].
+
+        Args:
+            stage: the stage evaluated from; its state is known exactly (Σ = 0).
+            state: that stage's state, ``{dimension: value}`` or a vector (D,).
+            actions: ``{stage: {action name: value}}`` for ``stage`` and every later
+                action stage, no more and no fewer.
+            observed: other stages already observed, ``{stage: state}``.
+            criterion: the criterion J is computed under (default the task's own).
+
+        Returns:
+            The [`Evaluation`][tddp.Evaluation]: ``value`` (J), ``gradient`` (∂J/∂a with
+            the nesting of ``actions``), the predicted ``beliefs`` and, per rewarded
+            stage, ``expected`` (E[R]) and ``variance`` (var[R]).
+        """
         problem = self.problem(stage, self.belief(stage, state, observed))
         unknown = [s for s in actions if s not in problem.slices]
         if unknown:
@@ -305,7 +205,13 @@ class Task:
         )
 
     def planner(self, block: Mapping[str, Any] | None = None):
-        """The planner plugin (the task's own unless ``block`` is given)."""
+        """The task's own planner, or a new one built from ``block``.
+
+        The task's own planner is built once and kept: it carries state from one plan to
+        the next (the gd planner's reference points), which `plan` and
+        [`learn`][tddp.learn] rely on. A ``block`` always builds a new planner. Compare
+        [`environment`][tddp.environment], which builds a new environment on every call.
+        """
         if block is not None:
             return registry.make("planner", block, self)
         if self._planner is None:
@@ -361,6 +267,12 @@ class Task:
         return plan
 
     def environment(self, block: Mapping[str, Any] | None = None):
+        """A new environment: the task's own, or the one ``block`` names.
+
+        Built anew on every call, unlike [`planner`][tddp.planner]: an environment holds resources
+        (a simulator) that whoever asked for it releases with ``close()`` — the episode
+        runner does so at the end of its episodes.
+        """
         block = block or self.spec.environment
         if block is None:
             raise TddpError(f"task {self.name!r} has no environment block")
@@ -379,9 +291,9 @@ def _canonical(value: Any) -> Any:
 
 
 def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:
-    """A validated :class:`Task` from a YAML path, a dict or a :class:`TaskSpec`.
+    """A validated [`Task`][tddp.Task] from a YAML path, a dict or a [`TaskSpec`][tddp.TaskSpec].
 
-    Raises :class:`ValidationError` whose ``problems`` name file, line and field.
+    Raises [`ValidationError`][tddp.ValidationError] whose ``problems`` name file, line and field.
     """
     if isinstance(source, TaskSpec):
         return Task(source)

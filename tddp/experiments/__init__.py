@@ -10,7 +10,7 @@ from tddp.experiments.run import Report, run_experiment
 
 
 def plot_results(*args, **kwargs):
-    """Draw every figure of a results folder; see :func:`tddp.experiments.plots.plot_results`."""
+    """Draw every figure of a results folder; see `tddp.experiments.plots.plot_results`."""
     from tddp.experiments.plots import plot_results as plot
 
     return plot(*args, **kwargs)

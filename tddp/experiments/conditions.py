@@ -248,7 +248,7 @@ def check_executor(
     loc: Location = ("executor",),
     allow_address: bool = True,
 ):
-    """The executor block's config, or a located :class:`ValidationError`.
+    """The executor block's config, or a located [`ValidationError`][tddp.ValidationError].
 
     With ``allow_address=False`` (an experiment file's own block) an ``address`` is
     refused: executors exchange pickled data with that host, so which host is trusted is
@@ -283,13 +283,13 @@ def _check_random_planner(block: Block, lines: LineMap, problems: list[str]) -> 
 
 
 def load_experiment(path: str | Path, allow_address: bool = False) -> Experiment:
-    """A checked :class:`Experiment` from a YAML file.
+    """A checked `Experiment` from a YAML file.
 
     ``allow_address``: accept an ``executor.address`` written in the file (trusting the
     file's author with the host it names; see docs/experiments.md, "Trust").
 
-    Raises :class:`ValidationError` whose ``problems`` name file, line and field, for the
-    experiment file and for every condition's merged task.
+    Raises [`ValidationError`][tddp.ValidationError] whose ``problems`` name file, line and
+    field, for the experiment file and for every condition's merged task.
     """
     path = Path(path)
     data, lines = read_yaml(path)

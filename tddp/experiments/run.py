@@ -64,7 +64,7 @@ def git_revision() -> str | None:
 # -- the main process --------------------------------------------------------------------
 @dataclass
 class Report:
-    """What :func:`run_experiment` did."""
+    """What `run_experiment` did."""
 
     directory: Path
     ran: list[tuple[str, int]] = field(default_factory=list)

@@ -2,24 +2,28 @@
 
 Modelled on Gymnasium's environment checker: ``reset`` and ``step`` return finite state
 vectors of the declared shapes for known stages, the same seed and actions give the
-same episode, and a malformed action is refused with a
-:class:`tddp.TddpError` (an :class:`tddp.EpisodeFailure` included) rather than any
-other exception.
+same episode, and a malformed action is refused with a [`TddpError`][tddp.TddpError]
+(an [`EpisodeFailure`][tddp.EpisodeFailure] included) rather than any other exception.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tddp.core.errors import TddpError
 
+if TYPE_CHECKING:
+    from tddp.core.task import Task
+
 
 @dataclass
 class EnvironmentReport:
-    """What :func:`check_environment` ran; every check it names passed."""
+    """What [`check_environment`][tddp.testing.check_environment] ran; every check it
+    names passed."""
 
     stages: list[str] = field(default_factory=list)  # observed, in order
     steps: int = 0
@@ -72,12 +76,19 @@ def _episode(task, env, seed: int, rng: np.random.Generator, report: Environment
     return seen, actions
 
 
-def check_environment(task, block=None, *, seed: int = 0) -> EnvironmentReport:
-    """Check the task's environment (or the one ``block`` names); raise AssertionError.
+def check_environment(
+    task: Task, block: Mapping[str, Any] | None = None, *, seed: int = 0
+) -> EnvironmentReport:
+    """Check the task's environment; raise AssertionError on a failure.
 
     Runs the episode of ``seed`` twice with the same actions (uniform within the bounds)
     and requires identical observations; then sends an action of the wrong shape and one
     with a NaN, each right after a reset, and requires a TddpError.
+
+    Args:
+        task: the [`Task`][tddp.Task] whose stages the environment observes.
+        block: an environment block to check instead of the task's own.
+        seed: the episode seed.
 
     Returns:
         An [`EnvironmentReport`][tddp.testing.EnvironmentReport] naming the checks run.

@@ -9,13 +9,14 @@ batch consistency, and — where the model says its Jacobian is exact
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 
 @dataclass
 class ModelReport:
-    """What :func:`check_model` measured; every check it names passed."""
+    """What [`check_model`][tddp.testing.check_model] measured; every check it names passed."""
 
     batch: int
     input_dim: int
@@ -42,7 +43,7 @@ def _default_cov(inputs: np.ndarray) -> np.ndarray:
 
 
 def check_model(
-    model,
+    model: Any,
     inputs: np.ndarray,
     cov: np.ndarray | None = None,
     *,
@@ -51,12 +52,23 @@ def check_model(
     psd_tol: float = 1e-9,
     batch_rtol: float = 1e-7,
 ) -> ModelReport:
-    """Check ``model`` at the input means ``inputs`` (B, D_in); raise AssertionError.
+    """Check ``model`` at the input means ``inputs``; raise AssertionError on a failure.
 
-    Predictions are made with zero input covariance and with ``cov`` (B, D_in, D_in)
-    (default: a small correlated covariance). Learned models must be ``ready``.
-    Jacobians are compared with central differences (relative step ``step``) only when
-    ``type(model).exact_jacobian`` is true. Returns a :class:`ModelReport`.
+    Predictions are made with zero input covariance and with ``cov``. Learned models
+    must be ``ready``. Jacobians are compared with central differences only when
+    ``type(model).exact_jacobian`` is true.
+
+    Args:
+        model: an object following the model protocol ([`Model`][tddp.Model]).
+        inputs: input means (B, D_in).
+        cov: input covariances (B, D_in, D_in); default a small correlated one.
+        step: relative step of the central differences.
+        jacobian_rtol: largest relative Jacobian error accepted.
+        psd_tol: most negative relative eigenvalue of a covariance accepted.
+        batch_rtol: largest relative difference between a batch and its rows one by one.
+
+    Returns:
+        A [`ModelReport`][tddp.testing.ModelReport] of what was measured.
     """
     x = np.array(inputs, dtype=float)
     if x.ndim != 2 or len(x) == 0:

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from tddp.core.database import Database
+    from tddp.core.task import Task
 
 
 @dataclass
 class PlannerReport:
-    """What :func:`check_planner` ran; every check it names passed."""
+    """What [`check_planner`][tddp.testing.check_planner] ran; every check it names passed."""
 
     stage: str
     value: float
@@ -21,7 +27,15 @@ def _fail(what: str) -> None:
     raise AssertionError(f"check_planner: {what}")
 
 
-def check_planner(task, block, stage: str, state, *, seed: int = 0, database=None) -> PlannerReport:
+def check_planner(
+    task: Task,
+    block: Mapping[str, Any],
+    stage: str,
+    state: Mapping[str, float] | np.ndarray,
+    *,
+    seed: int = 0,
+    database: Database | None = None,
+) -> PlannerReport:
     """Check the planner ``block`` names on ``task`` from ``stage``; raise AssertionError.
 
     Plans twice, each with a fresh planner and the same ``seed``, and requires: an action
@@ -29,6 +43,14 @@ def check_planner(task, block, stage: str, state, *, seed: int = 0, database=Non
     within their bounds; a finite predicted J (the task's models must be ready; not asked
     of a ``model_free`` planner, which predicts none); the
     ``Plan``'s flat ``vector`` equal to its actions; and the same plan both times.
+
+    Args:
+        task: the [`Task`][tddp.Task] to plan on.
+        block: the planner block, ``{"plugin": name, **options}``.
+        stage: the stage planned from.
+        state: its state, ``{dimension: value}`` or a vector (D,).
+        seed: the seed of both plans.
+        database: past episodes the planner may read, or ``None``.
 
     Returns:
         A [`PlannerReport`][tddp.testing.PlannerReport] with the plan and the checks run.

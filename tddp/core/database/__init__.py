@@ -5,9 +5,10 @@ reference-state updates draw action samples from it, and the process models lear
 (inputs, outputs) samples it holds. It is one SQLite file (standard-library ``sqlite3``) in
 WAL mode, so several processes may read and write it at once.
 
-Durability: :meth:`Database.begin_episode` commits a ``running`` row; observations and plans
-are buffered in memory; :meth:`Database.finish_episode` writes them together with the final
-status in one ``BEGIN IMMEDIATE`` transaction. A process killed at any point therefore leaves
+Durability: [`Database.begin_episode`][tddp.Database.begin_episode] commits a ``running``
+row; observations and plans are buffered in memory;
+[`Database.finish_episode`][tddp.Database.finish_episode] writes them together with the
+final status in one ``BEGIN IMMEDIATE`` transaction. A process killed at any point therefore leaves
 either a finished episode with all its records or a ``running`` row with none, and
 ``begin_episode`` on that index deletes the row and starts the episode over.
 
@@ -16,9 +17,9 @@ gives bitwise-identical arrays. Schema and guarantees: ``docs/database.md``.
 
 The package is split by concern: ``schema`` (tables and version), ``records`` (the rows
 read back and the vector encoding), ``connection`` (opening, version checks, SQLite error
-translation, transactions), ``store`` (the :class:`Database`: buffered writes and
+translation, transactions), ``store`` (the [`Database`][tddp.Database]: buffered writes and
 queries), ``samples`` (a process's (inputs, outputs) samples, laid out by
-:mod:`tddp.core.layout`) and ``export`` (CSV and JSON).
+`tddp.core.layout`) and ``export`` (CSV and JSON).
 """
 
 from tddp.core.database.records import EpisodeRow, Observation, PlanRow

@@ -17,7 +17,7 @@ from tddp.core.errors import DatabaseError
 
 
 class Connection:
-    """The SQLite connection of a :class:`tddp.core.database.Database` and its checks."""
+    """The SQLite connection of a [`tddp.core.database.Database`][tddp.Database] and its checks."""
 
     path: Path
     readonly: bool

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tddp.core.database import export
 from tddp.core.database.connection import Connection
@@ -32,9 +33,10 @@ class Database(Connection):
     """The episode store on one SQLite file.
 
     ``Database(path, task_name, task_hash)`` creates the file when it is missing and records
-    the task; opening a file created for another task hash raises :class:`DatabaseError`
-    unless ``reuse=True``. ``readonly=True`` never writes. ``timeout`` (seconds) is how long a
-    statement waits for another process's lock before failing.
+    the task; opening a file created for another task hash raises
+    [`DatabaseError`][tddp.DatabaseError] unless ``reuse=True``. ``readonly=True`` never
+    writes. ``timeout`` (seconds) is how long a statement waits for another process's lock
+    before failing.
     """
 
     def __init__(
@@ -106,8 +108,23 @@ class Database(Connection):
                 "(call begin_episode first; it may already be finished)"
             ) from None
 
-    def record_observation(self, episode: int, stage: str, state, action=None, reward=None) -> None:
-        """Buffer what was observed at ``stage``: state (D,), action (A,) or None, reward."""
+    def record_observation(
+        self,
+        episode: int,
+        stage: str,
+        state: ArrayLike,
+        action: ArrayLike | None = None,
+        reward: float | None = None,
+    ) -> None:
+        """Buffer what was observed at ``stage``; written by `finish_episode`.
+
+        Args:
+            episode: the episode id from `begin_episode`.
+            stage: the stage observed.
+            state: its state (D,).
+            action: the action taken there (A,), or ``None``.
+            reward: the reward of its state, or ``None``.
+        """
         buffer = self._buffer(episode, f"record stage {stage!r}")
         if stage in buffer.observations:
             raise DatabaseError(
@@ -135,7 +152,16 @@ class Database(Connection):
         seconds: float,
         iterations: int,
     ) -> None:
-        """Buffer one planner call at ``stage``: predicted J, wall-clock seconds, iterations."""
+        """Buffer one planner call; written by `finish_episode`.
+
+        Args:
+            episode: the episode id from `begin_episode`.
+            stage: the stage planned from.
+            planner: the planner plugin's name.
+            value: the predicted J (NaN for a random plan).
+            seconds: the wall-clock time of the plan.
+            iterations: the planner's iterations.
+        """
         buffer = self._buffer(episode, f"record a plan at stage {stage!r}")
         buffer.plans.append(
             (
@@ -148,11 +174,16 @@ class Database(Connection):
         )
 
     def record_state(self, episode: int, name: str, arrays: dict[str, np.ndarray]) -> None:
-        """Buffer the state of a component (arrays by key) as it is after this episode.
+        """Buffer the state of a component as it is after this episode.
 
-        Written with the episode by :meth:`finish_episode`; :meth:`latest_state` returns the
+        Written with the episode by `finish_episode`; `latest_state` returns the
         one of the last finished episode, so a resumed run continues exactly where the
         uninterrupted one would be (planners keep reference states across episodes).
+
+        Args:
+            episode: the episode id from `begin_episode`.
+            name: the component, e.g. ``"planner"``.
+            arrays: its state, ``{key: array}``.
         """
         buffer = self._buffer(episode, f"record the state {name!r}")
         stream = io.BytesIO()
@@ -179,7 +210,14 @@ class Database(Connection):
         reason: str | None = None,
         total_reward: float | None = None,
     ) -> None:
-        """Write the buffered observations and plans and the final status in ONE transaction."""
+        """Write the buffered observations and plans and the final status in ONE transaction.
+
+        Args:
+            episode: the episode id from `begin_episode`.
+            status: ``"done"`` or ``"failed"``.
+            reason: why a failed episode failed.
+            total_reward: the episode's total reward (``None`` when it failed).
+        """
         if status not in FINISHED:
             raise ValueError(f"status must be 'done' or 'failed', got {status!r}")
         total_reward = real(total_reward, "total_reward")
@@ -315,7 +353,7 @@ class Database(Connection):
 
         Returns X (M, D_in): the states of ``inputs`` in order, then the actions of those
         input stages listed in ``action_stages`` (in input order), as
-        :func:`tddp.core.layout.assemble` lays a process's input out; and Y (M, D_out): the
+        `tddp.core.layout.assemble` lays a process's input out; and Y (M, D_out): the
         state of ``output``. One row per finished episode (done or failed), in index order,
         that observed every input and the output (and the listed actions). No sample gives
         arrays of shape (0, 0).

@@ -1,6 +1,6 @@
 """What an executor plugin implements: run one function over many items, in parallel.
 
-``map(function, items)`` yields one :class:`Outcome` per item, in the order the items
+``map(function, items)`` yields one `Outcome` per item, in the order the items
 complete (not the order given). ``function`` is a module-level function (it is pickled by
 reference and imported in the workers) and every item is picklable data (dicts, lists,
 numbers, strings, pydantic models). An exception raised by ``function`` does not stop the
@@ -33,7 +33,7 @@ SINGLE_THREAD = {
 
 @contextlib.contextmanager
 def single_threaded_environment() -> Iterator[None]:
-    """Set :data:`SINGLE_THREAD` in ``os.environ`` while workers are started (they inherit
+    """Set `SINGLE_THREAD` in ``os.environ`` while workers are started (they inherit
     it), then put the previous values back."""
     saved = {name: os.environ.get(name) for name in SINGLE_THREAD}
     os.environ.update(SINGLE_THREAD)
@@ -91,7 +91,7 @@ def default_workers() -> int:
 
 
 def call(function: Callable[[Any], Any], index: int, item: Any) -> Outcome:
-    """``function(item)`` as an :class:`Outcome`, the exception caught (used in workers)."""
+    """``function(item)`` as an `Outcome`, the exception caught (used in workers)."""
     try:
         return Outcome(index, function(item))
     except Exception:

@@ -84,7 +84,7 @@ class LocalExecutor(Executor):
                 future.cancel()
 
     def _start(self) -> ProcessPoolExecutor:
-        """The pool, started on first use with every worker (kept until :meth:`close`)."""
+        """The pool, started on first use with every worker (kept until `close`)."""
         if self._pool is not None:
             return self._pool
         context = multiprocessing.get_context(self.config.start_method)

@@ -1,6 +1,6 @@
 """The gradient planner ``gd`` (Sec. II of the paper), one module per part of the algorithm.
 
-* ``config`` — :class:`GradientConfig`, every option and ablation switch;
+* ``config`` — `GradientConfig`, every option and ablation switch;
 * ``references`` — reference states and StepGDRef (Alg. 3, Eq. 11–14);
 * ``step`` — StepGD (Alg. 1);
 * ``plan`` — PlanGD (Alg. 2) and the initial guess;

@@ -1,6 +1,6 @@
 """PlanGD (Alg. 2) and its initial guess.
 
-* :func:`plan_gd`: a sequence of criteria, StepGD (a joint or a sequential sweep, option
+* `plan_gd`: a sequence of criteria, StepGD (a joint or a sequential sweep, option
   ``sweep``) repeated until no improvement or an iteration cap, the best plan under the
   evaluation criterion kept across criteria, Gaussian restart noise between equal
   criteria (line C). With the default ``hybrid`` step rule every criterion but the last
@@ -8,7 +8,7 @@
   sweeps also try a pattern move along the last two sweeps' displacement. A criterion
   that starts from the best plan re-scores that plan's stored rollout instead of
   querying the models.
-* :func:`initial_guess`: past action sequences from the database plus random samples,
+* `initial_guess`: past action sequences from the database plus random samples,
   scored by the first criterion.
 """
 

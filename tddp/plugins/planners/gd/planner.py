@@ -16,7 +16,7 @@ from tddp.plugins.planners.gd.selection import select_actions
 class GradientPlanner(Planner):
     """Reference search (Alg. 3), then PlanGD (Alg. 2) over StepGD (Alg. 1), then noise.
 
-    The reference points persist between plans (:meth:`state` / :meth:`restore`).
+    The reference points persist between plans (`state` / `restore`).
     """
 
     Config = GradientConfig

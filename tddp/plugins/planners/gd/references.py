@@ -9,12 +9,12 @@ constraint: for a stage ``s`` the objective generalises Eq. 12 to a graph,
 
 over the processes ``p`` that ``s`` feeds (output stage ``o``; the other inputs of a
 merge sit at their own best point; ``F`` is the deterministic model, i.e. ``predict``
-with zero input covariance). Its gradients are Eq. 13 and 14. :func:`step_gd_ref`
+with zero input covariance). Its gradients are Eq. 13 and 14. `step_gd_ref`
 (Alg. 3) updates the stages backwards from the last one, so each stage aims at the
 already-updated best point of the stages it feeds.
 
 The value function of a stage (Eq. 11) is ``V_s(x) = −(x*−x)ᵀW(x*−x)``; under a belief
-``E[V_s] = V_s(x̄) − tr(WΣ)`` and ``∂E[V_s]/∂x̄ = 2W(x*−x̄)``. :class:`ReferenceCriterion`
+``E[V_s] = V_s(x̄) − tr(WΣ)`` and ``∂E[V_s]/∂x̄ = 2W(x*−x̄)``. `ReferenceCriterion`
 sums it over the predicted stages, so PlanGD can use it as a criterion (``ref``) and the
 core's backward pass turns it into ∂/∂a.
 
@@ -120,7 +120,7 @@ class ReferenceSearch:
         return out
 
     def restore(self, state: Mapping[str, np.ndarray]) -> None:
-        """Take back what :meth:`state` gave; stages the graph does not have are ignored."""
+        """Take back what `state` gave; stages the graph does not have are ignored."""
         self.points, self.boxes = {}, {}
         for key, value in state.items():
             kind, name, part = key.split("|")

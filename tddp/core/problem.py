@@ -1,0 +1,152 @@
+"""Planning from one stage: the ``Problem`` a planner works on and the ``Plan`` it returns."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from tddp.core.errors import TddpError
+from tddp.core.evaluation import BatchEvaluation, Criterion, evaluate, forward
+
+if TYPE_CHECKING:
+    from tddp.core.database import Database
+    from tddp.core.task import Task
+
+Belief = Mapping[str, tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class Plan:
+    """Actions for the planned stage and every later stage, and the predicted J.
+
+    ``actions`` has the nesting ``{stage: {action name: value}}``; ``vector`` is the
+    same actions as a flat array in `Problem.slices` order.
+    """
+
+    actions: dict[str, dict[str, float]]
+    value: float
+    seconds: float = 0.0
+    iterations: int = 0
+    planner: str = ""
+    vector: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    random: bool = False  # chosen at random because a model could not predict yet
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Problem:
+    """Planning from one stage: the action stages as one flat vector, evaluated in batches.
+
+    ``evaluate(flat (B, K))`` returns a `BatchEvaluation` whose ``gradient`` maps
+    each action stage to (B, A); `flat_gradient` joins them into (B, K).
+    """
+
+    def __init__(self, task: Task, stage: str, belief: Belief):
+        self.task = task
+        self.graph = task.graph
+        self.stage = stage
+        self.belief = dict(belief)
+        self.plan_stages = self.graph.action_stages(stage)
+        self.slices: dict[str, slice] = {}
+        offset = 0
+        for name in self.plan_stages:
+            dim = self.graph.stages[name].action_dim
+            self.slices[name] = slice(offset, offset + dim)
+            offset += dim
+        self.dim = offset
+        self.bounds = (
+            np.concatenate([self.graph.stages[s].action_bounds for s in self.plan_stages])
+            if self.plan_stages
+            else np.zeros((0, 2))
+        )
+        self.criterion = task.criterion
+
+    @property
+    def ready(self) -> bool:
+        """Whether every model this plan depends on can predict."""
+        below = set(self.graph.descendants(self.stage))
+        return all(p.model.ready for p in self.graph.processes if p.output in below)
+
+    def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        flat = np.asarray(flat, float)
+        flat = flat[None] if flat.ndim == 1 else flat
+        if flat.ndim != 2 or flat.shape[1] != self.dim:
+            raise TddpError(f"action vectors: expected shape (B, {self.dim}), got {flat.shape}")
+        return {name: flat[:, where] for name, where in self.slices.items()}
+
+    def join(self, actions: Mapping[str, np.ndarray]) -> np.ndarray:
+        parts = [
+            np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
+            for name in self.plan_stages
+        ]
+        return np.concatenate(parts, axis=1) if parts else np.zeros((1, 0))
+
+    def clip(self, flat: np.ndarray) -> np.ndarray:
+        return np.clip(flat, self.bounds[:, 0], self.bounds[:, 1])
+
+    def random(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """``count`` action vectors uniform within the bounds (count, K)."""
+        return rng.uniform(self.bounds[:, 0], self.bounds[:, 1], size=(count, self.dim))
+
+    def evaluate(
+        self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
+    ) -> BatchEvaluation:
+        actions = self.split(flat)
+        rollout = forward(self.graph, self.stage, self.belief, actions)
+        result = evaluate(self.graph, rollout, criterion or self.criterion, gradient)
+        rows = np.shape(flat)[0] if np.ndim(flat) == 2 else 1
+        if not actions and rows != len(result.value):
+            # No action left to vary: every candidate has the same J; keep the (B,) shape.
+            result = replace(
+                result,
+                value=np.repeat(result.value, rows),
+                expected={s: np.repeat(v, rows) for s, v in result.expected.items()},
+                variance={s: np.repeat(v, rows) for s, v in result.variance.items()},
+            )
+        return result
+
+    def past_actions(
+        self, database: Database | None, episodes: int = 10, min_reward: float | None = None
+    ) -> np.ndarray:
+        """Past action sequences from this stage on, clipped to the bounds.
+
+        Episodes that did not act at every planned stage, or acted with another action
+        shape, are left out.
+
+        Args:
+            database: the [`Database`][tddp.Database] to read, or ``None``.
+            episodes: how many of its best done episodes (by total reward) to read.
+            min_reward: only episodes with at least this total reward.
+
+        Returns:
+            (M, K) action vectors in `slices` order; (0, K) without a database.
+        """
+        if database is None or self.dim == 0:
+            return np.zeros((0, self.dim))
+        rows = []
+        for row in database.best_episodes(episodes, min_reward=min_reward):
+            taken = database.actions_from(row.id, list(self.plan_stages))
+            if any(s not in taken or taken[s] is None for s in self.plan_stages):
+                continue
+            try:
+                rows.append(self.join({s: np.asarray(taken[s], float) for s in taken})[0])
+            except ValueError:
+                continue  # recorded under a different action shape
+        if not rows:
+            return np.zeros((0, self.dim))
+        return self.clip(np.array(rows))
+
+    def flat_gradient(self, result: BatchEvaluation) -> np.ndarray:
+        return self.join(result.gradient)
+
+    def to_plan(self, flat: np.ndarray, value: float, **info: Any) -> Plan:
+        flat = np.asarray(flat, float).reshape(self.dim)
+        actions = {
+            name: dict(
+                zip(self.graph.stages[name].action_names, map(float, flat[where]), strict=True)
+            )
+            for name, where in self.slices.items()
+        }
+        return Plan(actions=actions, value=float(value), vector=flat.copy(), **info)
