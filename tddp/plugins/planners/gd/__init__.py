@@ -2,7 +2,8 @@
 
 * ``config`` — `GradientConfig`, every option and ablation switch;
 * ``references`` — reference states and StepGDRef (Alg. 3, Eq. 11–14);
-* ``step`` — StepGD (Alg. 1);
+* ``step`` — StepGD (Alg. 1), the sequential sweep;
+* ``joint`` — StepGD's joint sweep, every action stage at once;
 * ``plan`` — PlanGD (Alg. 2) and the initial guess;
 * ``selection`` — the complete action selection (Sec. II-G);
 * ``planner`` — the registered plugin.
