@@ -1,3 +1,3 @@
 """Standard models."""
 
-from tddp.plugins.models import function, linear, lwr  # noqa: F401
+from tddp.plugins.models import function, linear, lwr, nn  # noqa: F401

@@ -1,0 +1,413 @@
+"""``nn``: stochastic neural-network process models (the authors' successor to LWR).
+
+Each ensemble member e has a mean network f_e and a log-variance network g_e (diagonal
+error variance), over inputs and outputs scaled per dimension. For an input belief
+N(x̄, Σ) the model returns
+
+- the mean      μ = (1/E) Σ_e μ_e(x̄),                       μ_e = c_y + s_y · f_e(ξ),
+- the Jacobian  J = ∂μ/∂x̄ = (1/E) Σ_e J_e (exact, by forward-mode differentiation),
+- the covariance  (1/E) Σ_e [diag(s_y² exp g_e) + J_e Σ J_eᵀ] + (1/E) Σ_e (μ_e − μ)(μ_e − μ)ᵀ,
+
+i.e. model error + input uncertainty through the Jacobian + ensemble spread: the
+covariance of the mixture of the members' linearised Gaussians. With one member the
+spread vanishes and this is the authors' model (ICRA 2016).
+
+Training is on-line and warm-started. A *training round* happens when the sample count
+n reaches ``min_samples`` and then every ``train_every`` samples; it runs
+``steps_per_round`` Adam steps on minibatches of ``batch_size`` drawn from the first n
+samples, continuing from the current weights and optimiser state. A round's cost is
+therefore bounded by steps_per_round × batch_size × E network passes, whatever the
+memory size; an update of k samples runs at most ⌈k / train_every⌉ rounds. Everything a
+round draws comes from ``seed`` and n alone, so the model is a function of the sample
+sequence: M samples given at once give bit-for-bit the model that M single updates give
+(a learning run resumed from its database is identical to an uninterrupted one).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pydantic
+from pydantic import Field
+
+from tddp.core.errors import TddpError
+from tddp.core.graph import ProcessContext
+from tddp.core.protocols import Model
+from tddp.core.registry import PluginConfig, model
+from tddp.plugins.models.lwr import _context_from_json, _context_to_json, _grow
+from tddp.plugins.models.nn_scaling import Ranges, scaling
+
+FILE_FORMAT = "tddp-nn"
+FILE_VERSION = 1
+#: Adam steps per compiled call; longer rounds run as several calls of this many steps.
+STEP_CHUNK = 500
+
+
+def _networks():
+    try:
+        from tddp.plugins.models import nn_networks
+    except ImportError as error:  # the optional extra is missing
+        raise TddpError(
+            f"the nn model needs JAX and optax ({error}); install them with "
+            "`pip install 'tddp[nn]'`"
+        ) from error
+    return nn_networks
+
+
+def _x64():
+    import jax
+
+    return jax.enable_x64(True)
+
+
+@model("nn")
+class NNModel(Model):
+    """Mean and log-variance networks (an ensemble of them) over one process's samples."""
+
+    exact_jacobian = True
+    learned = True
+
+    class Config(PluginConfig):
+        hidden: tuple[int, ...] = Field(
+            (64, 64), min_length=1, description="Hidden layer widths of both networks."
+        )
+        activation: Literal["silu", "tanh", "relu"] = Field(
+            "silu",
+            description="Hidden activation. silu and tanh give smooth Jacobians for the "
+            "gradient planners; relu is the authors' choice.",
+        )
+        ensemble: int = Field(
+            1, ge=1, description="Members E; E > 1 adds their spread (epistemic) to cov."
+        )
+        variance_loss: Literal["squared", "nll"] = Field(
+            "squared",
+            description="How the log-variance network g fits the mean network's squared "
+            "errors e²: 'squared' regresses exp(g) on e² (as the authors), 'nll' minimises "
+            "g + e² exp(−g) (the Gaussian likelihood, as PETS).",
+        )
+        learning_rate: float = Field(1e-3, gt=0, description="Adam step size.")
+        weight_decay: float = Field(
+            1e-4, ge=0, description="Decoupled weight decay of every parameter."
+        )
+        batch_size: int = Field(32, ge=1, description="Samples per Adam step (with replacement).")
+        steps_per_round: int = Field(
+            100, ge=1, description="Adam steps of one training round (bounds an update's cost)."
+        )
+        train_every: int = Field(
+            1, ge=1, description="Samples between training rounds (1: a round per sample)."
+        )
+        min_samples: int = Field(
+            3, ge=1, description="Samples at the first training round; `ready` from then on."
+        )
+        scaling: Literal["bounds", "data", "none"] = Field(
+            "bounds",
+            description="Per-dimension scale of inputs and outputs: the process's bounds "
+            "where given (else the data's range), the data's range, or raw units.",
+        )
+        seed: int = Field(0, ge=0, description="Seed of initial weights and minibatches.")
+
+        @pydantic.field_validator("hidden")
+        @classmethod
+        def _positive(cls, value: tuple[int, ...]) -> tuple[int, ...]:
+            if any(width < 1 for width in value):
+                raise ValueError(f"every hidden width must be >= 1, got {list(value)}")
+            return value
+
+    def __init__(self, config: Config | None = None, context: ProcessContext | None = None):
+        super().__init__(config if config is not None else self.Config(), context)
+        self._net = _networks()
+        self.input_dim: int | None = None
+        self.output_dim: int | None = None
+        self._count = 0
+        self._rounds = 0
+        self._ranges: Ranges | None = None
+        self._scaling: tuple[np.ndarray, ...] | None = None
+        self._params = None
+        self._opt_state = None
+        if context is not None:
+            self._set_dims(context.input_dim, context.output_dim)
+
+    # -- samples and training ------------------------------------------------------
+
+    @property
+    def ready(self) -> bool:
+        return self._params is not None
+
+    @property
+    def sample_count(self) -> int:
+        return self._count
+
+    @property
+    def rounds(self) -> int:
+        """Training rounds run so far."""
+        return self._rounds
+
+    @property
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the stored inputs (M, D_in) and outputs (M, D_out), in arrival order."""
+        return self._inputs[: self._count].copy(), self._outputs[: self._count].copy()
+
+    def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
+        """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` and run the training
+        rounds they complete. A sample with a NaN or inf is refused with
+        :class:`TddpError` and the model is unchanged; so is a round that diverges."""
+        x = np.array(inputs, dtype=float, ndmin=1)
+        y = np.array(outputs, dtype=float, ndmin=1)
+        if x.ndim == 1:
+            x = x[None, :]
+        if y.ndim == 1:
+            y = y[None, :] if len(x) == 1 else y[:, None]
+        if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
+            raise TddpError(
+                f"nn update{self._where()}: expected inputs (M, D_in) and outputs "
+                f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
+            )
+        if self.input_dim is None:
+            self._set_dims(x.shape[1], y.shape[1])
+        if x.shape[1] != self.input_dim or y.shape[1] != self.output_dim:
+            raise TddpError(
+                f"nn update{self._where()}: expected {self.input_dim} inputs and "
+                f"{self.output_dim} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
+            )
+        for name, values in (("input", x), ("output", y)):
+            bad = ~np.isfinite(values)
+            if bad.any():
+                row, col = np.argwhere(bad)[0]
+                raise TddpError(
+                    f"nn update{self._where()}: sample {row} of this update has a non-finite "
+                    f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
+                    f"(the model still holds {self._count})"
+                )
+        if len(x) == 0:
+            return
+        old, needed = self._count, self._count + len(x)
+        if needed > len(self._inputs):
+            capacity = max(needed, 2 * len(self._inputs), 16)
+            self._inputs = _grow(self._inputs, capacity)
+            self._outputs = _grow(self._outputs, capacity)
+        self._inputs[old:needed] = x
+        self._outputs[old:needed] = y
+        saved = (self._rounds, self._ranges.copy(), self._scaling, self._params, self._opt_state)
+        try:
+            for n in self._round_points(old, needed):
+                self._train_round(n)
+        except BaseException:
+            self._rounds, self._ranges, self._scaling, self._params, self._opt_state = saved
+            raise
+        self._count = needed
+
+    def _round_points(self, old: int, new: int) -> range:
+        """Sample counts n in (old, new] at which a training round runs."""
+        first, every = self.config.min_samples, self.config.train_every
+        if old >= first:
+            first += -(-(old + 1 - first) // every) * every
+        return range(first, new + 1, every)
+
+    def _train_round(self, n: int) -> None:
+        cfg, net = self.config, self._net
+        self._ranges.extend(self._inputs, self._outputs, n)
+        new = scaling(self._ranges, self._bounds, cfg.scaling)
+        if self._params is None:
+            rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
+            self._params = net.init_params(
+                rng, cfg.ensemble, self.input_dim, self.output_dim, cfg.hidden
+            )
+            with _x64():
+                self._opt_state = net.init_opt_state(
+                    self._params, cfg.learning_rate, cfg.weight_decay
+                )
+        elif not all(np.array_equal(a, b) for a, b in zip(new, self._scaling, strict=True)):
+            self._params = net.rescaled(self._params, self._scaling, new)
+        self._scaling = new
+        c_in, s_in, c_out, s_out = new
+        train = net.trainer(cfg.activation, cfg.variance_loss, cfg.learning_rate, cfg.weight_decay)
+        rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, n]))
+        params, state = self._params, self._opt_state
+        with _x64():
+            for start in range(0, cfg.steps_per_round, STEP_CHUNK):
+                steps = min(STEP_CHUNK, cfg.steps_per_round - start)
+                rows = rng.integers(0, n, (steps, cfg.ensemble, cfg.batch_size))
+                xi = (self._inputs[rows] - c_in) / s_in
+                eta = (self._outputs[rows] - c_out) / s_out
+                params, state, _ = train(params, state, xi, eta)
+        if not net.all_finite(params):
+            raise TddpError(
+                f"nn update{self._where()}: training round at {n} samples diverged (non-finite "
+                f"weights); the model is unchanged. Lower learning_rate ({cfg.learning_rate})"
+            )
+        self._params, self._opt_state = params, state
+        self._rounds += 1
+
+    # -- prediction ----------------------------------------------------------------
+
+    def predict(self, mean: np.ndarray, cov: np.ndarray | None = None):
+        """Output belief at input beliefs N(mean (B, D_in), cov (B, D_in, D_in)).
+
+        Returns mean (B, D_out), covariance (B, D_out, D_out) and Jacobian
+        (B, D_out, D_in) of the output mean w.r.t. the input mean, in raw units.
+        """
+        if not self.ready:
+            raise TddpError(
+                f"nn model{self._where()} has {self._count} sample(s) and trains first at "
+                f"{self.config.min_samples}; check `model.ready` first "
+                "(planners then choose actions at random)"
+            )
+        dim = self.input_dim
+        mean = np.asarray(mean, dtype=float)
+        if mean.ndim == 1:
+            mean = mean[None, :]
+        if mean.ndim != 2 or mean.shape[1] != dim:
+            raise TddpError(
+                f"nn predict{self._where()}: mean must be (B, {dim}), got shape {mean.shape}"
+            )
+        batch = len(mean)
+        if cov is None:
+            cov = np.zeros((batch, dim, dim))
+        else:
+            cov = np.asarray(cov, dtype=float)
+            if cov.ndim == 2:
+                cov = np.broadcast_to(cov, (batch, dim, dim))
+            if cov.shape != (batch, dim, dim):
+                raise TddpError(
+                    f"nn predict{self._where()}: cov must be ({batch}, {dim}, {dim}), "
+                    f"got shape {cov.shape}"
+                )
+        if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
+            raise TddpError(f"nn predict{self._where()}: the query has a NaN or inf")
+        c_in, s_in, c_out, s_out = self._scaling
+        # Batches are padded to a power of two so that few shapes are ever compiled.
+        padded = np.zeros((1 << max(0, batch - 1).bit_length(), dim))
+        padded[:batch] = (mean - c_in) / s_in
+        with _x64():
+            f, g, jf = self._net.predictor(self.config.activation)(self._params, padded)
+        f, g, jf = (np.asarray(a)[:, :batch] for a in (f, g, jf))
+        means = c_out + s_out * f  # (E, B, D_out)
+        jacobians = jf * (s_out[:, None] / s_in[None, :])  # (E, B, D_out, D_in)
+        variances = np.square(s_out) * np.exp(g)
+        out_mean = means.mean(axis=0)
+        jacobian = jacobians.mean(axis=0)
+        through = np.einsum("ebij,bjk,eblk->bil", jacobians, cov, jacobians) / len(means)
+        spread = means - out_mean
+        out_cov = through + np.einsum("ebi,ebj->bij", spread, spread) / len(means)
+        diagonal = np.arange(self.output_dim)
+        out_cov[:, diagonal, diagonal] += variances.mean(axis=0)
+        out_cov = 0.5 * (out_cov + np.swapaxes(out_cov, 1, 2))
+        return out_mean, out_cov, jacobian
+
+    # -- scaling and context -------------------------------------------------------
+
+    def _set_dims(self, input_dim: int, output_dim: int) -> None:
+        self.input_dim, self.output_dim = int(input_dim), int(output_dim)
+        if self.input_dim < 1 or self.output_dim < 1:
+            raise TddpError(
+                f"nn{self._where()}: needs at least one input and one output "
+                f"dimension, got {self.input_dim} and {self.output_dim}"
+            )
+        bounds = [np.full((self.input_dim, 2), np.nan), np.full((self.output_dim, 2), np.nan)]
+        if self.context is not None:
+            for i, given in enumerate((self.context.input_bounds, self.context.output_bounds)):
+                given = np.asarray(given, dtype=float).reshape(-1, 2)
+                if len(given) == len(bounds[i]):
+                    bounds[i] = given
+        self._bounds = tuple(bounds)
+        self._ranges = Ranges(self.input_dim, self.output_dim)
+        self._inputs = np.zeros((0, self.input_dim))
+        self._outputs = np.zeros((0, self.output_dim))
+
+    def _where(self) -> str:
+        return f" of process {self.context.name!r}" if self.context is not None else ""
+
+    # -- files ---------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        """Write samples, weights, optimiser state, scaling, config and context to ``path``
+        (npz of plain arrays and JSON; nothing pickled). A loaded model continues exactly."""
+        import jax
+
+        meta = {
+            "format": FILE_FORMAT,
+            "version": FILE_VERSION,
+            "config": self.config.model_dump(mode="json"),
+            "input_dim": self.input_dim,
+            "output_dim": self.output_dim,
+            "context": _context_to_json(self.context),
+            "rounds": self._rounds,
+            "ranged": None if self._ranges is None else self._ranges.count,
+        }
+        arrays = {"meta": np.array(json.dumps(meta))}
+        arrays["inputs"], arrays["outputs"] = self.samples
+        if self._ranges is not None:
+            arrays.update(self._ranges.arrays())
+        if self._params is not None:
+            arrays["scaling"] = np.stack(self._scaling_rows())
+            for prefix, tree in (("param", self._params), ("opt", self._opt_state)):
+                for i, leaf in enumerate(jax.tree_util.tree_leaves(tree)):
+                    arrays[f"{prefix}_{i}"] = np.asarray(leaf)
+        with open(path, "wb") as handle:
+            np.savez(handle, **arrays)
+
+    def _scaling_rows(self) -> list[np.ndarray]:
+        c_in, s_in, c_out, s_out = self._scaling
+        return [np.r_[c_in, c_out], np.r_[s_in, s_out]]
+
+    @classmethod
+    def load(cls, path: str | Path) -> NNModel:
+        """Read a model written by :meth:`save`; refuses files holding pickled objects."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+            meta = json.loads(str(arrays["meta"][()]))
+        except (OSError, ValueError, KeyError) as error:
+            raise TddpError(f"{path}: not a readable nn model file ({error})") from error
+        if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
+            raise TddpError(
+                f"{path}: expected a {FILE_FORMAT} file of version "
+                f"{FILE_VERSION}, got {meta.get('format')!r} {meta.get('version')!r}"
+            )
+        try:
+            return cls._from_arrays(meta, arrays)
+        except (KeyError, ValueError, TypeError) as error:
+            raise TddpError(f"{path}: damaged nn model file ({error!r})") from error
+
+    @classmethod
+    def _from_arrays(cls, meta: dict, arrays: dict) -> NNModel:
+        import jax
+
+        model_ = cls(cls.Config.model_validate(meta["config"]), _context_from_json(meta["context"]))
+        if meta["input_dim"] is None:
+            return model_
+        if model_.input_dim is None:
+            model_._set_dims(meta["input_dim"], meta["output_dim"])
+        inputs, outputs = arrays["inputs"], arrays["outputs"]
+        model_._inputs, model_._outputs = inputs.astype(float), outputs.astype(float)
+        model_._count = len(inputs)
+        model_._rounds = int(meta["rounds"])
+        model_._ranges.restore(arrays, int(meta["ranged"]))
+        if "scaling" not in arrays:
+            return model_
+        centre, scale = arrays["scaling"]
+        d = model_.input_dim
+        model_._scaling = (centre[:d], scale[:d], centre[d:], scale[d:])
+        cfg, net = model_.config, model_._net
+        template = net.init_params(
+            np.random.default_rng(0), cfg.ensemble, d, model_.output_dim, cfg.hidden
+        )
+        with _x64():
+            opt_template = net.init_opt_state(template, cfg.learning_rate, cfg.weight_decay)
+        for prefix, tree, slot in (("param", template, "_params"), ("opt", opt_template, "_opt_state")):
+            leaves, treedef = jax.tree_util.tree_flatten(tree)
+            loaded = []
+            for i, leaf in enumerate(leaves):
+                stored = arrays[f"{prefix}_{i}"]
+                if stored.shape != np.shape(leaf):
+                    raise ValueError(f"{prefix}_{i} has shape {stored.shape}, expected {np.shape(leaf)}")
+                loaded.append(stored)
+            if f"{prefix}_{len(leaves)}" in arrays:
+                raise ValueError(f"more {prefix} arrays than this config's networks hold")
+            with _x64():
+                tree = jax.tree_util.tree_unflatten(treedef, [jax.numpy.asarray(a) for a in loaded])
+            setattr(model_, slot, tree)
+        return model_
