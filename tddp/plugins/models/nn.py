@@ -25,6 +25,7 @@ sequence: M samples given at once give bit-for-bit the model that M single updat
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 from typing import Literal
@@ -48,7 +49,7 @@ STEP_CHUNK = 500
 
 def _networks():
     try:
-        from tddp.plugins.models import nn_networks
+        nn_networks = importlib.import_module("tddp.plugins.models.nn_networks")
     except ImportError as error:  # the optional extra is missing
         raise TddpError(
             f"the nn model needs JAX and optax ({error}); install them with "
@@ -58,9 +59,14 @@ def _networks():
 
 
 def _x64():
+    """Float64 within JAX for this model only (JAX's default is float32, process-wide)."""
     import jax
 
-    return jax.enable_x64(True)
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(True)
+    from jax.experimental import enable_x64  # JAX before 0.6
+
+    return enable_x64(True)
 
 
 @model("nn")
@@ -397,17 +403,20 @@ class NNModel(Model):
         )
         with _x64():
             opt_template = net.init_opt_state(template, cfg.learning_rate, cfg.weight_decay)
-        for prefix, tree, slot in (("param", template, "_params"), ("opt", opt_template, "_opt_state")):
+        trees = (("param", template, "_params"), ("opt", opt_template, "_opt_state"))
+        for prefix, tree, slot in trees:
             leaves, treedef = jax.tree_util.tree_flatten(tree)
             loaded = []
             for i, leaf in enumerate(leaves):
                 stored = arrays[f"{prefix}_{i}"]
                 if stored.shape != np.shape(leaf):
-                    raise ValueError(f"{prefix}_{i} has shape {stored.shape}, expected {np.shape(leaf)}")
+                    raise ValueError(
+                        f"{prefix}_{i} has shape {stored.shape}, expected {np.shape(leaf)}"
+                    )
                 loaded.append(stored)
             if f"{prefix}_{len(leaves)}" in arrays:
                 raise ValueError(f"more {prefix} arrays than this config's networks hold")
             with _x64():
-                tree = jax.tree_util.tree_unflatten(treedef, [jax.numpy.asarray(a) for a in loaded])
-            setattr(model_, slot, tree)
+                restored = [jax.numpy.asarray(a) for a in loaded]
+                setattr(model_, slot, jax.tree_util.tree_unflatten(treedef, restored))
         return model_

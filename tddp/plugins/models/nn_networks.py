@@ -13,7 +13,7 @@ built, so ``import tddp`` works without the ``nn`` extra.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import jax
 import jax.numpy as jnp
@@ -72,7 +72,7 @@ def member_log_variance(member: dict, xi: jnp.ndarray, activation: str) -> jnp.n
     return _bounded(_network(member["log_variance"], xi, activation))
 
 
-@lru_cache(maxsize=None)
+@cache
 def predictor(activation: str):
     """jit: (params, ξ (B, D_in)) -> f (E, B, D_out), g (E, B, D_out), ∂f/∂ξ (E, B, D_out, D_in)."""
 
@@ -92,7 +92,7 @@ def optimizer(learning_rate: float, weight_decay: float) -> optax.GradientTransf
     return optax.adamw(learning_rate, weight_decay=weight_decay)
 
 
-@lru_cache(maxsize=None)
+@cache
 def trainer(activation: str, variance_loss: str, learning_rate: float, weight_decay: float):
     """jit: (params, opt_state, ξ (S, E, b, D_in), η (S, E, b, D_out)) -> params, opt_state,
     losses (S, E, 2), running S Adam steps per member with lax.scan.
