@@ -376,3 +376,26 @@ def test_files_with_pickles_or_of_another_kind_are_refused(tmp_path):
     lwr.save(tmp_path / "lwr.npz")
     with pytest.raises(TddpError, match="expected a tddp-nn file"):
         NNModel.load(tmp_path / "lwr.npz")
+
+
+# -- the pouring experiment files --------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["fig8-nn.yaml", "fig8-nn-long.yaml"])
+def test_the_pouring_experiment_files_compare_lwr_and_nn(name):
+    pytest.importorskip("tddp_pouring")
+    from pathlib import Path
+
+    from tddp.experiments import load_experiment
+
+    root = Path(__file__).resolve().parents[2]
+    experiment = load_experiment(root / "tasks" / "pouring" / "experiments" / name)
+    plugins = {
+        c.name: [p["model"]["plugin"] for p in c.task["processes"]] for c in experiment.conditions
+    }
+    assert plugins == {"LWR": ["lwr"] * 4, "NN": ["nn"] * 4, "NN/E5": ["nn"] * 4}
+    ensembles = [
+        p["model"].get("ensemble") for p in experiment.condition("NN/E5").task["processes"]
+    ]
+    assert ensembles == [5] * 4
+    assert experiment.spec.trials == 10

@@ -13,7 +13,9 @@ built, so ``import tddp`` works without the ``nn`` extra.
 
 from __future__ import annotations
 
+import os
 from functools import cache
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +25,30 @@ import optax
 #: Soft bounds of the predicted log-variance, in scaled output units (as PETS bounds it):
 #: keeps exp(g) finite early in training and where the data say nothing.
 LOG_VARIANCE_LOW, LOG_VARIANCE_HIGH = -20.0, 2.0
+
+#: Where compiled XLA programs are kept between processes (JAX's persistent cache), unless
+#: the user configured JAX's cache already or set TDDP_JAX_CACHE to an empty string.
+CACHE_DIR = os.environ.get(
+    "TDDP_JAX_CACHE",
+    str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "tddp" / "jax"),
+)
+
+
+def _persistent_cache() -> None:
+    """Keep compiled programs on disk: each learning process otherwise compiles its
+    networks' training and prediction programs anew (tens of seconds for a task)."""
+    if not CACHE_DIR or jax.config.jax_compilation_cache_dir is not None:
+        return
+    try:
+        Path(CACHE_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError:  # read-only home: compile in every process, as without the cache
+        return
+    if os.access(CACHE_DIR, os.W_OK):
+        jax.config.update("jax_compilation_cache_dir", CACHE_DIR)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+
+
+_persistent_cache()
 
 _ACTIVATIONS = {"relu": jax.nn.relu, "tanh": jnp.tanh, "silu": jax.nn.silu}
 
