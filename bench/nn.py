@@ -8,7 +8,7 @@ Accuracy and calibration (table ``nn-accuracy``):
 - Fig. 3's data: 50 noiseless samples of the step f(x) = [|x| < 0.5] on [−1, 1]; 201
   queries x̄ with input variance 0.02. MAE of the predicted mean against E[f(x)] (Monte
   Carlo, 20 000 draws per x̄); coverage = fraction of the draws f(x), x ~ N(x̄, 0.02),
-  inside the predicted 95 % interval μ ± 1.96 σ.
+  inside the predicted 95 % interval μ ± 1.96 σ (402 000 intervals).
 - A synthetic 7-D -> 5-D process (the function of bench/lwr.py, inputs uniform in the
   unit cube, bounds [0, 1]) with Gaussian output noise of standard deviation 0.05, at
   M = 10², 10³, 10⁴, 10⁵ samples. 1000 test points: MAE against the noiseless function;
@@ -22,7 +22,8 @@ Speed (table ``nn-speed``), at the same M for both models, in the same run: a ba
 1000 predictions with Jacobians (each query with its own diagonal input covariance),
 one query, and one on-line update (one new sample) followed by one query (lwr defers its
 work to that query; nn trains in the update: one round of its default 100 steps). Times
-are the best of 3 (batch) or the median of 20 (query, update); nn's first call of a new
+are the best of 5 (batch), 50 (query) or 20 (update): the least disturbed by other load
+on a shared machine, each update a different sample of the same cost; nn's first call of a new
 batch shape compiles (JAX's jit), which is excluded here; it is part of ``fit+predict s``.
 """
 
@@ -77,9 +78,19 @@ def nn_model(ctx, count: int, steps: int, **options) -> NNModel:
     return NNModel(cfg, ctx)
 
 
-def coverage(mean, cov, y) -> float:
+def coverage(mean, cov, y) -> tuple[float, int]:
+    """Fraction of y inside μ ± 1.96 σ per output, and the number of intervals."""
     sigma = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
-    return float((np.abs(y - mean) <= Z95 * sigma).mean())
+    inside = np.abs(y - mean) <= Z95 * sigma
+    return float(inside.mean()), inside.size
+
+
+def wilson(rate: float, count: int) -> str:
+    """Wilson 95 % interval of a rate observed over ``count`` trials, as 'low–high'."""
+    z2 = Z95**2
+    centre = (rate + z2 / (2 * count)) / (1 + z2 / count)
+    half = Z95 * np.sqrt(rate * (1 - rate) / count + z2 / (4 * count**2)) / (1 + z2 / count)
+    return f"{centre - half:.3f}–{centre + half:.3f}"
 
 
 def fig3_rows(steps: int) -> list[list]:
@@ -108,7 +119,8 @@ def fig3_rows(steps: int) -> list[list]:
         inside = np.abs(outputs - mean) <= Z95 * np.sqrt(np.maximum(out_cov[:, :, 0], 0.0))
         mae = float(np.abs(mean[:, 0] - c["sampling"]).mean())
         steps_used = "-" if name == "lwr" else steps
-        rows.append(["fig3", 50, name, steps_used, mae, float(inside.mean()), fit])
+        rate = float(inside.mean())
+        rows.append(["fig3", 50, name, steps_used, mae, rate, wilson(rate, inside.size), fit])
     return rows
 
 
@@ -162,12 +174,14 @@ def main() -> None:
             fit = time.perf_counter() - began
             mae = float(np.abs(mean - clean).mean())
             steps_used = "-" if name == "lwr" else steps
-            accuracy.append(["7-D", count, name, steps_used, mae, coverage(mean, cov, y_test), fit])
+            rate, intervals = coverage(mean, cov, y_test)
+            ci = wilson(rate, intervals)
+            accuracy.append(["7-D", count, name, steps_used, mae, rate, ci, fit])
             print(f"  M={count} {name}: MAE {mae:.4f}, fit+predict {fit:.1f} s", flush=True)
             speed.append([count, name, *speeds(model, ctx, x, y, count, batch_x, batch_cov)])
     report(
         "nn-accuracy",
-        ["data", "M", "model", "steps", "MAE", "coverage 95%", "fit+predict s"],
+        ["data", "M", "model", "steps", "MAE", "coverage 95%", "Wilson 95% CI", "fit+predict s"],
         accuracy,
         {"noise_std": NOISE, "test_points": 1000, "quick": args.quick},
     )
@@ -183,10 +197,10 @@ def main() -> None:
 def speeds(model, ctx, x, y, count, batch_x, batch_cov) -> list[float]:
     """Batch, single-query and on-line update times (ms)."""
     model.predict(batch_x, batch_cov)  # nn compiles a new batch shape on its first call
-    batch = timed(lambda: model.predict(batch_x, batch_cov), 3, best=True)
+    batch = timed(lambda: model.predict(batch_x, batch_cov), 5, best=True)
     one_x, one_cov = batch_x[:1], batch_cov[:1]
     model.predict(one_x, one_cov)
-    query = timed(lambda: model.predict(one_x, one_cov), 20, best=False)
+    query = timed(lambda: model.predict(one_x, one_cov), 50, best=True)
     if isinstance(model, NNModel):  # the on-line configuration: a round per new sample
         online = NNModel(
             NNModel.Config(min_samples=count, ensemble=model.config.ensemble, train_every=1), ctx
@@ -205,7 +219,7 @@ def speeds(model, ctx, x, y, count, batch_x, batch_cov) -> list[float]:
         online.update(extra[i], extra_y[i])
         online.predict(one_x, one_cov)
 
-    update = timed(step, 20, best=False)
+    update = timed(step, 20, best=True)
     return [1e3 * batch, 1e3 * query, 1e3 * update]
 
 
