@@ -24,6 +24,7 @@ nav:
       - Writing a plugin: writing-a-plugin.md
       - Planning: planning.md
       - LWR: lwr.md
+      - Neural-network models: nn.md
       - The episode database: database.md
       - Experiments: experiments.md
       - Gymnasium and a model-free baseline: gymnasium.md
