@@ -81,7 +81,7 @@ def test_bad_queries_are_refused_with_shapes_named():
 def test_plugin_is_registered_and_built_from_a_block():
     built = tddp.make("model", {"plugin": "nn", "ensemble": 2, "hidden": [8]})
     assert isinstance(built, NNModel) and built.config.ensemble == 2
-    with pytest.raises(Exception, match="hidden width"):
+    with pytest.raises(Exception, match="hidden width must be in"):
         NNModel.Config(hidden=(8, 0))
 
 
@@ -369,6 +369,15 @@ def test_files_with_pickles_or_of_another_kind_are_refused(tmp_path):
     np.savez(tmp_path / "damaged.npz", **arrays)
     with pytest.raises(TddpError, match="damaged nn model file"):
         NNModel.load(tmp_path / "damaged.npz")
+    import json
+
+    np.savez(tmp_path / "list.npz", meta=np.array(json.dumps([1, 2])))
+    with pytest.raises(TddpError, match="its meta is not an object"):
+        NNModel.load(tmp_path / "list.npz")
+    huge = {"format": "tddp-nn", "version": 1, "config": {"hidden": [10**9]}}
+    np.savez(tmp_path / "huge.npz", meta=np.array(json.dumps(huge)))
+    with pytest.raises(TddpError, match="damaged nn model file.*hidden width"):
+        NNModel.load(tmp_path / "huge.npz")
     from tddp.plugins.models.lwr import LWRModel
 
     lwr = LWRModel()

@@ -43,6 +43,8 @@ from tddp.plugins.models.nn_scaling import Ranges, scaling
 
 FILE_FORMAT = "tddp-nn"
 FILE_VERSION = 1
+#: Widest hidden layer accepted (a typo of a few digits would otherwise exhaust memory).
+MAX_WIDTH = 4096
 #: Adam steps per compiled call; longer rounds run as several calls of this many steps.
 STEP_CHUNK = 500
 
@@ -78,7 +80,10 @@ class NNModel(Model):
 
     class Config(PluginConfig):
         hidden: tuple[int, ...] = Field(
-            (64, 64), min_length=1, description="Hidden layer widths of both networks."
+            (64, 64),
+            min_length=1,
+            max_length=16,
+            description="Hidden layer widths of both networks.",
         )
         activation: Literal["silu", "tanh", "relu"] = Field(
             "silu",
@@ -86,7 +91,7 @@ class NNModel(Model):
             "gradient planners; relu is the authors' choice.",
         )
         ensemble: int = Field(
-            1, ge=1, description="Members E; E > 1 adds their spread (epistemic) to cov."
+            1, ge=1, le=64, description="Members E; E > 1 adds their spread (epistemic) to cov."
         )
         variance_loss: Literal["squared", "nll"] = Field(
             "squared",
@@ -98,7 +103,9 @@ class NNModel(Model):
         weight_decay: float = Field(
             1e-4, ge=0, description="Decoupled weight decay of every parameter."
         )
-        batch_size: int = Field(32, ge=1, description="Samples per Adam step (with replacement).")
+        batch_size: int = Field(
+            32, ge=1, le=1 << 16, description="Samples per Adam step (with replacement)."
+        )
         steps_per_round: int = Field(
             100, ge=1, description="Adam steps of one training round (bounds an update's cost)."
         )
@@ -118,8 +125,8 @@ class NNModel(Model):
         @pydantic.field_validator("hidden")
         @classmethod
         def _positive(cls, value: tuple[int, ...]) -> tuple[int, ...]:
-            if any(width < 1 for width in value):
-                raise ValueError(f"every hidden width must be >= 1, got {list(value)}")
+            if any(not 1 <= width <= MAX_WIDTH for width in value):
+                raise ValueError(f"every hidden width must be in 1..{MAX_WIDTH}, got {list(value)}")
             return value
 
     def __init__(self, config: Config | None = None, context: ProcessContext | None = None):
@@ -368,6 +375,8 @@ class NNModel(Model):
             meta = json.loads(str(arrays["meta"][()]))
         except (OSError, ValueError, KeyError) as error:
             raise TddpError(f"{path}: not a readable nn model file ({error})") from error
+        if not isinstance(meta, dict):
+            raise TddpError(f"{path}: not a readable nn model file (its meta is not an object)")
         if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
             raise TddpError(
                 f"{path}: expected a {FILE_FORMAT} file of version "
@@ -375,8 +384,8 @@ class NNModel(Model):
             )
         try:
             return cls._from_arrays(meta, arrays)
-        except (KeyError, ValueError, TypeError) as error:
-            raise TddpError(f"{path}: damaged nn model file ({error!r})") from error
+        except (KeyError, ValueError, TypeError, AttributeError, IndexError, TddpError) as error:
+            raise TddpError(f"{path}: damaged nn model file ({error!r})") from None
 
     @classmethod
     def _from_arrays(cls, meta: dict, arrays: dict) -> NNModel:
@@ -388,6 +397,8 @@ class NNModel(Model):
         if model_.input_dim is None:
             model_._set_dims(meta["input_dim"], meta["output_dim"])
         inputs, outputs = arrays["inputs"], arrays["outputs"]
+        if inputs.dtype.kind not in "fiu" or outputs.dtype.kind not in "fiu":
+            raise ValueError(f"samples of dtype {inputs.dtype}, {outputs.dtype}; expected numbers")
         model_._inputs, model_._outputs = inputs.astype(float), outputs.astype(float)
         model_._count = len(inputs)
         model_._rounds = int(meta["rounds"])
