@@ -384,6 +384,12 @@ class NNModel(Model):
             )
         try:
             return cls._from_arrays(meta, arrays)
+        except pydantic.ValidationError as error:
+            first = error.errors(include_url=False)[0]
+            where = ".".join(map(str, first["loc"])) or "config"
+            raise TddpError(
+                f"{path}: damaged nn model file: meta.config.{where}: {first['msg']}"
+            ) from None
         except (KeyError, ValueError, TypeError, AttributeError, IndexError, TddpError) as error:
             raise TddpError(f"{path}: damaged nn model file ({error!r})") from None
 
