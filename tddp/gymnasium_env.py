@@ -10,12 +10,12 @@ action of the next action stage and returns the stages the environment newly obs
 * Observation space: ``Dict`` with one unbounded ``Box`` per stage (zeros until the stage
   is observed), ``observed`` (MultiBinary, one flag per stage in graph order) and
   ``next_stage`` (Discrete: the index of the next action stage in
-  :attr:`TaskEnv.action_stages`, or its length once the episode is over).
+  ``TaskEnv.action_stages``, or its length once the episode is over).
 * Reward: the sum of the task's rewards R_n(x_n) over the stages observed by the step —
-  the paper's rewards, so an episode's return is the total reward :func:`tddp.learn`
+  the paper's rewards, so an episode's return is the total reward [`tddp.learn`][tddp.learn]
   records.
 * ``terminated`` once every stage is observed; a broken episode (the environment raised
-  :class:`tddp.EpisodeFailure`) terminates with ``failure_reward`` and
+  [`tddp.EpisodeFailure`][tddp.EpisodeFailure]) terminates with ``failure_reward`` and
   ``info["failure"]`` holding the reason.
 """
 
@@ -37,7 +37,7 @@ class TaskEnv(gymnasium.Env):
     """A tddp task, executed by its environment plugin, behind Gymnasium's API.
 
     Args:
-        task: a :class:`tddp.Task`, a task file's path or a task definition (mapping).
+        task: a [`tddp.Task`][tddp.Task], a task file's path or a task definition (mapping).
         failure_reward: the reward of the step at which an episode fails.
         environment: an environment block overriding the task's own.
     """

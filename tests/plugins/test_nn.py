@@ -367,7 +367,7 @@ def test_files_with_pickles_or_of_another_kind_are_refused(tmp_path):
         arrays = {k: stored[k] for k in stored.files}
     arrays["param_0"] = arrays["param_0"][:, :1]
     np.savez(tmp_path / "damaged.npz", **arrays)
-    with pytest.raises(TddpError, match="damaged nn model file"):
+    with pytest.raises(TddpError, match="malformed nn model file"):
         NNModel.load(tmp_path / "damaged.npz")
     import json
 
@@ -376,7 +376,7 @@ def test_files_with_pickles_or_of_another_kind_are_refused(tmp_path):
         NNModel.load(tmp_path / "list.npz")
     huge = {"format": "tddp-nn", "version": 1, "config": {"hidden": [10**9]}}
     np.savez(tmp_path / "huge.npz", meta=np.array(json.dumps(huge)))
-    with pytest.raises(TddpError, match="damaged nn model file.*hidden width"):
+    with pytest.raises(TddpError, match="malformed nn model file.*hidden width"):
         NNModel.load(tmp_path / "huge.npz")
     from tddp.plugins.models.lwr import LWRModel
 

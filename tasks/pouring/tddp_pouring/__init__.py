@@ -1,8 +1,8 @@
 """tddp-pouring: the MuJoCo pouring environment of Sec. IV as a tddp plugin.
 
 Importing the package registers the ``pouring`` environment and, where Gymnasium is
-installed, the Gymnasium ids ``tddp_pouring/St5-v0`` etc. (:mod:`tddp_pouring.gymnasium_envs`).
-Without tddp installed, :func:`run_episode` (plain Python) still works.
+installed, the Gymnasium ids ``tddp_pouring/St5-v0`` etc. (``tddp_pouring.gymnasium_envs``).
+Without tddp installed, ``run_episode`` (plain Python) still works.
 """
 
 import os

@@ -2,7 +2,7 @@
 
 ``reset(seed) -> {"x0"}``; ``step("x0", [h_g]) -> {"x1"}``; ``step("x1", [pour_x, pour_z])``
 (world coordinates) runs the whole pour and returns the remaining stages (St5: x2, x3, x4;
-St4: x2, x3; St3: x2). Names and bounds: :mod:`tddp_pouring.stages`.
+St4: x2, x3; St3: x2). Names and bounds: ``tddp_pouring.stages``.
 """
 
 from __future__ import annotations

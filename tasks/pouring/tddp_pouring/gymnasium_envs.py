@@ -1,9 +1,9 @@
 """The pouring suite as Gymnasium environments (extra ``tddp-pouring[gymnasium]``).
 
-Importing :mod:`tddp_pouring` registers the ids below when Gymnasium is installed, so
+Importing ``tddp_pouring`` registers the ids below when Gymnasium is installed, so
 ``gymnasium.make("tddp_pouring/St5-v0")`` works after ``import tddp_pouring`` (Gymnasium
 1.x loads no plugins by itself; ``gymnasium.make("tddp_pouring:tddp_pouring/St5-v0")``
-imports the package for you). Each environment is :class:`tddp.gymnasium_env.TaskEnv` on a
+imports the package for you). Each environment is ``tddp.gymnasium_env.TaskEnv`` on a
 task of the bundled suite: one step per action stage (St5: ``x0`` grasp height, then
 ``x1`` pouring position), Dict observations of the stage states, the paper's rewards.
 """
@@ -23,7 +23,7 @@ NAMESPACE = "tddp_pouring"
 
 
 def make(variant: str = "st5", failure_reward: float = 0.0, **environment):
-    """A :class:`tddp.gymnasium_env.TaskEnv` on the suite's ``variant``.
+    """A ``tddp.gymnasium_env.TaskEnv`` on the suite's ``variant``.
 
     ``environment`` overrides options of the task's ``pouring`` environment block (e.g.
     ``receiver_x_range=(0.6, 0.7)``).

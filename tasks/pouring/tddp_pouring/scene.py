@@ -43,7 +43,7 @@ MATERIALS = {
 
 @dataclass(frozen=True)
 class ReceiverSize:
-    """Inside sizes of the receiver (m); its mass follows from them (:attr:`mass`)."""
+    """Inside sizes of the receiver (m); its mass follows from them (``mass``)."""
 
     width: float  # x
     depth: float  # y

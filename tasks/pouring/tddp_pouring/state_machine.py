@@ -335,7 +335,7 @@ def run_episode(
     **options,
 ) -> EpisodeResult:
     """Run one episode with the given actions (no tddp needed); ``options`` go to
-    :class:`PouringEpisode` when ``episode`` is not given."""
+    ``PouringEpisode`` when ``episode`` is not given."""
     episode = episode or PouringEpisode(**options)
     episode.reset(seed)
     episode.grasp(h_g)

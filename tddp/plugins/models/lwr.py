@@ -26,11 +26,8 @@ the local fit run as compiled loops (``lwr_kernels``, ``lwr_fit``).
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import pydantic
@@ -41,6 +38,7 @@ from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
 from tddp.core.schema import MAX_DIMENSIONS
+from tddp.plugins.models import model_files
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
@@ -175,7 +173,7 @@ class LWRModel(Model):
     def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` (or one sample as 1-D).
 
-        A sample with a NaN or inf is refused with :class:`TddpError` and nothing is added.
+        A sample with a NaN or inf is refused with ``TddpError`` and nothing is added.
         """
         x = np.array(inputs, dtype=float, ndmin=1)
         y = np.array(outputs, dtype=float, ndmin=1)
@@ -212,8 +210,8 @@ class LWRModel(Model):
             self._outputs = np.zeros((0, self.output_dim))
         if needed > len(self._inputs):
             capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = _grow(self._inputs, capacity)
-            self._outputs = _grow(self._outputs, capacity)
+            self._inputs = model_files.grow(self._inputs, capacity)
+            self._outputs = model_files.grow(self._outputs, capacity)
         self._inputs[self._count : needed] = x
         self._outputs[self._count : needed] = y
         self._count = needed
@@ -392,9 +390,9 @@ class LWRModel(Model):
             self._nearest_sq = np.empty(capacity)
             self._width_sq = np.empty(capacity)
         elif len(self._xi) < capacity:
-            self._xi = _grow(self._xi, capacity)
-            self._nearest_sq = _grow(self._nearest_sq, capacity)
-            self._width_sq = _grow(self._width_sq, capacity)
+            self._xi = model_files.grow(self._xi, capacity)
+            self._nearest_sq = model_files.grow(self._nearest_sq, capacity)
+            self._width_sq = model_files.grow(self._width_sq, capacity)
         self._xi[old:count] = (x[old:] - centre) / scale
         xi = self._xi[:count]
         self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
@@ -406,8 +404,8 @@ class LWRModel(Model):
                 self._features = np.empty((capacity, self._layout.size))
                 self._features_sq = np.empty((capacity, self._layout.size_squared))
             elif len(self._features) < capacity:
-                self._features = _grow(self._features, capacity)
-                self._features_sq = _grow(self._features_sq, capacity)
+                self._features = model_files.grow(self._features, capacity)
+                self._features_sq = model_files.grow(self._features_sq, capacity)
             self._features[old:count] = self._layout.features(
                 xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
             )
@@ -448,44 +446,22 @@ class LWRModel(Model):
             "config": self.config.model_dump(mode="json"),
             "input_dim": self.input_dim,
             "output_dim": self.output_dim,
-            "context": _context_to_json(self.context),
+            "context": model_files.context_to_json(self.context),
         }
         inputs, outputs = self.samples
-        with open(path, "wb") as handle:
-            np.savez(handle, inputs=inputs, outputs=outputs, meta=np.array(json.dumps(meta)))
+        model_files.write(path, meta, {"inputs": inputs, "outputs": outputs})
 
     @classmethod
     def load(cls, path: str | Path) -> LWRModel:
-        """Read a model written by :meth:`save`; refuses files holding pickled objects."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"][()]))
-                inputs, outputs = data["inputs"], data["outputs"]
-        except (OSError, ValueError, KeyError) as error:
-            raise TddpError(f"{path}: not a readable lwr model file ({error})") from error
-        if not isinstance(meta, dict):
-            raise TddpError(f"{path}: not a readable lwr model file (its meta is not an object)")
-        if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-            raise TddpError(
-                f"{path}: expected a {FILE_FORMAT} file of version "
-                f"{FILE_VERSION}, got {meta.get('format')!r} {meta.get('version')!r}"
-            )
-        try:
-            return cls._from_file(meta, inputs, outputs)
-        except pydantic.ValidationError as error:
-            first = error.errors(include_url=False)[0]
-            where = ".".join(map(str, first["loc"])) or "config"
-            raise TddpError(
-                f"{path}: malformed lwr model file: meta.config.{where}: {first['msg']}"
-            ) from None
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError, TddpError) as error:
-            what = f"missing {error}" if isinstance(error, KeyError) else str(error)
-            raise TddpError(f"{path}: malformed lwr model file: {what}") from None
+        """Read a model written by ``save``; refuses files holding pickled objects."""
+        meta, arrays = model_files.read(path, "lwr", FILE_FORMAT, FILE_VERSION)
+        with model_files.malformed(path, "lwr"):
+            return cls._from_file(meta, arrays["inputs"], arrays["outputs"])
 
     @classmethod
     def _from_file(cls, meta: dict, inputs: np.ndarray, outputs: np.ndarray) -> LWRModel:
         config = cls.Config.model_validate(meta["config"])
-        model_ = cls(config, _context_from_json(meta.get("context")))
+        model_ = cls(config, model_files.context_from_json(meta.get("context")))
         if model_.input_dim is None and meta.get("input_dim") is not None:
             dims = (meta["input_dim"], meta["output_dim"])
             if not all(isinstance(d, int) and 1 <= d <= MAX_DIMENSIONS for d in dims):
@@ -496,38 +472,3 @@ class LWRModel(Model):
         if len(inputs):
             model_.update(inputs, outputs)
         return model_
-
-
-def _grow(array: np.ndarray, rows: int) -> np.ndarray:
-    out = np.zeros((rows,) + array.shape[1:])
-    out[: len(array)] = array
-    return out
-
-
-def _context_to_json(context: Any) -> dict | None:
-    if not isinstance(context, ProcessContext):
-        return None
-    fields = asdict(context)
-    for key in ("input_bounds", "output_bounds"):
-        fields[key] = [
-            [None if math.isnan(v) else v for v in row]
-            for row in np.asarray(fields[key], float).reshape(-1, 2).tolist()
-        ]
-    for key in ("inputs", "input_names", "output_names"):
-        fields[key] = list(fields[key])
-    return fields
-
-
-def _context_from_json(fields: dict | None) -> ProcessContext | None:
-    if fields is None:
-        return None
-    values = dict(fields)
-    for key in ("inputs", "input_names", "output_names"):
-        values[key] = tuple(values[key])
-        if len(values[key]) > MAX_DIMENSIONS:
-            raise ValueError(f"context.{key}: {len(values[key])} names; at most {MAX_DIMENSIONS}")
-    for key in ("input_bounds", "output_bounds"):
-        values[key] = np.array(
-            [[np.nan if v is None else v for v in row] for row in values[key]], dtype=float
-        ).reshape(-1, 2)
-    return ProcessContext(**values)

@@ -1,7 +1,7 @@
 """The ``lwr`` model's local fit (Eq. 15–17) and output belief (Eq. 18, 19), compiled.
 
 The fit at a query works on the weighted sums of the sample features (see
-:class:`~tddp.plugins.models.lwr_numerics.FeatureLayout`) and on matrices of D_in ≤ a
+``FeatureLayout``) and on matrices of D_in ≤ a
 few dozen rows: numpy would spend most of its time on call overhead (about fifty small
 operations per query), so one compiled loop over the queries does the arithmetic instead.
 

@@ -224,9 +224,9 @@ def pruned_sums(
     increasing order, the samples that can pass (a superset found by a search); None
     means every sample is weighed. ``points`` is ξ_k (M, D), ``points_t`` its transpose,
     ``outputs`` ỹ_k (M, D_out), ``width_range`` (min c_k², max c_k²) and ``rows`` the
-    packed sample rows of :func:`sample_rows` (both computed when not given).
+    packed sample rows of ``sample_rows`` (both computed when not given).
     The features (the layout of
-    :class:`~tddp.plugins.models.lwr_numerics.FeatureLayout`) are formed on the fly from
+    ``FeatureLayout``) are formed on the fly from
     ξ_k, ỹ_k and c_k²: reading a stored row of them costs more than computing it.
     """
     batch, dim = queries.shape

@@ -30,7 +30,7 @@ def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def paired_squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """|a_i − b_i|² for a, b (n, D) -> (n,), bitwise equal to :func:`squared_distances`."""
+    """|a_i − b_i|² for a, b (n, D) -> (n,), bitwise equal to ``squared_distances``."""
     out = np.square(a[:, 0] - b[:, 0])
     for d in range(1, a.shape[1]):
         out += np.square(a[:, d] - b[:, d])

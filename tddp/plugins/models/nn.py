@@ -26,7 +26,6 @@ sequence: M samples given at once give bit-for-bit the model that M single updat
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -38,7 +37,7 @@ from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
-from tddp.plugins.models.lwr import _context_from_json, _context_to_json, _grow
+from tddp.plugins.models import model_files
 from tddp.plugins.models.nn_scaling import Ranges, scaling
 
 FILE_FORMAT = "tddp-nn"
@@ -166,7 +165,7 @@ class NNModel(Model):
     def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` and run the training
         rounds they complete. A sample with a NaN or inf is refused with
-        :class:`TddpError` and the model is unchanged; so is a round that diverges."""
+        ``TddpError`` and the model is unchanged; so is a round that diverges."""
         x = np.array(inputs, dtype=float, ndmin=1)
         y = np.array(outputs, dtype=float, ndmin=1)
         if x.ndim == 1:
@@ -199,8 +198,8 @@ class NNModel(Model):
         old, needed = self._count, self._count + len(x)
         if needed > len(self._inputs):
             capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = _grow(self._inputs, capacity)
-            self._outputs = _grow(self._outputs, capacity)
+            self._inputs = model_files.grow(self._inputs, capacity)
+            self._outputs = model_files.grow(self._outputs, capacity)
         self._inputs[old:needed] = x
         self._outputs[old:needed] = y
         saved = (self._rounds, self._ranges.copy(), self._scaling, self._params, self._opt_state)
@@ -346,11 +345,11 @@ class NNModel(Model):
             "config": self.config.model_dump(mode="json"),
             "input_dim": self.input_dim,
             "output_dim": self.output_dim,
-            "context": _context_to_json(self.context),
+            "context": model_files.context_to_json(self.context),
             "rounds": self._rounds,
             "ranged": None if self._ranges is None else self._ranges.count,
         }
-        arrays = {"meta": np.array(json.dumps(meta))}
+        arrays = {}
         arrays["inputs"], arrays["outputs"] = self.samples
         if self._ranges is not None:
             arrays.update(self._ranges.arrays())
@@ -359,8 +358,7 @@ class NNModel(Model):
             for prefix, tree in (("param", self._params), ("opt", self._opt_state)):
                 for i, leaf in enumerate(jax.tree_util.tree_leaves(tree)):
                     arrays[f"{prefix}_{i}"] = np.asarray(leaf)
-        with open(path, "wb") as handle:
-            np.savez(handle, **arrays)
+        model_files.write(path, meta, arrays)
 
     def _scaling_rows(self) -> list[np.ndarray]:
         c_in, s_in, c_out, s_out = self._scaling
@@ -368,36 +366,19 @@ class NNModel(Model):
 
     @classmethod
     def load(cls, path: str | Path) -> NNModel:
-        """Read a model written by :meth:`save`; refuses files holding pickled objects."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-            meta = json.loads(str(arrays["meta"][()]))
-        except (OSError, ValueError, KeyError) as error:
-            raise TddpError(f"{path}: not a readable nn model file ({error})") from error
-        if not isinstance(meta, dict):
-            raise TddpError(f"{path}: not a readable nn model file (its meta is not an object)")
-        if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-            raise TddpError(
-                f"{path}: expected a {FILE_FORMAT} file of version "
-                f"{FILE_VERSION}, got {meta.get('format')!r} {meta.get('version')!r}"
-            )
-        try:
+        """Read a model written by ``save``; refuses files holding pickled objects."""
+        meta, arrays = model_files.read(path, "nn", FILE_FORMAT, FILE_VERSION)
+        with model_files.malformed(path, "nn"):
             return cls._from_arrays(meta, arrays)
-        except pydantic.ValidationError as error:
-            first = error.errors(include_url=False)[0]
-            where = ".".join(map(str, first["loc"])) or "config"
-            raise TddpError(
-                f"{path}: damaged nn model file: meta.config.{where}: {first['msg']}"
-            ) from None
-        except (KeyError, ValueError, TypeError, AttributeError, IndexError, TddpError) as error:
-            raise TddpError(f"{path}: damaged nn model file ({error!r})") from None
 
     @classmethod
     def _from_arrays(cls, meta: dict, arrays: dict) -> NNModel:
         import jax
 
-        model_ = cls(cls.Config.model_validate(meta["config"]), _context_from_json(meta["context"]))
+        model_ = cls(
+            cls.Config.model_validate(meta["config"]),
+            model_files.context_from_json(meta["context"]),
+        )
         if meta["input_dim"] is None:
             return model_
         if model_.input_dim is None:

@@ -7,7 +7,7 @@ on every leaf (W: (E, fan_in, fan_out), b: (E, fan_out)), so one ``vmap`` runs t
 ensemble. Everything runs in float64 (``jax.enable_x64``): Jacobians are checked against
 central differences, which float32 cannot resolve.
 
-This module imports JAX; :mod:`tddp.plugins.models.nn` imports it only when a model is
+This module imports JAX; ``tddp.plugins.models.nn`` imports it only when a model is
 built, so ``import tddp`` works without the ``nn`` extra.
 """
 

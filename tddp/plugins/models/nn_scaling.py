@@ -46,7 +46,7 @@ class Ranges:
         }
 
     def restore(self, arrays: dict[str, np.ndarray], count: int) -> None:
-        """Take back what :meth:`arrays` wrote, covering the first ``count`` samples."""
+        """Take back what ``arrays`` wrote, covering the first ``count`` samples."""
         self.low = [np.asarray(arrays["input_low"], float), np.asarray(arrays["output_low"], float)]
         self.high = [
             np.asarray(arrays["input_high"], float),

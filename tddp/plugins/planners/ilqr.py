@@ -1,9 +1,9 @@
 """``ilqr``: Gauss-Newton steps on the expected criterion through the stage graph.
 
 Beyond the paper, whose planner takes first-order steps. Each iteration expands J
-around the plan with the models' Jacobians (:mod:`ilqr_expansion`: the Gauss-Newton
+around the plan with the models' Jacobians (``ilqr_expansion``: the Gauss-Newton
 quadratic, branches and merges included, the Eq. 3/4 terms of the criterion included),
-solves the box-constrained step with projected Newton (:mod:`ilqr_boxqp`, as
+solves the box-constrained step with projected Newton (``ilqr_boxqp``, as
 crocoddyl's BoxDDP) under Levenberg–Marquardt regularisation μI on the range-scaled
 actions, and line-searches the step on the true expected J (all step lengths in one
 batched evaluation). The regularisation follows crocoddyl's schedule: divided by
