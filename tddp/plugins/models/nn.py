@@ -21,6 +21,10 @@ memory size; an update of k samples runs at most ⌈k / train_every⌉ rounds. E
 round draws comes from ``seed`` and n alone, so the model is a function of the sample
 sequence: M samples given at once give bit-for-bit the model that M single updates give
 (a learning run resumed from its database is identical to an uninterrupted one).
+
+The module (about 420 lines) is the model class alone — its option table, sample store,
+training schedule, prediction and files; the JAX networks live in ``nn_networks``, the
+scaling in ``nn_scaling``.
 """
 
 from __future__ import annotations
