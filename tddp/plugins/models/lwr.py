@@ -26,7 +26,7 @@ the local fit run as compiled loops (``lwr_kernels``, ``lwr_fit``).
 The module (about 470 lines) is the model class alone: its option table (``Config``, a
 quarter of the lines, each option with its description), the sample store, the derived
 state and ``predict``; the numerics live in ``lwr_fit``, ``lwr_kernels``,
-``lwr_numerics`` and ``lwr_search``, and files in ``model_files``.
+``lwr_numerics`` and ``lwr_search``; sample checks and files in ``learned``.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
 from tddp.core.schema import MAX_DIMENSIONS
-from tddp.plugins.models import model_files
+from tddp.plugins.models import learned
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
@@ -180,33 +180,11 @@ class LWRModel(Model):
 
         A sample with a NaN or inf is refused with ``TddpError`` and nothing is added.
         """
-        x = np.array(inputs, dtype=float, ndmin=1)
-        y = np.array(outputs, dtype=float, ndmin=1)
-        if x.ndim == 1:
-            x = x[None, :]
-        if y.ndim == 1:
-            y = y[None, :] if len(x) == 1 else y[:, None]
-        if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
-            raise TddpError(
-                f"lwr update{self._where()}: expected inputs (M, D_in) and outputs "
-                f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
-            )
+        what = f"lwr update{self._where()}"
+        x, y = learned.sample_batch(inputs, outputs, what)
         if self.input_dim is None:
             self._set_dims(x.shape[1], y.shape[1])
-        if x.shape[1] != self.input_dim or y.shape[1] != self.output_dim:
-            raise TddpError(
-                f"lwr update{self._where()}: expected {self.input_dim} inputs and "
-                f"{self.output_dim} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
-            )
-        for name, values in (("input", x), ("output", y)):
-            bad = ~np.isfinite(values)
-            if bad.any():
-                row, col = np.argwhere(bad)[0]
-                raise TddpError(
-                    f"lwr update{self._where()}: sample {row} of this update has a non-finite "
-                    f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
-                    f"(the model still holds {self._count})"
-                )
+        learned.check_samples(x, y, (self.input_dim, self.output_dim), what, self._count)
         if len(x) == 0:
             return
         needed = self._count + len(x)
@@ -215,8 +193,8 @@ class LWRModel(Model):
             self._outputs = np.zeros((0, self.output_dim))
         if needed > len(self._inputs):
             capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = model_files.grow(self._inputs, capacity)
-            self._outputs = model_files.grow(self._outputs, capacity)
+            self._inputs = learned.grow(self._inputs, capacity)
+            self._outputs = learned.grow(self._outputs, capacity)
         self._inputs[self._count : needed] = x
         self._outputs[self._count : needed] = y
         self._count = needed
@@ -395,9 +373,9 @@ class LWRModel(Model):
             self._nearest_sq = np.empty(capacity)
             self._width_sq = np.empty(capacity)
         elif len(self._xi) < capacity:
-            self._xi = model_files.grow(self._xi, capacity)
-            self._nearest_sq = model_files.grow(self._nearest_sq, capacity)
-            self._width_sq = model_files.grow(self._width_sq, capacity)
+            self._xi = learned.grow(self._xi, capacity)
+            self._nearest_sq = learned.grow(self._nearest_sq, capacity)
+            self._width_sq = learned.grow(self._width_sq, capacity)
         self._xi[old:count] = (x[old:] - centre) / scale
         xi = self._xi[:count]
         self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
@@ -409,8 +387,8 @@ class LWRModel(Model):
                 self._features = np.empty((capacity, self._layout.size))
                 self._features_sq = np.empty((capacity, self._layout.size_squared))
             elif len(self._features) < capacity:
-                self._features = model_files.grow(self._features, capacity)
-                self._features_sq = model_files.grow(self._features_sq, capacity)
+                self._features = learned.grow(self._features, capacity)
+                self._features_sq = learned.grow(self._features_sq, capacity)
             self._features[old:count] = self._layout.features(
                 xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
             )
@@ -451,22 +429,22 @@ class LWRModel(Model):
             "config": self.config.model_dump(mode="json"),
             "input_dim": self.input_dim,
             "output_dim": self.output_dim,
-            "context": model_files.context_to_json(self.context),
+            "context": learned.context_to_json(self.context),
         }
         inputs, outputs = self.samples
-        model_files.write(path, meta, {"inputs": inputs, "outputs": outputs})
+        learned.write(path, meta, {"inputs": inputs, "outputs": outputs})
 
     @classmethod
     def load(cls, path: str | Path) -> LWRModel:
         """Read a model written by ``save``; refuses files holding pickled objects."""
-        meta, arrays = model_files.read(path, "lwr", FILE_FORMAT, FILE_VERSION)
-        with model_files.malformed(path, "lwr"):
+        meta, arrays = learned.read(path, "lwr", FILE_FORMAT, FILE_VERSION)
+        with learned.malformed(path, "lwr"):
             return cls._from_file(meta, arrays["inputs"], arrays["outputs"])
 
     @classmethod
     def _from_file(cls, meta: dict, inputs: np.ndarray, outputs: np.ndarray) -> LWRModel:
         config = cls.Config.model_validate(meta["config"])
-        model_ = cls(config, model_files.context_from_json(meta.get("context")))
+        model_ = cls(config, learned.context_from_json(meta.get("context")))
         if model_.input_dim is None and meta.get("input_dim") is not None:
             dims = (meta["input_dim"], meta["output_dim"])
             if not all(isinstance(d, int) and 1 <= d <= MAX_DIMENSIONS for d in dims):

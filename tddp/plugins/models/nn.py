@@ -41,7 +41,7 @@ from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
 from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
-from tddp.plugins.models import model_files
+from tddp.plugins.models import learned
 from tddp.plugins.models.nn_scaling import Ranges, scaling
 
 FILE_FORMAT = "tddp-nn"
@@ -170,40 +170,18 @@ class NNModel(Model):
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` and run the training
         rounds they complete. A sample with a NaN or inf is refused with
         ``TddpError`` and the model is unchanged; so is a round that diverges."""
-        x = np.array(inputs, dtype=float, ndmin=1)
-        y = np.array(outputs, dtype=float, ndmin=1)
-        if x.ndim == 1:
-            x = x[None, :]
-        if y.ndim == 1:
-            y = y[None, :] if len(x) == 1 else y[:, None]
-        if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
-            raise TddpError(
-                f"nn update{self._where()}: expected inputs (M, D_in) and outputs "
-                f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
-            )
+        what = f"nn update{self._where()}"
+        x, y = learned.sample_batch(inputs, outputs, what)
         if self.input_dim is None:
             self._set_dims(x.shape[1], y.shape[1])
-        if x.shape[1] != self.input_dim or y.shape[1] != self.output_dim:
-            raise TddpError(
-                f"nn update{self._where()}: expected {self.input_dim} inputs and "
-                f"{self.output_dim} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
-            )
-        for name, values in (("input", x), ("output", y)):
-            bad = ~np.isfinite(values)
-            if bad.any():
-                row, col = np.argwhere(bad)[0]
-                raise TddpError(
-                    f"nn update{self._where()}: sample {row} of this update has a non-finite "
-                    f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
-                    f"(the model still holds {self._count})"
-                )
+        learned.check_samples(x, y, (self.input_dim, self.output_dim), what, self._count)
         if len(x) == 0:
             return
         old, needed = self._count, self._count + len(x)
         if needed > len(self._inputs):
             capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = model_files.grow(self._inputs, capacity)
-            self._outputs = model_files.grow(self._outputs, capacity)
+            self._inputs = learned.grow(self._inputs, capacity)
+            self._outputs = learned.grow(self._outputs, capacity)
         self._inputs[old:needed] = x
         self._outputs[old:needed] = y
         saved = (self._rounds, self._ranges.copy(), self._scaling, self._params, self._opt_state)
@@ -349,7 +327,7 @@ class NNModel(Model):
             "config": self.config.model_dump(mode="json"),
             "input_dim": self.input_dim,
             "output_dim": self.output_dim,
-            "context": model_files.context_to_json(self.context),
+            "context": learned.context_to_json(self.context),
             "rounds": self._rounds,
             "ranged": None if self._ranges is None else self._ranges.count,
         }
@@ -362,7 +340,7 @@ class NNModel(Model):
             for prefix, tree in (("param", self._params), ("opt", self._opt_state)):
                 for i, leaf in enumerate(jax.tree_util.tree_leaves(tree)):
                     arrays[f"{prefix}_{i}"] = np.asarray(leaf)
-        model_files.write(path, meta, arrays)
+        learned.write(path, meta, arrays)
 
     def _scaling_rows(self) -> list[np.ndarray]:
         c_in, s_in, c_out, s_out = self._scaling
@@ -371,8 +349,8 @@ class NNModel(Model):
     @classmethod
     def load(cls, path: str | Path) -> NNModel:
         """Read a model written by ``save``; refuses files holding pickled objects."""
-        meta, arrays = model_files.read(path, "nn", FILE_FORMAT, FILE_VERSION)
-        with model_files.malformed(path, "nn"):
+        meta, arrays = learned.read(path, "nn", FILE_FORMAT, FILE_VERSION)
+        with learned.malformed(path, "nn"):
             return cls._from_arrays(meta, arrays)
 
     @classmethod
@@ -381,7 +359,7 @@ class NNModel(Model):
 
         model_ = cls(
             cls.Config.model_validate(meta["config"]),
-            model_files.context_from_json(meta["context"]),
+            learned.context_from_json(meta["context"]),
         )
         if meta["input_dim"] is None:
             return model_

@@ -1,7 +1,8 @@
-"""Model files shared by the learned models (lwr, nn): npz of plain arrays plus JSON meta.
+"""What the learned models (lwr, nn) share: checked sample batches, sample stores, files.
 
-Nothing is pickled: files are read with ``allow_pickle=False``, and every way a file can
-be unreadable or malformed ends in one [`TddpError`][tddp.TddpError] that names the file.
+Model files are npz of plain arrays plus JSON meta. Nothing is pickled: files are read
+with ``allow_pickle=False``, and every way a file can be unreadable or malformed ends in
+one [`TddpError`][tddp.TddpError] that names the file.
 """
 
 from __future__ import annotations
@@ -20,6 +21,41 @@ import pydantic
 from tddp.core.errors import TddpError
 from tddp.core.protocols import ProcessContext
 from tddp.core.schema import MAX_DIMENSIONS
+
+
+def sample_batch(inputs, outputs, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``inputs`` and ``outputs`` as float arrays (M, D_in), (M, D_out); one sample may be
+    given as vectors. ``what`` names the model in the error (``"lwr update of ..."``)."""
+    x = np.array(inputs, dtype=float, ndmin=1)
+    y = np.array(outputs, dtype=float, ndmin=1)
+    if x.ndim == 1:
+        x = x[None, :]
+    if y.ndim == 1:
+        y = y[None, :] if len(x) == 1 else y[:, None]
+    if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
+        raise TddpError(
+            f"{what}: expected inputs (M, D_in) and outputs "
+            f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
+        )
+    return x, y
+
+
+def check_samples(x: np.ndarray, y: np.ndarray, dims: tuple, what: str, held: int) -> None:
+    """Refuse a batch of the wrong width or with a NaN or inf; ``held`` samples are kept."""
+    if x.shape[1] != dims[0] or y.shape[1] != dims[1]:
+        raise TddpError(
+            f"{what}: expected {dims[0]} inputs and "
+            f"{dims[1]} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
+        )
+    for name, values in (("input", x), ("output", y)):
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise TddpError(
+                f"{what}: sample {row} of this update has a non-finite "
+                f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
+                f"(the model still holds {held})"
+            )
 
 
 def grow(array: np.ndarray, rows: int) -> np.ndarray:
