@@ -40,6 +40,28 @@ def sample_batch(inputs, outputs, what: str) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
+def query_belief(mean, cov, dim: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """A predict query as mean (B, dim) and cov (B, dim, dim) — one (dim,) mean, a shared
+    (dim, dim) cov and ``cov=None`` (Σ = 0) accepted — refused if misshapen or non-finite."""
+    mean = np.asarray(mean, dtype=float)
+    if mean.ndim == 1:
+        mean = mean[None, :]
+    if mean.ndim != 2 or mean.shape[1] != dim:
+        raise TddpError(f"{what}: mean must be (B, {dim}), got shape {mean.shape}")
+    batch = len(mean)
+    if cov is None:
+        cov = np.zeros((batch, dim, dim))
+    else:
+        cov = np.asarray(cov, dtype=float)
+        if cov.ndim == 2:
+            cov = np.broadcast_to(cov, (batch, dim, dim))
+        if cov.shape != (batch, dim, dim):
+            raise TddpError(f"{what}: cov must be ({batch}, {dim}, {dim}), got shape {cov.shape}")
+    if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
+        raise TddpError(f"{what}: the query has a NaN or inf")
+    return mean, cov
+
+
 def check_samples(x: np.ndarray, y: np.ndarray, dims: tuple, what: str, held: int) -> None:
     """Refuse a batch of the wrong width or with a NaN or inf; ``held`` samples are kept."""
     if x.shape[1] != dims[0] or y.shape[1] != dims[1]:

@@ -214,27 +214,7 @@ class LWRModel(Model):
                 "(planners then choose actions at random)"
             )
         dim = self.input_dim
-        mean = np.asarray(mean, dtype=float)
-        if mean.ndim == 1:
-            mean = mean[None, :]
-        if mean.ndim != 2 or mean.shape[1] != dim:
-            raise TddpError(
-                f"lwr predict{self._where()}: mean must be (B, {dim}), got shape {mean.shape}"
-            )
-        batch = len(mean)
-        if cov is None:
-            cov = np.zeros((batch, dim, dim))
-        else:
-            cov = np.asarray(cov, dtype=float)
-            if cov.ndim == 2:
-                cov = np.broadcast_to(cov, (batch, dim, dim))
-            if cov.shape != (batch, dim, dim):
-                raise TddpError(
-                    f"lwr predict{self._where()}: cov must be ({batch}, {dim}, "
-                    f"{dim}), got shape {cov.shape}"
-                )
-        if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
-            raise TddpError(f"lwr predict{self._where()}: the query has a NaN or inf")
+        mean, cov = learned.query_belief(mean, cov, dim, f"lwr predict{self._where()}")
         self._refresh()
         queries = (mean - self._centre) * self._inverse_scale
         if self.config.expectation:

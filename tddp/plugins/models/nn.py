@@ -250,27 +250,8 @@ class NNModel(Model):
                 "(planners then choose actions at random)"
             )
         dim = self.input_dim
-        mean = np.asarray(mean, dtype=float)
-        if mean.ndim == 1:
-            mean = mean[None, :]
-        if mean.ndim != 2 or mean.shape[1] != dim:
-            raise TddpError(
-                f"nn predict{self._where()}: mean must be (B, {dim}), got shape {mean.shape}"
-            )
+        mean, cov = learned.query_belief(mean, cov, dim, f"nn predict{self._where()}")
         batch = len(mean)
-        if cov is None:
-            cov = np.zeros((batch, dim, dim))
-        else:
-            cov = np.asarray(cov, dtype=float)
-            if cov.ndim == 2:
-                cov = np.broadcast_to(cov, (batch, dim, dim))
-            if cov.shape != (batch, dim, dim):
-                raise TddpError(
-                    f"nn predict{self._where()}: cov must be ({batch}, {dim}, {dim}), "
-                    f"got shape {cov.shape}"
-                )
-        if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
-            raise TddpError(f"nn predict{self._where()}: the query has a NaN or inf")
         c_in, s_in, c_out, s_out = self._scaling
         # Batches are padded to a power of two so that few shapes are ever compiled.
         padded = np.zeros((1 << max(0, batch - 1).bit_length(), dim))
