@@ -452,3 +452,40 @@ def test_with_one_action_stage_both_sweeps_make_the_same_plan():
     ]
     np.testing.assert_array_equal(plans[0].vector, plans[1].vector)
     assert plans[0].value == plans[1].value
+
+
+def test_options_reject_unknown_reference_form():
+    with pytest.raises(tddp.TddpError, match="reference"):
+        PlanGDOptions(reference="two_step")
+
+
+def test_one_step_points_carry_the_unchained_gradient_fresh_and_rescored():
+    task = tddp.load_task(branch_merge_task(seed=2))
+    problem = task.problem("root", task.belief("root", [0.1, -0.2]))
+    rng = np.random.default_rng(4)
+    search = ReferenceSearch(task.graph)
+    search.prepare(["root", *task.graph.descendants("root")], {}, rng)
+    below = list(task.graph.descendants("root"))
+    one_step = search.criterion(below, "one_step", list(problem.plan_stages))
+    chained = search.criterion(below, "chained")
+    actions = problem.random(rng, 1)[0]
+    fresh = evaluate_point(problem, actions, one_step)
+    direct = one_step.direct_gradient(task.graph, fresh.rollout)
+    again = rescore(problem, evaluate_point(problem, actions, problem.criterion), one_step)
+    for stage in problem.plan_stages:
+        np.testing.assert_allclose(fresh.gradient[stage], direct[stage][0], rtol=1e-12)
+        np.testing.assert_allclose(again.gradient[stage], direct[stage][0], rtol=1e-12)
+    assert again.value == pytest.approx(fresh.value, rel=1e-12)
+    whole = evaluate_point(problem, actions, chained)
+    assert not np.allclose(problem.join(whole.gradient), problem.join(fresh.gradient))
+
+
+@pytest.mark.parametrize("sweep", ["joint", "sequential"])
+def test_one_step_references_still_reach_the_closed_form_optimum(sweep):
+    task = tddp.load_task(widen_actions(chain_task(seed=2, n_stages=6)))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    _, _, best = closed_form_optimum(task, "s0", state)
+    block = {"plugin": "gd", "sweep": sweep, "reference": "one_step"}
+    plan = task.plan("s0", state, seed=2, planner=task.planner(block))
+    assert plan.info["criteria"][0] == "ref"
+    assert plan.value == pytest.approx(best, abs=1e-3)

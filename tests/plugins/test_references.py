@@ -7,7 +7,12 @@ import pytest
 from conftest import branch_merge_task, chain_task
 
 import tddp
-from tddp.plugins.planners.gd.references import ReferenceCriterion, ReferenceSearch, step_gd_ref
+from tddp.plugins.planners.gd.references import (
+    OneStepReferenceCriterion,
+    ReferenceCriterion,
+    ReferenceSearch,
+    step_gd_ref,
+)
 
 
 def _nonlinear_chain():
@@ -168,3 +173,49 @@ def test_weight_matrix_normalises_by_the_box():
     # Declared bounds win over observations.
     search.grow_boxes({"s0": np.array([[0.0, 0.0], [5.0, 5.0]])})
     np.testing.assert_allclose(search.box("s0"), [[-1, 1], [-1, 1]])
+
+
+def _one_step_case(which):
+    if which == "nonlinear":
+        return _nonlinear_chain()
+    if which == "linear":
+        return tddp.load_task(chain_task(seed=3, n_stages=5, action_every=1))
+    return tddp.load_task(branch_merge_task(seed=2))
+
+
+@pytest.mark.parametrize("which", ["nonlinear", "linear", "merge"])
+def test_one_step_ref_gradient_is_each_actions_own_process_only(which):
+    """∂/∂a_n of the one-step form = ∂/∂a_n of E[V] at the stages a_n feeds directly,
+    by central differences; nothing chained from later stages or into earlier actions."""
+    task = _one_step_case(which)
+    start = task.stages[0]
+    problem = task.problem(start, task.belief(start, np.full(task.graph.stages[start].dim, 0.1)))
+    rng = np.random.default_rng(5)
+    below = task.graph.descendants(start)
+    targets = {s: rng.normal(size=task.graph.stages[s].dim) for s in below}
+    weights = {s: np.eye(task.graph.stages[s].dim) * 0.7 for s in below}
+    one_step = OneStepReferenceCriterion(targets, weights, task.graph, list(problem.plan_stages))
+    fed = {p.output for p in task.graph.processes if p.action_slices}
+    assert set(one_step.targets) == fed & set(below)
+    actions = problem.random(rng, 1)[0]
+    result = problem.evaluate(actions[None], one_step)
+    direct = one_step.direct_gradient(task.graph, result.rollout)
+    chained = problem.flat_gradient(result)[0]
+    for stage in problem.plan_stages:
+        outputs = {p.output for p in task.graph.consumers[stage] if stage in p.action_slices}
+        own = ReferenceCriterion({s: targets[s] for s in outputs}, {s: weights[s] for s in outputs})
+        numeric = _central(lambda a: problem.evaluate(a[None], own, False).value[0], actions)
+        where = problem.slices[stage]
+        np.testing.assert_allclose(direct[stage][0], numeric[where], rtol=1e-5, atol=1e-6)
+    # On these graphs a later stage's term reaches earlier actions, so the forms differ.
+    assert not np.allclose(problem.join(direct)[0], chained, atol=1e-6)
+
+
+def test_reference_form_selects_the_criterion_and_rejects_unknown_forms():
+    task = _nonlinear_chain()
+    search, _ = _search(task, task.stages)
+    assert type(search.criterion(["s1", "s2"])) is ReferenceCriterion
+    one = search.criterion(["s1", "s2"], "one_step", ["s1"])
+    assert isinstance(one, OneStepReferenceCriterion) and set(one.targets) == {"s2"}
+    with pytest.raises(ValueError, match="one_step"):
+        search.criterion(["s1"], "both")

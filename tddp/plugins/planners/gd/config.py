@@ -21,6 +21,7 @@ STEP_RULES = ("hybrid", "linesearch", "fixed", "adadelta")
 CriterionName = Literal["ref", "sum", "ucb", "evaluation"]
 StepRule = Literal["hybrid", "linesearch", "fixed", "adadelta"]
 Sweep = Literal["joint", "sequential"]
+ReferenceForm = Literal["one_step", "chained"]
 
 
 class GradientConfig(PluginConfig):
@@ -40,6 +41,13 @@ class GradientConfig(PluginConfig):
     references: bool = Field(
         default=True,
         description="Reference states: the `ref` criterion and reference candidates.",
+    )
+    reference: ReferenceForm = Field(
+        default="chained",
+        description="Form of the `ref` criterion: chained (Σ E[V_s] over every predicted "
+        "stage, ∂/∂a chained back through every later model) or one_step (the paper's "
+        "Sec. II-D: E[V] at the stages the planned actions feed directly, ∂/∂a_n through "
+        "a_n's own process only).",
     )
     reference_candidates: int = Field(
         default=2,

@@ -31,6 +31,7 @@ from tddp.plugins.planners.gd.step import (
     Point,
     _point,
     criterion_rule,
+    evaluate_candidates,
 )
 
 #: AdaDelta steps are tried whole and times ``shrink``: one failed joint step would end
@@ -123,7 +124,7 @@ def joint_step_gd(
         factors = np.asarray(EXTRAPOLATION)[:, None]
         candidates = np.concatenate([candidates, point.actions + factors * extrapolate])
     candidates = problem.clip(candidates)
-    result = problem.evaluate(candidates, criterion)
+    result = evaluate_candidates(problem, candidates, criterion)
     best = int(np.argmax(result.value))
     improved = result.value[best] > point.value
     if scales is not None and rule == "linesearch":

@@ -166,8 +166,14 @@ def initial_guess(
     }
 
 
-def make_criteria(problem: Problem, names: tuple[str, ...], search: ReferenceSearch | None):
-    """[(name, Criterion)] for the names of a criteria list."""
+def make_criteria(
+    problem: Problem,
+    names: tuple[str, ...],
+    search: ReferenceSearch | None,
+    form: str = "chained",
+):
+    """[(name, Criterion)] for the names of a criteria list; ``ref`` in the reference
+    ``form`` (``chained`` or ``one_step``)."""
     out = []
     task_criterion = problem.criterion
     f_ucb = getattr(task_criterion, "f_ucb", 1.0)
@@ -175,7 +181,11 @@ def make_criteria(problem: Problem, names: tuple[str, ...], search: ReferenceSea
     for name in names:
         if name == "ref":
             if reference is None:
-                reference = search.criterion(list(problem.graph.descendants(problem.stage)))
+                reference = search.criterion(
+                    list(problem.graph.descendants(problem.stage)),
+                    form,
+                    list(problem.plan_stages),
+                )
             out.append((name, reference))
         elif name == "evaluation":
             out.append((name, task_criterion))

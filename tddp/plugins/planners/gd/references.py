@@ -60,6 +60,57 @@ class ReferenceCriterion(Criterion):
         return value, 2.0 * we, None, None
 
 
+class OneStepReferenceCriterion(ReferenceCriterion):
+    """``ref`` in the paper's one-step form (Sec. II-D): E[V_{n+1}] at the next stages only.
+
+    The value is Σ E[V_o] over the stages ``o`` that a process fed by one of
+    ``action_stages`` outputs. Its gradient is not chained: ∂/∂a_n is
+    Σ_p ∂F̃_{A,p}ᵀ 2W(x*_o − x̄_o) over the processes p that a_n feeds, as the paper's
+    Ω_n = ∂E[V_{n+1}]/∂x_{n+1} with ∂S_{n+1}/∂a_n = 0; nothing flows back through the
+    state Jacobians into earlier stages' actions. The chained form
+    (`ReferenceCriterion`) sums E[V_s] over every predicted stage and back-propagates
+    through every later model, which is unstable when those models are poorly learned.
+    """
+
+    name = "ref"
+
+    def __init__(
+        self,
+        targets: Mapping[str, np.ndarray],
+        weights: Mapping[str, np.ndarray],
+        graph: Graph,
+        action_stages: list[str],
+    ):
+        fed = [p for p in graph.processes if set(p.action_slices) & set(action_stages)]
+        outputs = {p.output for p in fed}
+        super().__init__(
+            {s: x for s, x in targets.items() if s in outputs},
+            {s: w for s, w in weights.items() if s in outputs},
+        )
+        self.action_stages = list(action_stages)
+
+    def direct_gradient(self, graph: Graph, rollout) -> dict[str, np.ndarray]:
+        """∂/∂a (B, A) per action stage from the terms at the next stages only.
+
+        Args:
+            graph: the task's graph.
+            rollout: an evaluated `Rollout` (means (B, D), Jacobians (B, D_out, D_in)).
+        """
+        batch = rollout.batch
+        grads = {s: np.zeros((batch, graph.stages[s].action_dim)) for s in rollout.actions}
+        for index in rollout.processes:
+            process = graph.processes[index]
+            output = process.output
+            if output not in self.targets or not process.action_slices:
+                continue
+            # d E[V_o] / d x̄_o = 2W(x* − x̄_o); the covariance is held fixed (∂S/∂a = 0).
+            omega = 2.0 * (self.targets[output] - rollout.means[output]) @ self.weights[output]
+            for name, where in process.action_slices.items():
+                jac = rollout.jacobians[index][:, :, where]  # (B, D_out, A)
+                grads[name] = grads[name] + np.einsum("bia,bi->ba", jac, omega)
+        return grads
+
+
 @dataclass
 class ReferencePoints:
     """The ``P`` points of one stage, best first: states (P, D) and actions (P, A)."""
@@ -223,11 +274,22 @@ class ReferenceSearch:
         """x* of the ``rank``-th best point of a stage (D,)."""
         return self.points[name].states[min(rank, self.count - 1)]
 
-    def criterion(self, stages: list[str]) -> ReferenceCriterion:
-        """The ``ref`` criterion with the best point of each of ``stages``."""
-        return ReferenceCriterion(
-            {s: self.best(s) for s in stages}, {s: self.weight_matrix(s) for s in stages}
-        )
+    def criterion(
+        self, stages: list[str], form: str = "chained", action_stages: list[str] | None = None
+    ) -> ReferenceCriterion:
+        """The ``ref`` criterion with the best point of each of ``stages``.
+
+        ``form`` ``chained``: Σ E[V_s] over ``stages``, chained back through the models;
+        ``one_step``: E[V] at the stages that ``action_stages`` feed directly only,
+        with the unchained gradient (`OneStepReferenceCriterion`).
+        """
+        targets = {s: self.best(s) for s in stages}
+        weights = {s: self.weight_matrix(s) for s in stages}
+        if form == "one_step":
+            return OneStepReferenceCriterion(targets, weights, self.graph, action_stages or [])
+        if form != "chained":
+            raise ValueError(f"reference form must be 'one_step' or 'chained', not {form!r}")
+        return ReferenceCriterion(targets, weights)
 
     # -- the objective of Eq. 12 and its gradients (Eq. 13, 14) ------------------------
     def _consumers(self, name: str):

@@ -92,7 +92,7 @@ def select_actions(
         update_references(problem, search, options, database, rng, probe)
     else:
         search = None
-    criteria = make_criteria(problem, names, search)
+    criteria = make_criteria(problem, names, search, options.reference)
     initial, guess_info = initial_guess(
         problem,
         criteria[0][1],

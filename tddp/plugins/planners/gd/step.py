@@ -18,7 +18,7 @@ import numpy as np
 from tddp.core.evaluation import BatchEvaluation, Criterion, Rollout, evaluate
 from tddp.core.task import Problem
 from tddp.plugins.planners.gd.config import GradientConfig
-from tddp.plugins.planners.gd.references import ReferenceSearch
+from tddp.plugins.planners.gd.references import OneStepReferenceCriterion, ReferenceSearch
 
 #: The line search gives up below this step (fraction of the action range).
 MIN_STEP = 1e-6
@@ -69,15 +69,31 @@ def _point(candidates: np.ndarray, result: BatchEvaluation, i: int) -> Point:
     )
 
 
+def _own_gradient(
+    problem: Problem, criterion: Criterion, result: BatchEvaluation
+) -> BatchEvaluation:
+    # The one-step reference criterion replaces the chained ∂J/∂a of the core's pass.
+    if result.gradient is not None and isinstance(criterion, OneStepReferenceCriterion):
+        result.gradient = criterion.direct_gradient(problem.graph, result.rollout)
+    return result
+
+
+def evaluate_candidates(
+    problem: Problem, candidates: np.ndarray, criterion: Criterion, gradient: bool = True
+) -> BatchEvaluation:
+    """J of ``candidates`` (B, K) under ``criterion`` with the gradient that criterion uses."""
+    return _own_gradient(problem, criterion, problem.evaluate(candidates, criterion, gradient))
+
+
 def evaluate_point(problem: Problem, actions: np.ndarray, criterion: Criterion) -> Point:
     candidates = np.asarray(actions, float).reshape(1, problem.dim)
-    return _point(candidates, problem.evaluate(candidates, criterion), 0)
+    return _point(candidates, evaluate_candidates(problem, candidates, criterion), 0)
 
 
 def rescore(problem: Problem, point: Point, criterion: Criterion, gradient: bool = True) -> Point:
     """``point`` under another criterion, from its stored rollout (no model queries)."""
     result = evaluate(problem.graph, point.rollout, criterion, gradient)
-    return _point(point.actions[None], result, 0)
+    return _point(point.actions[None], _own_gradient(problem, criterion, result), 0)
 
 
 @dataclass
@@ -189,7 +205,7 @@ def step_gd(
             candidates = np.concatenate([candidates, point.actions + factors * extrapolate])
             extrapolate = None
         candidates = problem.clip(candidates)
-        result = problem.evaluate(candidates, criterion)
+        result = evaluate_candidates(problem, candidates, criterion)
         evaluations += len(candidates)
         best = int(np.argmax(result.value))
         improved = result.value[best] > point.value
