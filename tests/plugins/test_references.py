@@ -204,7 +204,7 @@ def test_one_step_ref_gradient_is_each_actions_own_process_only(which):
     for stage in problem.plan_stages:
         outputs = {p.output for p in task.graph.consumers[stage] if stage in p.action_slices}
         own = ReferenceCriterion({s: targets[s] for s in outputs}, {s: weights[s] for s in outputs})
-        numeric = _central(lambda a: problem.evaluate(a[None], own, False).value[0], actions)
+        numeric = _central(lambda a, c=own: problem.evaluate(a[None], c, False).value[0], actions)
         where = problem.slices[stage]
         np.testing.assert_allclose(direct[stage][0], numeric[where], rtol=1e-5, atol=1e-6)
     # On these graphs a later stage's term reaches earlier actions, so the forms differ.
