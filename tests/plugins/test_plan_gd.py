@@ -231,7 +231,9 @@ def test_initial_guess_prefers_a_good_database_sequence():
     rng = np.random.default_rng(0)
     guess, info = initial_guess(problem, problem.criterion, rng, Store(), samples=5)
     np.testing.assert_allclose(guess, optimum)
-    assert info == {"database_candidates": 1, "from_database": True}
+    assert info["database_candidates"] == 1 and info["from_database"]
+    assert info["candidates"] == 5
+    np.testing.assert_allclose(info["initial"], optimum)
     guess, info = initial_guess(problem, problem.criterion, rng, None, samples=5)
     assert info["database_candidates"] == 0 and not np.allclose(guess, optimum)
 
@@ -489,3 +491,26 @@ def test_one_step_references_still_reach_the_closed_form_optimum(sweep):
     plan = task.plan("s0", state, seed=2, planner=task.planner(block))
     assert plan.info["criteria"][0] == "ref"
     assert plan.value == pytest.approx(best, abs=1e-3)
+
+
+def test_scoring_the_guess_by_the_evaluation_gives_every_ablation_the_same_start():
+    """Full, Light, NoRef and Single differ in their criteria only: one pool, one score."""
+    task = tddp.load_task(chain_task(seed=4, n_stages=5))
+    state = np.full(task.graph.stages["s0"].dim, 0.3)
+    ablations = [
+        {},
+        {"criteria": ["ref", "evaluation"]},
+        {"references": False},
+        {"criteria": ["evaluation"]},
+    ]
+    guesses = {}
+    for scoring in ("evaluation", "first"):
+        for i, ablation in enumerate(ablations):
+            block = {"plugin": "gd", "init_scoring": scoring, **ablation}
+            plan = task.plan("s0", state, seed=1, planner=task.planner(block))
+            guesses[scoring, i] = plan.info["initial"]
+            assert plan.info["candidates"] == 21  # 20 probe samples and one random fill
+    for i in range(1, len(ablations)):
+        np.testing.assert_array_equal(guesses["evaluation", i], guesses["evaluation", 0])
+    # Scored by the first criterion, the reference conditions pick another candidate.
+    assert guesses["first", 0] != guesses["first", 2]

@@ -22,6 +22,7 @@ CriterionName = Literal["ref", "sum", "ucb", "evaluation"]
 StepRule = Literal["hybrid", "linesearch", "fixed", "adadelta"]
 Sweep = Literal["joint", "sequential"]
 ReferenceForm = Literal["one_step", "chained"]
+InitScoring = Literal["first", "evaluation"]
 
 
 class GradientConfig(PluginConfig):
@@ -80,6 +81,12 @@ class GradientConfig(PluginConfig):
         ge=1,
         le=100_000,
         description="Random action sequences scored alongside the database ones.",
+    )
+    init_scoring: InitScoring = Field(
+        default="first",
+        description="Criterion the initial-guess candidates are scored by: first (the "
+        "first PlanGD criterion, `ref` with references, as the authors' code) or "
+        "evaluation (the task's criterion, so every ablation starts from the same guess).",
     )
     step_rule: StepRule = Field(
         default="hybrid",

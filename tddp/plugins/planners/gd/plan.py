@@ -148,8 +148,9 @@ def initial_guess(
 
     Returns:
         ``(actions (K,), info)`` with ``info["database_candidates"]`` (how many
-        candidates came from the database) and ``info["from_database"]`` (whether the
-        best one did).
+        candidates came from the database), ``info["candidates"]`` (how many were
+        scored), ``info["from_database"]`` (whether the best one came from the database)
+        and ``info["initial"]`` (the chosen sequence, K values).
     """
     from_db = problem.past_actions(database, episodes, min_reward)
     parts = [from_db]
@@ -162,7 +163,9 @@ def initial_guess(
     best = int(np.argmax(values))
     return candidates[best].copy(), {
         "database_candidates": len(from_db),
+        "candidates": len(candidates),
         "from_database": bool(best < len(from_db)),
+        "initial": candidates[best].tolist(),
     }
 
 

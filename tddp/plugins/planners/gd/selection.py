@@ -86,6 +86,11 @@ def select_actions(
     """
     names = options.active_criteria
     probe = problem.random(rng, max(options.init_samples, 1))
+    # Scored by the evaluation, the guess's random fill is drawn before the reference
+    # search uses ``rng``, so every ablation with the same seed and database scores the
+    # same pool; ``first`` keeps the authors' order (the fill after the search).
+    same_pool = options.init_scoring == "evaluation"
+    pool_rng = np.random.default_rng(rng.integers(2**63)) if same_pool else rng
     if options.references:
         if search is None:
             raise TddpError("references are on but no ReferenceSearch was given")
@@ -93,10 +98,11 @@ def select_actions(
     else:
         search = None
     criteria = make_criteria(problem, names, search, options.reference)
+    scoring = problem.criterion if same_pool else criteria[0][1]
     initial, guess_info = initial_guess(
         problem,
-        criteria[0][1],
-        rng,
+        scoring,
+        pool_rng,
         database if options.database_init else None,
         options.init_episodes,
         options.init_min_reward,
