@@ -43,6 +43,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _table import report  # noqa: E402
 
 import tddp  # noqa: E402
+from tddp.experiments.statistics import paired_difference  # noqa: E402
 
 START = np.array([0.3, 0.6])
 A0_BOUNDS = [(0.0, 1.0)]
@@ -200,7 +201,12 @@ def learned_task(samples: int, expectation: bool, seed: int = 0):
 CONDITIONS = {
     "Grad/Full": ({"plugin": "gd"}, True),
     "Grad/Full/Sequential": ({"plugin": "gd", "sweep": "sequential"}, True),
+    "Grad/Full/OneStep": ({"plugin": "gd", "reference": "one_step"}, True),
     "Grad/Light": ({"plugin": "gd", "criteria": ["ref", "evaluation"]}, True),
+    "Grad/Light/OneStep": (
+        {"plugin": "gd", "criteria": ["ref", "evaluation"], "reference": "one_step"},
+        True,
+    ),
     "Grad/NoLWRex": ({"plugin": "gd"}, False),
     "Grad/NoDBInit": ({"plugin": "gd", "database_init": False}, True),
     "Grad/NoRef": ({"plugin": "gd", "references": False}, True),
@@ -213,38 +219,33 @@ CONDITIONS = {
 WARM_UP_SEED = 10_000
 
 
-def paired(values, base, rng, resamples=10_000):
-    """Mean paired difference values − base over seeds, with a bootstrap 95 % interval."""
-    diff = np.asarray(values) - np.asarray(base)
-    means = diff[rng.integers(0, len(diff), (resamples, len(diff)))].mean(axis=1)
-    return float(diff.mean()), np.percentile(means, [2.5, 97.5]).tolist()
-
-
-def comparisons(raw: dict, baseline: str, models: list[str]) -> list[dict]:
-    """Every condition against ``baseline`` on the same seeds: Δ true J and time ratio."""
-    rng = np.random.default_rng(0)
+def comparisons(raw: dict, baselines: list[str], models: list[str]) -> list[dict]:
+    """Every condition against each of ``baselines`` on the same seeds: Δ true J (mean,
+    bootstrap 95 % interval, wins/losses/ties), and the ratio of median times."""
     out = []
-    for model_name in models:
-        base = raw.get(f"{model_name} {baseline}")
-        if base is None:
-            continue
-        for key, run in raw.items():
-            name = key[len(model_name) + 1 :]
-            if not key.startswith(model_name + " ") or name == baseline:
+    for baseline in baselines:
+        for model_name in models:
+            base = raw.get(f"{model_name} {baseline}")
+            if base is None:
                 continue
-            mean, interval = paired(run["true_j"], base["true_j"], rng)
-            out.append(
-                {
-                    "models": model_name,
-                    "condition": name,
-                    "baseline": baseline,
-                    "Δ true J": mean,
-                    "95 % CI": interval,
-                    "median time ratio": float(
-                        np.median(run["seconds"]) / np.median(base["seconds"])
-                    ),
-                }
-            )
+            for key, run in raw.items():
+                name = key[len(model_name) + 1 :]
+                if not key.startswith(model_name + " ") or name == baseline:
+                    continue
+                diff = paired_difference(run["true_j"], base["true_j"])
+                out.append(
+                    {
+                        "models": model_name,
+                        "condition": name,
+                        "baseline": baseline,
+                        "Δ true J": diff.mean,
+                        "95 % CI": [diff.low, diff.high],
+                        "wins/losses/ties": [diff.wins, diff.losses, diff.ties],
+                        "median time ratio": float(
+                            np.median(run["seconds"]) / np.median(base["seconds"])
+                        ),
+                    }
+                )
     return out
 
 
@@ -256,8 +257,15 @@ def main(argv=None):
     parser.add_argument("--extra", default="{}", help="JSON options added to every gd block")
     parser.add_argument(
         "--baseline",
-        default="Grad/Full",
-        help="condition the others are compared with, seed by seed (paired table)",
+        nargs="+",
+        default=["Grad/Full"],
+        help="conditions the others are compared with, seed by seed (paired table)",
+    )
+    parser.add_argument(
+        "--separate-models",
+        action="store_true",
+        help="every seed learns its own models from its own random episodes (seed + 1), "
+        "so the paired differences are over model databases, not only planner seeds",
     )
     parser.add_argument(
         "--profile", type=int, default=0, metavar="N", help="print the N costliest functions"
@@ -271,13 +279,14 @@ def main(argv=None):
     for samples in args.samples:
         model_name = {90: "Model-1", 30: "Model-2"}.get(samples, f"{samples} samples")
         models.append(model_name)
-        tasks = {flag: learned_task(samples, flag) for flag in (True, False)}
+        flags = {CONDITIONS[name][1] for name in args.conditions}
+        tasks = {flag: learned_task(samples, flag) for flag in flags}
         blocks = {}
         for name in args.conditions:
             block, expectation = CONDITIONS[name]
             if block["plugin"] == "gd":
                 block = {**block, **extra}
-            blocks[name] = block, *tasks[expectation]
+            blocks[name] = block, expectation
             task, database = tasks[expectation]
             warm_up = task.planner(block)
             task.plan("x0", START, database=database, seed=WARM_UP_SEED, planner=warm_up)
@@ -285,7 +294,10 @@ def main(argv=None):
         profiles = {name: cProfile.Profile() for name in blocks} if args.profile else {}
         # Seed by seed, every condition in turn: they share the machine's load alike.
         for seed in range(args.seeds):
-            for name, (block, task, database) in blocks.items():
+            if args.separate_models:
+                tasks = {flag: learned_task(samples, flag, seed=seed + 1) for flag in flags}
+            for name, (block, expectation) in blocks.items():
+                task, database = tasks[expectation]
                 planner = task.planner(block)  # fresh: references start anew per trial
                 profile = profiles.get(name)
                 if profile is not None:
@@ -340,6 +352,8 @@ def main(argv=None):
         {
             "true_optimum": optimum,
             "seeds": args.seeds,
+            "separate_models": args.separate_models,
+            "extra": extra,
             "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "start": START.tolist(),
             "paired": paired_rows,
@@ -348,12 +362,14 @@ def main(argv=None):
     )
     print(f"true optimum J = {optimum:.4f}")
     if paired_rows:
-        print(f"\npaired over {args.seeds} seeds against {args.baseline} (bootstrap 95 % CI):")
+        print(f"\npaired over {args.seeds} seeds (bootstrap 95 % CI, wins/losses/ties):")
         for row in paired_rows:
             low, high = row["95 % CI"]
+            wins, losses, ties = row["wins/losses/ties"]
             print(
-                f"  {row['models']} {row['condition']}: Δ true J {row['Δ true J']:+.4f} "
-                f"[{low:+.4f}, {high:+.4f}], median time × {row['median time ratio']:.2f}"
+                f"  {row['models']} {row['condition']} − {row['baseline']}: Δ true J "
+                f"{row['Δ true J']:+.4f} [{low:+.4f}, {high:+.4f}], {wins}/{losses}/{ties}, "
+                f"median time × {row['median time ratio']:.2f}"
             )
 
 
