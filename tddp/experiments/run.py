@@ -15,6 +15,8 @@ Results folder (docs/experiments.md)::
     DIR/trials/<condition>/<trial>/db.sqlite the trial's episodes
     DIR/trials/<condition>/<trial>/result.json  written last, atomically: the trial is complete
     DIR/summary.csv                          one row per trial (and model set)
+    DIR/comparison.csv                       one row per condition (and model set): mean ± SE,
+                                             failure rate with Wilson interval, paired Δ
 
 Running again skips complete trials; an incomplete one resumes from its database.
 """
@@ -173,10 +175,10 @@ def run_experiment(
                         continue
                     report.ran.append(where)
                     results.append(outcome.value)
-                    write_summary(directory, results)
+                    write_summary(directory, results, experiment.conditions[0].name)
                     bar.advance(outcome.value)
                     if on_result is not None:
                         on_result(outcome.value)
-    write_summary(directory, results)
+    write_summary(directory, results, experiment.conditions[0].name)
     report.seconds = time.perf_counter() - began
     return report

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from tddp.core.files import atomic_open
+from tddp.experiments.comparison import write_comparison
 from tddp.reporting import RewardSummary
 
 
@@ -71,7 +72,12 @@ def summary_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def write_summary(directory: Path, results: list[Mapping[str, Any]]) -> Path:
+def write_summary(
+    directory: Path, results: list[Mapping[str, Any]], baseline: str | None = None
+) -> Path:
+    """Write summary.csv (a row per trial and model set) and comparison.csv (a row per
+    condition and model set, paired with ``baseline``; see `comparison_rows`)."""
+    write_comparison(directory, results, baseline)
     path = directory / "summary.csv"
     order = {}
     with atomic_open(path, newline="") as handle:

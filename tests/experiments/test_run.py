@@ -50,6 +50,20 @@ def test_offline_results_layout_and_summary(tmp_path):
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert len(rows) == 3 * 3 * 2
     assert {r["model_set"] for r in rows} == {"Model-1", "Model-2"}
+    # comparison.csv: a row per condition and model set, paired with the first condition.
+    compared = list(csv.DictReader((out / "comparison.csv").open()))
+    assert len(compared) == 3 * 2
+    first = experiment.conditions[0].name
+    for row in compared:
+        assert int(row["trials"]) == 3 and int(row["episodes"]) == 3 * 2
+        low, rate, high = (float(row[k]) for k in ("failure_low", "failure_rate", "failure_high"))
+        assert 0 <= low <= rate <= high <= 1
+        if row["condition"] == first:
+            assert row["baseline"] == "" and row["difference"] == ""
+        else:
+            assert row["baseline"] == first and int(row["paired_trials"]) == 3
+            wins, losses, ties = (int(row[k]) for k in ("wins", "losses", "ties"))
+            assert wins + losses + ties == 3
 
 
 def test_per_trial_model_sets(tmp_path):
