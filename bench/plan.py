@@ -1,6 +1,7 @@
 """Planners on an LWR chain shaped like the pouring decomposition (Sec. IV-A).
 
-    python bench/plan.py [--seeds 20] [--samples 90 30] [--conditions ...] [--profile 25]
+    python bench/plan.py [--seeds 20] [--samples 90 30] [--conditions ...] [--separate-models]
+        [--baseline Grad/Full ...] [--extra JSON] [--profile 25]
 
 States 2-D, 3-D, 5-D, 4-D, 2-D; actions 1-D at the first stage, 2-D at the second, none
 after. The true processes are fixed smooth nonlinear functions; LWR models are learned
@@ -13,9 +14,11 @@ are planned in turn by every condition, so that all share the machine's load ali
 Reports plan time (median, min, max) and true J (mean, min, max).
 ``--profile N`` also prints the N most expensive functions (cumulative time, cProfile)
 of each condition's plan calls; the times then include the profiler's overhead.
-Every condition is also compared with ``--baseline`` (Grad/Full) seed by seed: the mean
-paired difference of true J with a bootstrap 95 % interval, and the ratio of median
-times (the ``paired`` table).
+Every condition is also compared with each ``--baseline`` (Grad/Full) seed by seed: the
+mean paired difference of true J with a bootstrap 95 % interval, the wins, losses and
+ties, and the ratio of median times (the ``paired`` table). ``--separate-models`` gives
+every seed its own models, learned from its own random episodes, so that the differences
+are over model databases, not only over planner seeds on one database.
 
 BLAS runs on one thread (unless OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say otherwise):
 on a shared 2-core machine a multi-threaded factorisation of a K×K matrix stalls
