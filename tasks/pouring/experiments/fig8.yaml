@@ -12,3 +12,6 @@ conditions:
   Sum/CMA: {planner: {plugin: cma}}
   Sum/iLQR: {planner: {plugin: ilqr}}                    # beyond the paper: Gauss-Newton steps, no noise
   UCB/Grad: {evaluation: {kind: ucb, f_ucb: 1.0}}
+  # Beyond the paper: the default noise is ~0.2 % of the action ranges (docs/planning.md),
+  # too small to change an outcome; 20× (~3.5 % of the range) tests exploration itself.
+  Sum/Grad/Noise20: {planner: {noise_coefficient: 0.1}}
