@@ -222,6 +222,33 @@ CONDITIONS = {
 WARM_UP_SEED = 10_000
 
 
+def warm_up_references(task, database, planner, count: int) -> list[float]:
+    """Plan from the start states of the database's first ``count`` episodes (untimed).
+
+    Returns, per plan, the largest move of a stage's best reference state in units of
+    its box side (the box as it was after that plan) — 0 once the references settle.
+    """
+    search = getattr(planner, "search", None)
+    moves = []
+    before = None
+    for episode in range(min(count, len(database.rewards))):
+        start = database.states[0][episode]
+        task.plan("x0", start, database=database, seed=WARM_UP_SEED + 1 + episode, planner=planner)
+        if search is None:
+            continue
+        now = {s: search.best(s).copy() for s in search.points}
+        if before is not None:
+            moves.append(
+                max(
+                    float(np.max(np.abs(now[s] - before[s]) / np.diff(search.box(s), axis=1)[:, 0]))
+                    for s in now
+                    if s in before and s != "x0"
+                )
+            )
+        before = now
+    return moves
+
+
 def comparisons(raw: dict, baselines: list[str], models: list[str]) -> list[dict]:
     """Every condition against each of ``baselines`` on the same seeds: Δ true J (mean,
     bootstrap 95 % interval, wins/losses/ties), and the ratio of median times."""
@@ -271,6 +298,15 @@ def main(argv=None):
         "so the paired differences are over model databases, not only planner seeds",
     )
     parser.add_argument(
+        "--reference-warmup",
+        type=int,
+        default=0,
+        metavar="K",
+        help="before the measured plan, the planner plans (untimed) from the start states "
+        "of the database's first K episodes, as an on-line run would have, so that its "
+        "reference states are trained; records how far the references moved per plan",
+    )
+    parser.add_argument(
         "--profile", type=int, default=0, metavar="N", help="print the N costliest functions"
     )
     args = parser.parse_args(argv)
@@ -302,6 +338,9 @@ def main(argv=None):
             for name, (block, expectation) in blocks.items():
                 task, database = tasks[expectation]
                 planner = task.planner(block)  # fresh: references start anew per trial
+                if args.reference_warmup:
+                    moves = warm_up_references(task, database, planner, args.reference_warmup)
+                    runs[name].setdefault("reference_moves", []).append(moves)
                 profile = profiles.get(name)
                 if profile is not None:
                     profile.enable()
@@ -356,6 +395,7 @@ def main(argv=None):
             "true_optimum": optimum,
             "seeds": args.seeds,
             "separate_models": args.separate_models,
+            "reference_warmup": args.reference_warmup,
             "extra": extra,
             "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "start": START.tolist(),
