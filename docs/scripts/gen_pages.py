@@ -60,10 +60,11 @@ def _cell(text: str) -> str:
 
 def schema_fields() -> list[tuple[str, str, str, str]]:
     """Every schema field, dotted as in ``field_docs()``: (key, type, default, description)."""
-    from tddp.core.schema import Evaluation, Process, Stage, TaskSpec
+    from tddp.core.schema import Bifurcation, Evaluation, Process, Stage, TaskSpec
 
     nested = {
         "stages": (Stage, ".*."),
+        "bifurcation": (Bifurcation, "."),
         "processes": (Process, "[]."),
         "evaluation": (Evaluation, "."),
     }
@@ -76,7 +77,7 @@ def schema_fields() -> list[tuple[str, str, str, str]]:
             if "plugin block" in (field.description or "").lower():
                 kind = "plugin block" + (" | None" if kind.startswith("Optional") else "")
             rows.append((key, kind, _default(field), field.description or ""))
-            sub = nested.get(name) if model is TaskSpec else None
+            sub = nested.get(name) if model in (TaskSpec, Stage) else None
             if sub:
                 walk(sub[0], key + sub[1])
 

@@ -76,13 +76,41 @@ class ProcessInfo:
         return layout.assemble_covariance(self.state_slices, self.action_slices, covs, batch)
 
 
+@dataclass
+class BranchInfo:
+    """Alternative successors of one stage: a bifurcation (``model`` set) or a selection.
+
+    A bifurcation takes branch b with probability p_b = clip(F_p(x, a), 0, 1), the model's
+    input laid out as a process from ``stage``; a selection takes the chosen skill with
+    probability 1 and the others with 0. ``subtrees[b]`` is branch b's stage and every
+    stage after it: the stages whose rewards p_b weights.
+    """
+
+    stage: str
+    branches: tuple[str, ...]
+    subtrees: dict[str, frozenset[str]]
+    context: ProcessContext | None = None
+    model: Any = None
+    state_slices: dict[str, slice] = field(default_factory=dict)
+    action_slices: dict[str, slice] = field(default_factory=dict)
+
+    @property
+    def selection(self) -> bool:
+        return self.context is None
+
+
 class Graph:
     """Stages, processes and their order; built by `build_graph`."""
 
     def __init__(
-        self, stages: dict[str, StageInfo], processes: list[ProcessInfo], digraph: nx.DiGraph
+        self,
+        stages: dict[str, StageInfo],
+        processes: list[ProcessInfo],
+        digraph: nx.DiGraph,
+        branchings: dict[str, BranchInfo] | None = None,
     ):
         self.stages = stages
+        self.branchings: dict[str, BranchInfo] = branchings or {}
         self.processes = processes
         self.digraph = digraph
         self.order = list(nx.lexicographical_topological_sort(digraph, key=list(stages).index))
@@ -107,9 +135,54 @@ class Graph:
             self._descendants[stage] = [s for s in self.order if s in below]
         return self._descendants[stage]
 
-    def action_stages(self, stage: str) -> list[str]:
-        """``stage`` and the stages after it that have an action: what a plan chooses."""
-        return [s for s in [stage, *self.descendants(stage)] if self.stages[s].action_dim]
+    def action_stages(self, stage: str, selections: Mapping[str, str] | None = None) -> list[str]:
+        """``stage`` and the stages after it that have an action: what a plan chooses.
+
+        With ``selections`` ({selecting stage: skill}), the stages of skills not chosen
+        are left out.
+        """
+        skipped = self.unselected(selections or {})
+        return [
+            s
+            for s in [stage, *self.descendants(stage)]
+            if self.stages[s].action_dim and s not in skipped
+        ]
+
+    def selections_after(self, stage: str) -> list[str]:
+        """The selecting stages at or after ``stage``, in topological order."""
+        return [
+            s
+            for s in [stage, *self.descendants(stage)]
+            if s in self.branchings and self.branchings[s].selection
+        ]
+
+    def check_selections(self, start: str, selections: Mapping[str, str]) -> frozenset[str]:
+        """The stages skipped under ``selections``; raises unless every selecting stage
+        from ``start`` on that a chosen skill reaches has a selection."""
+        skipped = self.unselected(selections)
+        missing = [
+            s for s in self.selections_after(start) if s not in selections and s not in skipped
+        ]
+        if missing:
+            raise TddpError(
+                "no selection given for "
+                + ", ".join(f"{s!r} (one of {list(self.branchings[s].branches)})" for s in missing)
+            )
+        return skipped
+
+    def unselected(self, selections: Mapping[str, str]) -> frozenset[str]:
+        """The stages of the skills ``selections`` did not choose."""
+        out: set[str] = set()
+        for name, chosen in selections.items():
+            info = self.branchings.get(name)
+            if info is None or not info.selection:
+                raise TddpError(f"stage {name!r} selects no skill (it has no 'select')")
+            if chosen not in info.branches:
+                raise TddpError(
+                    f"stage {name!r} selects one of {list(info.branches)}, got {chosen!r}"
+                )
+            out.update(s for b in info.branches if b != chosen for s in info.subtrees[b])
+        return frozenset(out)
 
     def check_stage(self, stage: str) -> StageInfo:
         if stage not in self.stages:
@@ -270,6 +343,9 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
         )
 
     problems.extend(_cycle_problems(digraph, list(spec.stages), lines))
+    branchings = {}
+    if not problems:
+        branchings = _branchings(spec, stages, digraph, lines, problems)
 
     fed = {name for p in processes for name in p.inputs}
     for name, info in stages.items():
@@ -289,6 +365,11 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
         loc = ("processes", process.index, "model")
         block = spec.processes[process.index].model
         process.model = _build_plugin("model", block, process.context, loc, lines, problems)
+    for name, info in branchings.items():
+        if not info.selection:
+            loc = ("stages", name, "bifurcation", "model")
+            block = spec.stages[name].bifurcation.model
+            info.model = _build_plugin("model", block, info.context, loc, lines, problems)
     for name, info in stages.items():
         if info.spec.reward is not None:
             loc = ("stages", name, "reward")
@@ -297,4 +378,79 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             )
     if problems:
         raise GraphError(problems, lines.source)
-    return Graph(stages, processes, digraph)
+    return Graph(stages, processes, digraph, branchings)
+
+
+def _branchings(
+    spec: TaskSpec,
+    stages: dict[str, StageInfo],
+    digraph: nx.DiGraph,
+    lines: LineMap,
+    problems: list[str],
+) -> dict[str, BranchInfo]:
+    """The bifurcations and selections of the stages, checked against the processes."""
+    out: dict[str, BranchInfo] = {}
+    for name, stage in spec.stages.items():
+        if stage.select is not None:
+            branches, loc = stage.select, ("stages", name, "select")
+        elif stage.bifurcation is not None:
+            branches, loc = stage.bifurcation.branches, ("stages", name, "bifurcation", "branches")
+        else:
+            continue
+        successors = list(digraph.successors(name))
+        ok = True
+        for j, branch in enumerate(branches):
+            if branch not in successors:
+                what = (
+                    _missing_stage(branch, spec.stages)
+                    if branch not in spec.stages
+                    else f"stage {branch!r} is not produced by a process from {name!r}"
+                )
+                problems.append(
+                    lines.message(
+                        loc + (j,),
+                        f"unknown successor: {what} (successors of {name!r}: "
+                        f"{', '.join(successors) or 'none'})",
+                    )
+                )
+                ok = False
+        if not ok:
+            continue
+        subtrees = {b: frozenset({b, *nx.descendants(digraph, b)}) for b in branches}
+        for i, a in enumerate(branches):
+            for b in branches[i + 1 :]:
+                shared = subtrees[a] & subtrees[b]
+                if shared:
+                    problems.append(
+                        lines.message(
+                            loc,
+                            f"branches {a!r} and {b!r} of {name!r} both lead to "
+                            f"{', '.join(sorted(shared))}; a stage can follow one branch only",
+                        )
+                    )
+                    ok = False
+        if not ok:
+            continue
+        info = BranchInfo(name, tuple(branches), subtrees)
+        if stage.bifurcation is not None:
+            state_slices, action_slices = layout.slices(
+                [name], {name: stages[name].dim}, {name: stages[name].action_dim}
+            )
+            st = stages[name]
+            info.state_slices, info.action_slices = state_slices, action_slices
+            info.context = ProcessContext(
+                name=f"{name}->{{{','.join(branches)}}}",
+                inputs=(name,),
+                output=name,
+                input_names=tuple(f"{name}.{d}" for d in st.context.state_names)
+                + tuple(f"{name}.{a}" for a in st.action_names),
+                output_names=tuple(f"{name}.p_{b}" for b in branches),
+                input_bounds=np.concatenate([st.context.state_bounds, st.action_bounds]).reshape(
+                    -1, 2
+                ),
+                output_bounds=np.tile([0.0, 1.0], (len(branches), 1)),
+                state_dim=st.dim,
+                action_dim=st.action_dim,
+            )
+        out[name] = info
+    return out

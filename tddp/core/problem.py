@@ -34,6 +34,7 @@ class Plan:
     vector: np.ndarray = field(default_factory=lambda: np.zeros(0))
     random: bool = False  # chosen at random because a model could not predict yet
     info: dict[str, Any] = field(default_factory=dict)
+    selections: dict[str, str] = field(default_factory=dict)  # selecting stage -> skill
 
 
 class Problem:
@@ -41,14 +42,25 @@ class Problem:
 
     ``evaluate(flat (B, K))`` returns a `BatchEvaluation` whose ``gradient`` maps
     each action stage to (B, A); `flat_gradient` joins them into (B, K).
+
+    ``selections`` fixes the skill of every selecting stage at or after ``stage``
+    ({stage: skill}); the actions of skills not chosen are not part of the problem.
     """
 
-    def __init__(self, task: Task, stage: str, belief: Belief):
+    def __init__(
+        self,
+        task: Task,
+        stage: str,
+        belief: Belief,
+        selections: Mapping[str, str] | None = None,
+    ):
         self.task = task
         self.graph = task.graph
         self.stage = stage
         self.belief = dict(belief)
-        self.plan_stages = self.graph.action_stages(stage)
+        self.selections = dict(selections or {})
+        self.skipped = self.graph.check_selections(stage, self.selections)
+        self.plan_stages = self.graph.action_stages(stage, self.selections)
         self.slices: dict[str, slice] = {}
         offset = 0
         for name in self.plan_stages:
@@ -64,10 +76,20 @@ class Problem:
         self.criterion = task.criterion
 
     @property
+    def stages(self) -> list[str]:
+        """The stages after the planned one that this problem predicts (chosen skills only)."""
+        return [s for s in self.graph.descendants(self.stage) if s not in self.skipped]
+
+    @property
     def ready(self) -> bool:
         """Whether every model this plan depends on can predict."""
-        below = set(self.graph.descendants(self.stage))
-        return all(p.model.ready for p in self.graph.processes if p.output in below)
+        below = set(self.graph.descendants(self.stage)) - self.skipped
+        processes = all(p.model.ready for p in self.graph.processes if p.output in below)
+        return processes and all(
+            getattr(b.model, "ready", True)
+            for name, b in self.graph.branchings.items()
+            if not b.selection and (name == self.stage or name in below)
+        )
 
     def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
         flat = np.asarray(flat, float)
@@ -94,7 +116,7 @@ class Problem:
         self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
     ) -> BatchEvaluation:
         actions = self.split(flat)
-        rollout = forward(self.graph, self.stage, self.belief, actions)
+        rollout = forward(self.graph, self.stage, self.belief, actions, self.selections)
         result = evaluate(self.graph, rollout, criterion or self.criterion, gradient)
         rows = np.shape(flat)[0] if np.ndim(flat) == 2 else 1
         if not actions and rows != len(result.value):
@@ -149,4 +171,10 @@ class Problem:
             )
             for name, where in self.slices.items()
         }
-        return Plan(actions=actions, value=float(value), vector=flat.copy(), **info)
+        return Plan(
+            actions=actions,
+            value=float(value),
+            vector=flat.copy(),
+            selections=dict(self.selections),
+            **info,
+        )

@@ -83,6 +83,36 @@ def _check_block(block: dict[str, Any] | None) -> dict[str, Any] | None:
     return block
 
 
+class Bifurcation(pydantic.BaseModel):
+    """Alternative successors of a stage, taken with probabilities p_b = F_p(x, a).
+
+    ``model`` is a model plugin whose input is the stage's state and action (the layout of
+    a process from that stage) and whose output is one probability per branch, clipped
+    to [0, 1]. Σ p_b may exceed 1 (branches run in parallel).
+    """
+
+    model_config = _STRICT
+
+    branches: list[str] = Field(
+        min_length=1,
+        max_length=MAX_STAGES,
+        description="Successor stages taken with probabilities, in the model's output order.",
+    )
+    model: PluginBlock | None = Field(
+        default=None, description="Bifurcation model plugin block F_p giving p_b per branch."
+    )
+
+    @pydantic.model_validator(mode="after")
+    def _needs_model(self) -> Bifurcation:
+        if self.model is None:
+            raise ValueError(
+                "a bifurcation needs a probabilities model: model: {plugin: NAME, ...} "
+                f"giving one probability per branch ({', '.join(self.branches)})"
+            )
+        _check_block(self.model)
+        return self
+
+
 class Stage(pydantic.BaseModel):
     """A node of the graph: named state dimensions, an optional action, an optional reward."""
 
@@ -98,7 +128,34 @@ class Stage(pydantic.BaseModel):
     reward: PluginBlock | None = Field(
         default=None, description="Reward plugin block on this stage's state, R_n(x_n)."
     )
+    select: list[str] | None = Field(
+        default=None,
+        description="A discrete action: the successor stages (skills) one of which is chosen.",
+    )
+    bifurcation: Bifurcation | None = Field(
+        default=None, description="Alternative successors taken with modelled probabilities."
+    )
     description: str = Field(default="", description="Free text for people.")
+
+    @pydantic.field_validator("select")
+    @classmethod
+    def _select(cls, value: list[str] | None) -> list[str] | None:
+        if value is not None and not value:
+            raise ValueError(
+                "a selection needs at least one skill: select: [STAGE, ...] naming successor stages"
+            )
+        if value is not None and len(set(value)) != len(value):
+            raise ValueError("a skill is listed twice in the selection")
+        return value
+
+    @pydantic.model_validator(mode="after")
+    def _one_kind(self) -> Stage:
+        if self.select is not None and self.bifurcation is not None:
+            raise ValueError(
+                "a stage either selects its successor (select) or branches with "
+                "probabilities (bifurcation), not both; add a stage between them"
+            )
+        return self
 
     @pydantic.field_validator("state")
     @classmethod
@@ -207,9 +264,10 @@ def field_docs() -> dict[str, str]:
             out[key] = field.description or ""
             sub = {
                 "stages": (Stage, ".*."),
+                "bifurcation": (Bifurcation, "."),
                 "processes": (Process, "[]."),
                 "evaluation": (Evaluation, "."),
-            }.get(name if model is TaskSpec else "")
+            }.get(name if model in (TaskSpec, Stage) else "")
             if sub:
                 walk(sub[0], key + sub[1])
 

@@ -31,6 +31,9 @@ from tddp.core.schema import TaskSpec
 if TYPE_CHECKING:
     from tddp.core.database import Database
 
+MAX_SELECTIONS = 256
+"""Most assignments of skills a plan enumerates (each is planned in full)."""
+
 
 @dataclass
 class Evaluation:
@@ -152,9 +155,36 @@ class Task:
         return out
 
     # -- the public surface ------------------------------------------------------------
-    def problem(self, stage: str, belief: Belief) -> Problem:
+    def problem(
+        self, stage: str, belief: Belief, selections: Mapping[str, str] | None = None
+    ) -> Problem:
         self.graph.check_stage(stage)
-        return Problem(self, stage, belief)
+        return Problem(self, stage, belief, selections)
+
+    def selection_choices(self, stage: str) -> list[dict[str, str]]:
+        """Every distinct assignment of skills to the selecting stages from ``stage`` on.
+
+        A selecting stage inside a skill that was not chosen does not matter and is left
+        out, so nested selections count once per reachable combination. Raises
+        [`TddpError`][tddp.TddpError] beyond `MAX_SELECTIONS` assignments.
+        """
+        choices: list[dict[str, str]] = [{}]
+        for name in self.graph.selections_after(stage):
+            grown = []
+            for choice in choices:
+                if name in self.graph.unselected(choice):
+                    grown.append(choice)
+                    continue
+                grown.extend({**choice, name: b} for b in self.graph.branchings[name].branches)
+                if len(grown) > MAX_SELECTIONS:
+                    raise TddpError(
+                        f"planning from {stage!r} enumerates more than {MAX_SELECTIONS} "
+                        "assignments of skills to the selecting stages "
+                        f"{self.graph.selections_after(stage)}; plan from a later stage "
+                        "or merge selections"
+                    )
+            choices = grown
+        return choices
 
     def evaluate(
         self,
@@ -163,6 +193,7 @@ class Task:
         actions: Mapping[str, Mapping[str, float]],
         observed: Mapping[str, Any] | None = None,
         criterion: Criterion | None = None,
+        selections: Mapping[str, str] | None = None,
     ) -> Evaluation:
         """J from ``stage`` for one action sequence, with ∂J/∂a, beliefs, E[R], var[R].
 
@@ -173,13 +204,15 @@ class Task:
                 action stage, no more and no fewer.
             observed: other stages already observed, ``{stage: state}``.
             criterion: the criterion J is computed under (default the task's own).
+            selections: ``{selecting stage: skill}`` for every selecting stage from
+                ``stage`` on; ``actions`` then covers the chosen skills' stages only.
 
         Returns:
             The [`Evaluation`][tddp.Evaluation]: ``value`` (J), ``gradient`` (∂J/∂a with
             the nesting of ``actions``), the predicted ``beliefs`` and, per rewarded
             stage, ``expected`` (E[R]) and ``variance`` (var[R]).
         """
-        problem = self.problem(stage, self.belief(stage, state, observed))
+        problem = self.problem(stage, self.belief(stage, state, observed), selections)
         unknown = [s for s in actions if s not in problem.slices]
         if unknown:
             raise TddpError(
@@ -251,19 +284,40 @@ class Task:
             the predicted J, and the seconds the plan took.
         """
         rng = rng if rng is not None else np.random.default_rng(seed)
-        problem = self.problem(stage, self.belief(stage, state, observed))
+        belief = self.belief(stage, state, observed)
         planner = planner or self.planner()
         name = getattr(type(planner), "plugin_name", "")
         began = time.perf_counter()
-        if problem.dim == 0:
-            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
-            plan = problem.to_plan(np.zeros(0), value)
-        elif not problem.ready and not getattr(planner, "model_free", False):
-            plan = problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True)
-        else:
-            plan = planner.plan(problem, database, rng)
+        choices = self.selection_choices(stage)
+        if (
+            len(choices) > 1
+            and not all(self.problem(stage, belief, c).ready for c in choices)
+            and not getattr(planner, "model_free", False)
+        ):
+            # A model cannot predict yet: the skills are chosen at random too.
+            choices = [choices[int(rng.integers(len(choices)))]]
+        plan = None
+        values = {}
+        for choice in choices:
+            candidate = self._plan_one(self.problem(stage, belief, choice), planner, database, rng)
+            values[",".join(f"{s}={b}" for s, b in choice.items())] = candidate.value
+            if plan is None or candidate.value > plan.value or np.isnan(plan.value):
+                plan = candidate
+        if len(choices) > 1:
+            plan.info["selection_values"] = values
         plan.seconds = time.perf_counter() - began
         plan.planner = plan.planner or name
+        return plan
+
+    @staticmethod
+    def _plan_one(problem: Problem, planner, database, rng) -> Plan:
+        if problem.dim == 0:
+            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
+            return problem.to_plan(np.zeros(0), value)
+        if not problem.ready and not getattr(planner, "model_free", False):
+            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True)
+        plan = planner.plan(problem, database, rng)
+        plan.selections = dict(problem.selections)
         return plan
 
     def environment(self, block: Mapping[str, Any] | None = None):

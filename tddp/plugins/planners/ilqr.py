@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from tddp.core.errors import TddpError
 from tddp.core.protocols import Planner, PluginConfig
 from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
@@ -85,6 +86,17 @@ class GaussNewtonPlanner(Planner):
         )
 
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
+        bifurcating = [
+            s
+            for s in [problem.stage, *problem.stages]
+            if s in problem.graph.branchings and not problem.graph.branchings[s].selection
+        ]
+        if bifurcating:
+            # The Gauss-Newton expansion has no term for the branch probabilities.
+            raise TddpError(
+                f"the ilqr planner does not plan through bifurcations (at {bifurcating}); "
+                "use gd or cma"
+            )
         best = None
         for start, from_database in self.starts(problem, database, rng):
             actions, value, info = self.iterate(problem, start)

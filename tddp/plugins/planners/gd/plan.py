@@ -185,7 +185,7 @@ def make_criteria(
         if name == "ref":
             if reference is None:
                 reference = search.criterion(
-                    list(problem.graph.descendants(problem.stage)),
+                    list(problem.stages),
                     form,
                     list(problem.plan_stages),
                 )

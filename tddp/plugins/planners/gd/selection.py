@@ -29,12 +29,12 @@ def update_references(
 
     ``probe`` (M, K) are action samples whose predicted means widen the stages' boxes.
     """
-    stages = [problem.stage, *problem.graph.descendants(problem.stage)]
+    stages = [problem.stage, *problem.stages]
     samples, observed = database_samples(
         database, problem.graph, stages, keep=options.database_points, min_reward=None
     )
     rollout = problem.evaluate(probe, gradient=False).rollout
-    for name in problem.graph.descendants(problem.stage):
+    for name in problem.stages:
         predicted = rollout.means[name]
         if name in observed:
             predicted = np.concatenate([observed[name], predicted], axis=0)
