@@ -34,8 +34,8 @@ from tddp.core.registry import (
     planner,
     reward,
 )
+from tddp.core.schema import Bifurcation, Process, Stage, TaskSpec
 from tddp.core.schema import Evaluation as EvaluationSpec
-from tddp.core.schema import Process, Stage, TaskSpec
 from tddp.core.suites import suite
 from tddp.core.task import Evaluation, Plan, Problem, Task, load_task
 from tddp.plugins.models.function import function_model
@@ -44,6 +44,7 @@ from tddp.plugins.rewards.function import function_reward
 __version__ = "0.1.0"
 
 __all__ = [
+    "Bifurcation",
     "Database",
     "DatabaseError",
     "Environment",

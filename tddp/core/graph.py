@@ -16,7 +16,7 @@ import networkx as nx
 import numpy as np
 import pydantic
 
-from tddp.core import layout, registry
+from tddp.core import layout, loops, registry
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.loader import LineMap, Location, pydantic_problems
 from tddp.core.protocols import ProcessContext, StageContext
@@ -246,7 +246,9 @@ def _cycle_problems(digraph: nx.DiGraph, order: list[str], lines: LineMap) -> li
         lines.message(
             ("processes",),
             f"Circular dependencies exist among the following {len(names)} stage(s): "
-            f"{', '.join(names)} (for example {shown}); processes must form a DAG",
+            f"{', '.join(names)} (for example {shown}); processes must form a DAG, "
+            "unless a loop states its bound: mark the process that leads back to an "
+            "earlier stage with visits: N",
         )
     ]
 
@@ -255,30 +257,33 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     """Check the graph and build every model and reward; raises [`GraphError`][tddp.GraphError]."""
     lines = lines or LineMap()
     problems: list[str] = []
+    stage_specs, process_specs, process_origin, stage_origin = loops.unroll(spec, lines, problems)
+    if problems:
+        raise GraphError(problems, lines.source)
     stages: dict[str, StageInfo] = {}
-    for name, stage in spec.stages.items():
+    for name, stage in stage_specs.items():
         context = StageContext(name, tuple(stage.state), _bounds_array(stage.state))
         stages[name] = StageInfo(
             name, stage, context, tuple(stage.action or ()), _bounds_array(stage.action)
         )
 
     digraph = nx.DiGraph()
-    digraph.add_nodes_from(spec.stages)
+    digraph.add_nodes_from(stage_specs)
     producers: dict[str, int] = {}
     processes: list[ProcessInfo] = []
-    for index, process in enumerate(spec.processes):
-        loc = ("processes", index)
+    for index, process in enumerate(process_specs):
+        loc = ("processes", process_origin[index])
         ok = True
         if len(set(process.inputs)) != len(process.inputs):
             problems.append(lines.message(loc + ("from",), "an input stage is listed twice"))
             ok = False
         for j, name in enumerate(process.inputs):
-            if name not in spec.stages:
-                problems.append(lines.message(loc + ("from", j), _missing_stage(name, spec.stages)))
+            if name not in stage_specs:
+                problems.append(lines.message(loc + ("from", j), _missing_stage(name, stage_specs)))
                 ok = False
-        if process.output not in spec.stages:
+        if process.output not in stage_specs:
             problems.append(
-                lines.message(loc + ("to",), _missing_stage(process.output, spec.stages))
+                lines.message(loc + ("to",), _missing_stage(process.output, stage_specs))
             )
             ok = False
         elif process.output in producers:
@@ -286,7 +291,8 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
                 lines.message(
                     loc + ("to",),
                     f"stage {process.output!r} is produced by two processes "
-                    f"(processes[{producers[process.output]}] and processes[{index}]); "
+                    f"(processes[{process_origin[producers[process.output]]}] and "
+                    f"processes[{process_origin[index]}]); "
                     "each stage has at most one producing process",
                 )
             )
@@ -342,36 +348,47 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             )
         )
 
-    problems.extend(_cycle_problems(digraph, list(spec.stages), lines))
+    problems.extend(_cycle_problems(digraph, list(stage_specs), lines))
     branchings = {}
     if not problems:
-        branchings = _branchings(spec, stages, digraph, lines, problems)
+        branchings = _branchings(stage_specs, stage_origin, stages, digraph, lines, problems)
 
     fed = {name for p in processes for name in p.inputs}
     for name, info in stages.items():
         if info.action_dim and name not in fed:
             problems.append(
                 lines.message(
-                    ("stages", name, "action"),
+                    ("stages", stage_origin[name], "action"),
                     f"stage {name!r} has an action but feeds no process, so the action "
                     "could never matter; add a process from it or remove the action",
                 )
             )
 
     if problems:
-        raise GraphError(problems, lines.source)
+        raise GraphError(list(dict.fromkeys(problems)), lines.source)
 
+    # The copies of an unrolled loop share their original's plugins (one model learns
+    # from every visit); the originals come first in both lists.
     for process in processes:
-        loc = ("processes", process.index, "model")
-        block = spec.processes[process.index].model
+        origin = process_origin[process.index]
+        if origin != process.index:
+            process.model = processes[origin].model
+            continue
+        loc = ("processes", origin, "model")
+        block = process_specs[process.index].model
         process.model = _build_plugin("model", block, process.context, loc, lines, problems)
     for name, info in branchings.items():
-        if not info.selection:
+        if not info.selection and stage_origin[name] == name:
             loc = ("stages", name, "bifurcation", "model")
-            block = spec.stages[name].bifurcation.model
+            block = stage_specs[name].bifurcation.model
             info.model = _build_plugin("model", block, info.context, loc, lines, problems)
+    for name, info in branchings.items():
+        if not info.selection and stage_origin[name] != name:
+            info.model = branchings[stage_origin[name]].model
     for name, info in stages.items():
-        if info.spec.reward is not None:
+        if stage_origin[name] != name:
+            info.reward = stages[stage_origin[name]].reward
+        elif info.spec.reward is not None:
             loc = ("stages", name, "reward")
             info.reward = _build_plugin(
                 "reward", info.spec.reward, info.context, loc, lines, problems
@@ -382,7 +399,8 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
 
 
 def _branchings(
-    spec: TaskSpec,
+    stage_specs: dict[str, Stage],
+    stage_origin: dict[str, str],
     stages: dict[str, StageInfo],
     digraph: nx.DiGraph,
     lines: LineMap,
@@ -390,11 +408,12 @@ def _branchings(
 ) -> dict[str, BranchInfo]:
     """The bifurcations and selections of the stages, checked against the processes."""
     out: dict[str, BranchInfo] = {}
-    for name, stage in spec.stages.items():
+    for name, stage in stage_specs.items():
+        where = ("stages", stage_origin[name])
         if stage.select is not None:
-            branches, loc = stage.select, ("stages", name, "select")
+            branches, loc = stage.select, (*where, "select")
         elif stage.bifurcation is not None:
-            branches, loc = stage.bifurcation.branches, ("stages", name, "bifurcation", "branches")
+            branches, loc = stage.bifurcation.branches, (*where, "bifurcation", "branches")
         else:
             continue
         successors = list(digraph.successors(name))
@@ -402,8 +421,8 @@ def _branchings(
         for j, branch in enumerate(branches):
             if branch not in successors:
                 what = (
-                    _missing_stage(branch, spec.stages)
-                    if branch not in spec.stages
+                    _missing_stage(branch, stage_specs)
+                    if branch not in stage_specs
                     else f"stage {branch!r} is not produced by a process from {name!r}"
                 )
                 problems.append(

@@ -35,6 +35,8 @@ MAX_DIMENSIONS = 1000
 """Most state dimensions of a stage, action dimensions of a stage, or inputs of a process."""
 MAX_STAGES = 1000
 """Most stages (and so processes) of a task."""
+MAX_VISITS = 20
+"""Most visits of a stage that a loop may state (each adds a copy of the loop's stages)."""
 MAX_BOUND = 1e100
 """Largest magnitude of a bound: ranges and their squares stay finite in float64."""
 
@@ -192,6 +194,12 @@ class Process(pydantic.BaseModel):
     )
     output: str = Field(alias="to", description="The stage this process produces.")
     model: PluginBlock = Field(description="Model plugin block, F_n.")
+    visits: int | None = Field(
+        default=None,
+        ge=2,
+        le=MAX_VISITS,
+        description="Marks a loop back to an earlier stage: how often that stage may be visited.",
+    )
 
     @pydantic.field_validator("model")
     @classmethod

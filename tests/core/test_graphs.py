@@ -309,3 +309,96 @@ def test_branches_must_not_share_stages(tmp_path):
     text = text.replace("processes:", "  end:\n    state: {y: null}\nprocesses:")
     with pytest.raises(tddp.ValidationError, match="both lead to end"):
         tddp.load_task(write(tmp_path, text))
+
+
+def retry_task(visits: int = 3) -> dict:
+    """grasp (force f) -> attempt, which succeeds with p = 0.3 + 0.5 f (into held) or fails
+    with 1 − p (into dropped, which leads back to grasp: a retry, at most ``visits``)."""
+    return {
+        "name": "retry",
+        "stages": {
+            "grasp": {"state": {"g": [-1, 1]}, "action": {"f": [0, 1]}},
+            "attempt": {
+                "state": {"g": None},
+                "bifurcation": {
+                    "branches": ["held", "dropped"],
+                    "model": {"plugin": "linear", "A": [[0.0], [0.0]], "c": [0.3, 0.7]},
+                },
+            },
+            "held": {"state": {"y": None}, "reward": quadratic(1.0)},
+            "dropped": {"state": {"y": None}, "reward": quadratic(0.0, 0.1)},
+        },
+        "processes": [
+            {"from": ["grasp"], "to": "attempt", "model": linear(1.0, 1.0)},
+            {"from": ["attempt"], "to": "held", "model": linear(1.0)},
+            {"from": ["attempt"], "to": "dropped", "model": linear(1.0)},
+            {"from": ["dropped"], "to": "grasp", "model": linear(0.5), "visits": visits},
+        ],
+    }
+
+
+def test_loop_unrolls_into_a_tree_with_its_visit_bound():
+    task = tddp.load_task(retry_task(3))
+    assert task.stages == [
+        "grasp", "attempt", "held", "dropped",
+        "grasp#2", "attempt#2", "held#2", "dropped#2",
+        "grasp#3", "attempt#3", "held#3", "dropped#3",
+    ]  # fmt: skip
+    graph = task.graph
+    assert graph.producer["grasp#2"].inputs == ("dropped",)
+    assert "grasp#4" not in graph.stages and not graph.consumers["dropped#3"]
+    # The copies share their original's models (one model learns from every visit).
+    assert graph.producer["attempt#3"].model is graph.producer["attempt"].model
+    assert graph.branchings["attempt#2"].branches == ("held#2", "dropped#2")
+
+
+def test_unrolled_loop_value_and_gradient():
+    """J of three visits in closed form: each visit k is reached with 0.7^(k-1), its
+    state g_k = 0.5 (g_(k-1) + f_(k-1)) and its rewards weighted by 0.3 and 0.7."""
+    task = tddp.load_task(retry_task(3))
+    forces = {"grasp": 0.2, "grasp#2": 0.5, "grasp#3": 0.9}
+
+    def value(g0: float, f: dict) -> float:
+        total, reach, g = 0.0, 1.0, g0
+        for name in ["grasp", "grasp#2", "grasp#3"]:
+            y = g + f[name]  # attempt = held = dropped
+            total += reach * (0.3 * -((y - 1.0) ** 2) + 0.7 * -0.1 * y**2)
+            reach, g = reach * 0.7, 0.5 * y  # the retry starts from 0.5 · dropped
+        return total
+
+    actions = {s: {"f": f} for s, f in forces.items()}
+    result = task.evaluate("grasp", {"g": 0.1}, actions)
+    assert result.value == pytest.approx(value(0.1, forces), abs=1e-12)
+    h = 1e-6
+    for name in forces:
+        up, down = dict(forces), dict(forces)
+        up[name] += h
+        down[name] -= h
+        numeric = (value(0.1, up) - value(0.1, down)) / (2 * h)
+        assert result.gradient[name]["f"] == pytest.approx(numeric, abs=1e-7)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            lambda t: t["processes"][3].pop("visits"),
+            r"Circular dependencies .*mark the process that leads back .* visits: N",
+        ),
+        (
+            lambda t: t["processes"][1].update(visits=3),
+            r"processes\[1\]\.visits: a loop leads back to an earlier stage, but 'held'",
+        ),
+        (
+            lambda t: t["processes"][3].update(visits=1),
+            r"processes\[3\]\.visits: .*greater than or equal to 2",
+        ),
+    ],
+    ids=["no-bound", "forward", "one-visit"],
+)
+def test_loop_errors(change, message):
+    data = retry_task()
+    change(data)
+    with pytest.raises(tddp.ValidationError) as caught:
+        tddp.load_task(data)
+    assert any(re.search(message, p) for p in caught.value.problems), caught.value.problems
