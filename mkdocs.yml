@@ -20,6 +20,7 @@ nav:
       - 2. The same task in Python: tutorials/2-python-task.md
       - 3. A model plugin package: tutorials/3-model-plugin.md
       - 4. A planner plugin in an experiment: tutorials/4-planner-plugin.md
+      - 5. Skills and a bifurcation: tutorials/5-skill-graph.md
   - Guides:
       - Task files: task-files.md
       - Writing a plugin: writing-a-plugin.md

@@ -145,6 +145,7 @@ def plan(
             {
                 "stage": stage,
                 "actions": result.actions,
+                "selections": result.selections,
                 "value": result.value if math.isfinite(result.value) else None,
                 "seconds": result.seconds,
                 "iterations": result.iterations,

@@ -144,3 +144,18 @@ def test_tutorial_4_planner_plugin_in_an_experiment(tmp_path):
         plan_seconds.setdefault(row["condition"], []).append(float(row["mean_plan_seconds"]))
     assert max(plan_seconds["zoom"]) < min(plan_seconds["gd"])  # one batch per round
     assert (tmp_path / "work/runs/compare/figures/compare-planners-curves.png").stat().st_size
+
+
+def test_tutorial_5_skill_graph(tmp_path):
+    done = run_tutorial(ROOT / "docs/tutorials/5-skill-graph.md", tmp_path)
+    assert "valid task 'two-skills' — 6 stages, 5 processes" in done.stdout
+    tip, shake = plans(done.stdout)
+    assert tip["selections"] == {"start": "tip"} and list(tip["actions"]) == ["tip"]
+    assert abs(tip["actions"]["tip"]["angle"] - 0.1) < 0.01
+    assert shake["selections"] == {"start": "shake"} and list(shake["actions"]) == ["shake"]
+    assert abs(shake["actions"]["shake"]["speed"] - 1.0) < 0.01
+    assert abs(shake["value"] + 0.01) < 1e-6
+    shown = (ROOT / "docs/tutorials/5-skill-graph.md").read_text()
+    for line in done.stdout.splitlines():
+        if line.startswith("x = "):
+            assert line in shown, f"the page does not show the output line {line!r}"
