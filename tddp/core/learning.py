@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tddp.core import layout
 from tddp.core.database import Database
 from tddp.core.errors import EpisodeFailure, TddpError
 from tddp.core.task import Task
@@ -90,6 +91,20 @@ def warm_start(task: Task, database: Database) -> int:
             )
         process.model.update(inputs, outputs)
         added += len(inputs)
+    for name, info in task.graph.branchings.items():
+        if info.selection or not getattr(info.model, "learned", False):
+            continue
+        acting = bool(task.graph.stages[name].action_dim)
+        inputs, outputs = database.bifurcation_samples(name, list(info.branches), acting)
+        if len(inputs) == 0:
+            continue
+        if inputs.shape[1] != info.context.input_dim:
+            raise TddpError(
+                f"{database.path}: samples of the bifurcation at {name!r} have "
+                f"{inputs.shape[1]} inputs; this task expects {info.context.input_dim}"
+            )
+        info.model.update(inputs, outputs)
+        added += len(inputs)
     return added
 
 
@@ -129,13 +144,19 @@ def run_episode(
     actions: dict[str, np.ndarray] = {}
     plan_seconds = 0.0
     status, reason = "done", None
+    selected: dict[str, str] = {}
+    selecting = {s for s, info in graph.branchings.items() if info.selection}
     try:
         states.update(_checked(env.reset(env_seed), graph, "reset"))
         while True:
             pending = [
                 s
                 for s in graph.order
-                if s in states and graph.stages[s].action_dim and s not in actions
+                if s in states
+                and (
+                    (graph.stages[s].action_dim and s not in actions)
+                    or (s in selecting and s not in selected)
+                )
             ]
             if not pending:
                 break
@@ -145,15 +166,22 @@ def run_episode(
                 stage, states[stage], database=database, observed=others, rng=rng, planner=planner
             )
             plan_seconds += plan.seconds
-            action = task.action_vector(stage, plan.actions[stage])
             if record is not None and episode_id is not None:
                 value = plan.value if math.isfinite(plan.value) else float("nan")
                 record.record_plan(
                     episode_id, stage, plan.planner or "?", value, plan.seconds, plan.iterations
                 )
-            actions[stage] = action
-            states.update(_checked(env.step(stage, action), graph, f"step({stage})"))
-        missing = [s for s in graph.order if s not in states]
+            if graph.stages[stage].action_dim:
+                action = task.action_vector(stage, plan.actions[stage])
+                actions[stage] = action
+                states.update(_checked(env.step(stage, action), graph, f"step({stage})"))
+            if stage in selecting:
+                selected[stage] = plan.selections[stage]
+                states.update(
+                    _checked(_select(env, stage, selected[stage]), graph, f"select({stage})")
+                )
+        skipped = _not_taken(graph, states, selected)
+        missing = [s for s in graph.order if s not in states and s not in skipped]
         if missing:
             raise EpisodeFailure(f"the episode ended without observing {missing}")
     except EpisodeFailure as failure:
@@ -169,6 +197,10 @@ def run_episode(
                 record.record_observation(
                     episode_id, name, states[name], actions.get(name), rewards.get(name)
                 )
+        for name, skill in selected.items():
+            record.record_branch(episode_id, name, "selection", [skill])
+        for name, taken in _bifurcation_outcomes(graph, states, actions, status).items():
+            record.record_branch(episode_id, name, "bifurcation", taken)
         record.finish_episode(episode_id, status, reason=reason, total_reward=total)
     for process in graph.processes:
         if (
@@ -182,9 +214,50 @@ def run_episode(
         ):
             x = process.assemble(states, actions, batch=1)
             process.model.update(x, states[process.output][None])
+    for name, taken in _bifurcation_outcomes(graph, states, actions, status).items():
+        info = graph.branchings[name]
+        if update and getattr(info.model, "learned", False):
+            x = layout.assemble(info.state_slices, info.action_slices, states, actions, 1)
+            info.model.update(x, np.array([[float(b in taken) for b in info.branches]]))
     return EpisodeResult(
         index, env_seed, status, total, reason, time.perf_counter() - began, plan_seconds
     )
+
+
+def _select(env, stage: str, skill: str) -> dict[str, np.ndarray]:
+    try:
+        return env.select(stage, skill)
+    except NotImplementedError as error:
+        raise TddpError(str(error)) from None
+
+
+def _not_taken(graph, states, selected) -> set[str]:
+    """Stages an episode need not observe: those of skills not chosen and of branches
+    that did not happen."""
+    out: set[str] = set()
+    for name, info in graph.branchings.items():
+        if name not in states:
+            continue
+        for branch in info.branches:
+            chosen = selected.get(name) == branch if info.selection else branch in states
+            if not chosen:
+                out |= info.subtrees[branch]
+    return out
+
+
+def _bifurcation_outcomes(graph, states, actions, status: str) -> dict[str, list[str]]:
+    """The branches each bifurcation reached in the episode took (possibly none); a
+    failed episode that reached none of them says nothing and is left out."""
+    out = {}
+    for name, info in graph.branchings.items():
+        if info.selection or name not in states:
+            continue
+        if graph.stages[name].action_dim and name not in actions:
+            continue
+        taken = [b for b in info.branches if b in states]
+        if taken or status == "done":
+            out[name] = taken
+    return out
 
 
 def _checked(observed, graph, where: str) -> dict[str, np.ndarray]:

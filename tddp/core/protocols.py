@@ -124,7 +124,9 @@ class Environment:
     ``reset(seed) -> {stage: state (D,)}`` for the stages observed at the start;
     ``step(stage, action (A,)) -> {stage: state}`` for every newly observed stage
     (several where action-less stages follow). Raise [`EpisodeFailure`][tddp.EpisodeFailure] for a
-    broken episode.
+    broken episode. A task with skills (``select:``) also needs
+    ``select(stage, skill) -> {stage: state}``: carry out the skill chosen at ``stage``
+    (after its ``step``, when it has an action) and return the newly observed stages.
     """
 
     Config: ClassVar[type[PluginConfig]] = PluginConfig
@@ -138,6 +140,12 @@ class Environment:
 
     def step(self, stage: str, action: np.ndarray) -> dict[str, np.ndarray]:
         raise NotImplementedError
+
+    def select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
+        raise NotImplementedError(
+            f"the environment {type(self).__name__} cannot carry out skill selections "
+            f"(it has no select(stage, skill)); stage {stage!r} selected {skill!r}"
+        )
 
     def close(self) -> None:
         """Release resources (simulators, files)."""

@@ -62,6 +62,8 @@ class Buffer:
     plans: list[tuple] = field(default_factory=list)
     # name -> npz bytes of a component's state after the episode (e.g. a planner's)
     states: dict[str, bytes] = field(default_factory=dict)
+    # stage -> (kind, JSON list of the successor stages taken)
+    branches: dict[str, tuple[str, str]] = field(default_factory=dict)
 
 
 def encode(name: str, value: Any) -> tuple[int, bytes]:

@@ -1,7 +1,9 @@
-"""A process's (inputs, outputs) samples from the finished episodes of a database."""
+"""A process's (inputs, outputs) samples from the finished episodes of a database, and a
+bifurcation model's (the stage's state and action, which branches were taken)."""
 
 from __future__ import annotations
 
+import json
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -66,3 +68,30 @@ def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
     (dim,) = dims
     blob = b"".join(seen[stage][at + 1] for _, seen in complete)
     return np.frombuffer(blob, dtype=VECTOR_DTYPE).astype(np.float64).reshape(-1, dim)
+
+
+def bifurcation_samples(
+    database: Database, stage: str, branches: list[str], acting: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """X (M, D_in) and Y (M, branches) of a bifurcation: see ``Database.bifurcation_samples``."""
+    rows = database._query(
+        "SELECT e.episode_index, o.state_dim, o.state, o.action_dim, o.action, b.taken "
+        "FROM branches AS b JOIN episodes AS e ON e.id = b.episode "
+        "JOIN observations AS o ON o.episode = b.episode AND o.stage = b.stage "
+        "WHERE e.status IN ('done', 'failed') AND b.stage = ? AND b.kind = 'bifurcation' "
+        "ORDER BY e.episode_index",
+        (stage,),
+    )
+    complete = [
+        (index, {stage: (sd, s, ad, a)}, json.loads(taken))
+        for index, sd, s, ad, a, taken in rows
+        if not acting or a is not None
+    ]
+    if not complete:
+        return np.zeros((0, 0)), np.zeros((0, 0))
+    pairs = [(index, seen) for index, seen, _ in complete]
+    x = _column(database, pairs, stage, 0)
+    if acting:
+        x = np.concatenate([x, _column(database, pairs, stage, 2)], axis=1)
+    y = np.array([[float(b in taken) for b in branches] for _, _, taken in complete])
+    return x, y

@@ -1,6 +1,8 @@
 """The tables of the episode database and its schema version."""
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+# Version 3 added the ``branches`` table (the skill selected and the branches taken at
+# selecting and bifurcating stages); a version 2 file is refused like any other version.
 SQLITE_HEADER = b"SQLite format 3\x00"
 STATUSES = ("running", "done", "failed")
 FINISHED = ("done", "failed")
@@ -44,6 +46,13 @@ SCHEMA = (
         iterations INTEGER
     )""",
     "CREATE INDEX plans_by_episode ON plans (episode)",
+    """CREATE TABLE branches (
+        episode INTEGER NOT NULL REFERENCES episodes (id) ON DELETE CASCADE,
+        stage   TEXT NOT NULL,
+        kind    TEXT NOT NULL CHECK (kind IN ('selection', 'bifurcation')),
+        taken   TEXT NOT NULL,
+        PRIMARY KEY (episode, stage)
+    )""",
     """CREATE TABLE states (
         episode INTEGER NOT NULL REFERENCES episodes (id) ON DELETE CASCADE,
         name    TEXT NOT NULL,
@@ -51,7 +60,7 @@ SCHEMA = (
         PRIMARY KEY (episode, name)
     )""",
 )
-TABLES = {"meta", "episodes", "observations", "plans", "states"}
+TABLES = {"meta", "episodes", "observations", "plans", "branches", "states"}
 EPISODE_COLUMNS = (
     "id, episode_index, task_name, task_hash, seed, status, reason, total_reward, started, ended"
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import math
 import sqlite3
 import time
@@ -24,7 +25,7 @@ from tddp.core.database.records import (
     integer,
     real,
 )
-from tddp.core.database.samples import process_samples
+from tddp.core.database.samples import bifurcation_samples, process_samples
 from tddp.core.database.schema import EPISODE_COLUMNS, FINISHED, STATUSES
 from tddp.core.errors import DatabaseError
 
@@ -203,6 +204,41 @@ class Database(Connection):
         with np.load(io.BytesIO(rows[0][0]), allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
 
+    def record_branch(self, episode: int, stage: str, kind: str, taken: list[str]) -> None:
+        """Buffer which successors of ``stage`` the episode took.
+
+        Args:
+            episode: the episode id from `begin_episode`.
+            stage: a selecting or bifurcating stage.
+            kind: ``"selection"`` (the skill chosen) or ``"bifurcation"`` (the branches
+                that happened; possibly none, possibly several).
+            taken: the successor stages taken.
+        """
+        if kind not in ("selection", "bifurcation"):
+            raise ValueError(f"kind must be 'selection' or 'bifurcation', got {kind!r}")
+        names = [str(name) for name in taken]
+        self._buffer(episode, f"record the branch at stage {stage!r}").branches[str(stage)] = (
+            kind,
+            json.dumps(names),
+        )
+
+    def branches(self, episode: int) -> dict[str, tuple[str, list[str]]]:
+        """``{stage: (kind, successors taken)}`` of one episode, in stage-name order."""
+        rows = self._query(
+            "SELECT stage, kind, taken FROM branches WHERE episode = ? ORDER BY stage", (episode,)
+        )
+        return {stage: (kind, json.loads(taken)) for stage, kind, taken in rows}
+
+    def bifurcation_samples(
+        self, stage: str, branches: list[str], acting: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of a bifurcation model: X (M, D [+ A]) the stage's state (then its
+        action when ``acting``), Y (M, len(branches)) 1 where the branch was taken, else 0.
+
+        One row per finished episode, in index order, that recorded the stage's outcome.
+        """
+        return bifurcation_samples(self, stage, branches, acting)
+
     def finish_episode(
         self,
         episode: int,
@@ -235,6 +271,10 @@ class Database(Connection):
                 )
             self._insert_observations(connection, episode, buffer)
             self._insert_plans(connection, episode, buffer)
+            connection.executemany(
+                "INSERT INTO branches (episode, stage, kind, taken) VALUES (?, ?, ?, ?)",
+                [(episode, stage, *row) for stage, row in buffer.branches.items()],
+            )
             connection.executemany(
                 "INSERT INTO states (episode, name, data) VALUES (?, ?, ?)",
                 [(episode, name, data) for name, data in buffer.states.items()],

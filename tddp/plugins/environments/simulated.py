@@ -4,6 +4,12 @@
 left out use the task's own model when it is analytic. The truth model's output
 covariance is sampled as noise, and ``noise`` adds Gaussian noise (std per stage).
 ``reset`` draws the root stages uniformly within their bounds (or takes ``initial``).
+
+Skills and bifurcations: a selecting stage's skills wait for ``select(stage, skill)``,
+and only the chosen one is produced. A bifurcation's branches are drawn once the stage's
+state and action are known, from the probabilities p_b of its truth (``branches``, or the
+task's own bifurcation model when it is not learned): with Σ p_b ≤ 1 at most one branch
+happens (branch b with probability p_b), with Σ p_b > 1 each happens independently.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core import registry
+from tddp.core import layout, registry
 from tddp.core.errors import EpisodeFailure, TddpError
 from tddp.core.protocols import Environment, PluginConfig
 from tddp.core.registry import environment
@@ -58,6 +64,10 @@ class SimulatedEnvironment(Environment):
         initial: dict[str, dict[str, float]] = Field(
             default_factory=dict,
             description="Root stage -> fixed state (default: uniform within the stage's bounds).",
+        )
+        branches: dict[str, dict[str, Any]] = Field(
+            default_factory=dict,
+            description="Bifurcating stage -> model block of the true branch probabilities.",
         )
 
     def __init__(self, config: Config, task=None):
@@ -109,13 +119,35 @@ class SimulatedEnvironment(Environment):
                     f"root stage {stage!r} has unbounded dimensions; give bounds "
                     f"or environment.initial.{stage}"
                 )
+        bifurcating = [s for s, b in graph.branchings.items() if not b.selection]
+        self.branch_truth = {}
+        for stage, block in config.branches.items():
+            if stage not in bifurcating:
+                raise ValueError(
+                    f"branches given for {stage!r}, which has no bifurcation "
+                    f"(bifurcating stages: {', '.join(bifurcating) or 'none'})"
+                )
+            self.branch_truth[stage] = registry.make(
+                "model", block, graph.branchings[stage].context
+            )
+        for stage in bifurcating:
+            if stage not in self.branch_truth:
+                model = graph.branchings[stage].model
+                if getattr(model, "learned", False):
+                    raise ValueError(
+                        f"the bifurcation at {stage!r} has a learned model; give its true "
+                        f"probabilities under environment.branches.{stage}"
+                    )
+                self.branch_truth[stage] = model
         self.rng = np.random.default_rng(0)
         self.states: dict[str, np.ndarray] = {}
         self.actions: dict[str, np.ndarray] = {}
+        self.selected: dict[str, str] = {}
+        self.taken: dict[str, set[str]] = {}
 
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         self.rng = np.random.default_rng(seed)
-        self.states, self.actions = {}, {}
+        self.states, self.actions, self.selected, self.taken = {}, {}, {}, {}
         for stage in self.graph.roots:
             info = self.graph.stages[stage]
             if stage in self.config.initial:
@@ -137,11 +169,55 @@ class SimulatedEnvironment(Environment):
         self.actions[stage] = check_action(info, action)
         return self._advance()
 
+    def select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
+        info = self.graph.branchings.get(stage)
+        if info is None or not info.selection:
+            raise TddpError(f"stage {stage!r} selects no skill")
+        if stage not in self.states:
+            raise TddpError(f"stage {stage!r} has not been observed yet")
+        if stage in self.selected:
+            raise TddpError(f"stage {stage!r} already selected {self.selected[stage]!r}")
+        if skill not in info.branches:
+            raise TddpError(f"stage {stage!r} selects one of {list(info.branches)}, got {skill!r}")
+        self.selected[stage] = skill
+        return self._advance()
+
+    def _happens(self, out: str) -> bool | None:
+        """Whether stage ``out`` is produced: True, False, or None (not decided yet)."""
+        for name, info in self.graph.branchings.items():
+            if out not in info.branches:
+                continue
+            if info.selection:
+                if name not in self.selected:
+                    return None
+                return self.selected[name] == out
+            if name not in self.taken:
+                if name not in self.states or (
+                    self.graph.stages[name].action_dim and name not in self.actions
+                ):
+                    return None
+                self.taken[name] = self._draw(name, info)
+            return out in self.taken[name]
+        return True
+
+    def _draw(self, name: str, info) -> set[str]:
+        x = layout.assemble(info.state_slices, info.action_slices, self.states, self.actions, 1)
+        p, _, _ = self.branch_truth[name].predict(x, np.zeros((1, x.shape[1], x.shape[1])))
+        p = np.clip(np.asarray(p, float).reshape(-1), 0.0, 1.0)
+        if p.sum() <= 1.0 + 1e-12:
+            u = self.rng.random()
+            edges = np.cumsum(p)
+            index = int(np.searchsorted(edges, u, side="right"))
+            return {info.branches[index]} if index < len(p) else set()
+        return {b for b, pb in zip(info.branches, p, strict=True) if self.rng.random() < pb}
+
     def _advance(self) -> dict[str, np.ndarray]:
         new = {}
         for process in self.graph.process_order:
             out = process.output
             if out in self.states:
+                continue
+            if not self._happens(out):
                 continue
             if not all(s in self.states for s in process.inputs):
                 continue

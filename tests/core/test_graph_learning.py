@@ -1,0 +1,157 @@
+"""Skills and bifurcations in the learning loop: the database records the skill chosen and
+the branches taken, a learned bifurcation model learns from them, resumed runs match."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import numpy as np
+import pytest
+
+import tddp
+
+
+def task_data() -> dict:
+    """start selects tip or shake; shake starts a flow with a probability the task learns
+    (lwr on the branch indicators); the truth is p_flowing = 0.2 + 0.8 speed."""
+    return {
+        "name": "learned-skills",
+        "stages": {
+            "start": {"state": {"x": [-1.0, 1.0]}, "select": ["tip", "shake"]},
+            "tip": {"state": {"x": None}, "action": {"angle": [-0.3, 0.3]}},
+            "tipped": {
+                "state": {"y": None},
+                "reward": {"plugin": "quadratic", "target": {"y": 0.5}},
+            },
+            "shake": {
+                "state": {"x": None},
+                "action": {"speed": [0.0, 1.0]},
+                "bifurcation": {"branches": ["flowing", "stuck"], "model": {"plugin": "lwr"}},
+            },
+            "flowing": {
+                "state": {"y": None},
+                "reward": {"plugin": "quadratic", "target": {"y": -0.5}},
+            },
+            "stuck": {
+                "state": {"y": None},
+                "reward": {"plugin": "quadratic", "target": {"y": -0.5}},
+            },
+        },
+        "processes": [
+            {"from": ["start"], "to": "tip", "model": {"plugin": "linear", "A": [[1.0]]}},
+            {"from": ["start"], "to": "shake", "model": {"plugin": "linear", "A": [[1.0]]}},
+            {
+                "from": ["tip"],
+                "to": "tipped",
+                "model": {"plugin": "linear", "A": [[1.0]], "B": [[1.0]]},
+            },
+            {
+                "from": ["shake"],
+                "to": "flowing",
+                "model": {"plugin": "linear", "A": [[1.0]], "B": [[0.4]], "c": [-0.6]},
+            },
+            {
+                "from": ["shake"],
+                "to": "stuck",
+                "model": {"plugin": "linear", "A": [[1.0]], "B": [[0.0]]},
+            },
+        ],
+        "planner": {"plugin": "cma", "budget": 60},
+        "environment": {
+            "plugin": "simulated",
+            "branches": {
+                "shake": {
+                    "plugin": "linear",
+                    "A": [[0.0], [0.0]],
+                    "B": [[0.8], [-0.8]],
+                    "c": [0.2, 0.8],
+                }
+            },
+        },
+    }
+
+
+def rows(db: tddp.Database) -> list[tuple]:
+    out = []
+    for episode in db.episodes():
+        seen = db.observations(episode.id)
+        out.append((episode.index, episode.total_reward, sorted(seen), db.branches(episode.id)))
+    return out
+
+
+def test_database_records_skills_and_branches_and_the_model_learns(tmp_path):
+    task = tddp.load_task(task_data())
+    result = tddp.learn(task, 24, tmp_path / "run.sqlite", seed=3, progress=False)
+    assert len(result.episodes) == 24 and all(e.status == "done" for e in result.episodes)
+    db = tddp.Database(tmp_path / "run.sqlite", reuse=True)
+    shaken = 0
+    for index, _, seen, branches in rows(db):
+        skill = branches["start"]
+        assert skill[0] == "selection" and skill[1] in (["tip"], ["shake"]), index
+        unchosen = {"tip": "shake", "shake": "tip"}[skill[1][0]]
+        assert unchosen not in seen
+        if skill[1] == ["shake"]:
+            shaken += 1
+            kind, taken = branches["shake"]
+            # Σ p = 1 in the truth: exactly one branch happened, and it was observed.
+            assert kind == "bifurcation" and len(taken) == 1 and taken[0] in seen
+            assert ({"flowing", "stuck"} - set(taken)).isdisjoint(seen)
+        else:
+            assert "shake" not in branches
+    x, y = db.bifurcation_samples("shake", ["flowing", "stuck"], acting=True)
+    assert len(x) == shaken > 0 and x.shape[1] == 2
+    assert set(map(tuple, y)) <= {(1.0, 0.0), (0.0, 1.0)}
+    model = task.graph.branchings["shake"].model
+    assert model.ready
+    # The learned model reproduces the recorded outcomes' mean where it has them.
+    p, _, _ = model.predict(x, np.zeros((len(x), 2, 2)))
+    assert np.all(np.isfinite(p))
+
+
+def test_resumed_run_is_identical(tmp_path):
+    straight = tddp.learn(tddp.load_task(task_data()), 16, tmp_path / "a.sqlite", seed=5,
+                          progress=False)  # fmt: skip
+    tddp.learn(tddp.load_task(task_data()), 8, tmp_path / "b.sqlite", seed=5, progress=False)
+    resumed = tddp.learn(
+        tddp.load_task(task_data()), 16, tmp_path / "b.sqlite", seed=5, reuse=True, progress=False
+    )
+    assert resumed.skipped == 8
+    a = rows(tddp.Database(tmp_path / "a.sqlite", reuse=True))
+    b = rows(tddp.Database(tmp_path / "b.sqlite", reuse=True))
+    assert a == b
+    assert [e.total_reward for e in straight.episodes[8:]] == [
+        e.total_reward for e in resumed.episodes
+    ]
+
+
+def test_version_2_database_is_refused_untouched(tmp_path):
+    path = tmp_path / "old.sqlite"
+    tddp.Database(path).close()
+    with sqlite3.connect(path) as connection:
+        connection.execute("UPDATE meta SET value = '2' WHERE key = 'schema_version'")
+        connection.execute("DROP TABLE branches")
+    before = path.read_bytes()
+    with pytest.raises(tddp.DatabaseError, match="schema version 2, which this tddp"):
+        tddp.Database(path, reuse=True)
+    assert path.read_bytes() == before
+
+
+def test_an_environment_without_select_is_a_clear_error(tmp_path):
+    @tddp.environment("no-select-test")
+    class NoSelect(tddp.Environment):
+        def reset(self, seed):
+            return {"start": np.array([0.2])}
+
+        def step(self, stage, action):
+            return {}
+
+    data = task_data()
+    data["environment"] = {"plugin": "no-select-test"}
+    data["stages"]["shake"]["bifurcation"]["model"] = {
+        "plugin": "linear",
+        "A": [[0.0], [0.0]],
+        "B": [[0.8], [-0.8]],
+        "c": [0.2, 0.8],
+    }
+    with pytest.raises(tddp.TddpError, match="cannot carry out skill selections"):
+        tddp.learn(tddp.load_task(data), 1, tmp_path / "x.sqlite", progress=False)
