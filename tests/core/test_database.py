@@ -528,8 +528,13 @@ def _filled(tmp_path) -> Database:
 def test_export_csv(tmp_path):
     with _filled(tmp_path) as db:
         paths = db.export_csv(tmp_path / "out")
-    assert [path.name for path in paths] == ["episodes.csv", "observations.csv", "plans.csv"]
-    episodes, observations, plans = (
+    assert [path.name for path in paths] == [
+        "episodes.csv",
+        "observations.csv",
+        "plans.csv",
+        "branches.csv",
+    ]
+    episodes, observations, plans, branches = (
         list(csv.DictReader(path.open(newline="", encoding="utf-8"))) for path in paths
     )
     assert [(row["index"], row["status"], row["reason"]) for row in episodes] == [

@@ -101,6 +101,11 @@ def test_database_records_skills_and_branches_and_the_model_learns(tmp_path):
     x, y = db.bifurcation_samples("shake", ["flowing", "stuck"], acting=True)
     assert len(x) == shaken > 0 and x.shape[1] == 2
     assert set(map(tuple, y)) <= {(1.0, 0.0), (0.0, 1.0)}
+    document = __import__("json").loads(db.export_json(tmp_path / "run.json").read_text())
+    assert document["schema_version"] == 3
+    assert "start" in {row["stage"] for row in document["episodes"][0]["branches"]}
+    (branches_csv,) = [p for p in db.export_csv(tmp_path / "csv") if p.name == "branches.csv"]
+    assert len(branches_csv.read_text().splitlines()) == 1 + 24 + shaken
     model = task.graph.branchings["shake"].model
     assert model.ready
     # The learned model reproduces the recorded outcomes' mean where it has them.

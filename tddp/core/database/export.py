@@ -26,36 +26,44 @@ if TYPE_CHECKING:
 
 def records(
     database: Database,
-) -> Iterator[tuple[EpisodeRow, dict[str, Observation], list[PlanRow]]]:
-    """Every episode with its observations and plans, read in one snapshot."""
+) -> Iterator[
+    tuple[EpisodeRow, dict[str, Observation], list[PlanRow], dict[str, tuple[str, list[str]]]]
+]:
+    """Every episode with its observations, plans and branches, read in one snapshot."""
     with database._translated("reading"):
         database._db.execute("BEGIN")  # one snapshot for the whole export
         try:
             for row in database.episodes():
-                yield row, database.observations(row.id), database.plans(row.id)
+                yield (
+                    row,
+                    database.observations(row.id),
+                    database.plans(row.id),
+                    database.branches(row.id),
+                )
         finally:
             database._db.execute("COMMIT")
 
 
 def to_csv(database: Database, directory) -> list[Path]:
-    """Write episodes.csv, observations.csv and plans.csv into ``directory``; their paths."""
+    """Write episodes.csv, observations.csv, plans.csv and branches.csv into ``directory``."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    names = ("episodes.csv", "observations.csv", "plans.csv")
+    names = ("episodes.csv", "observations.csv", "plans.csv", "branches.csv")
     headers = (
         ["id", "index", "task_name", "task_hash", "seed", "status", "reason",
          "total_reward", "started", "ended"],
         ["episode", "index", "stage", "state", "action", "reward"],
         ["episode", "index", "stage", "planner", "value", "seconds", "iterations"],
+        ["episode", "index", "stage", "kind", "taken"],
     )  # fmt: skip
     paths = [directory / name for name in names]
     with contextlib.ExitStack() as stack:
-        # All three files are replaced, or none: an error leaves the old ones.
+        # All the files are replaced, or none: an error leaves the old ones.
         files = [stack.enter_context(atomic_open(path, newline="")) for path in paths]
         writers = [csv.writer(file) for file in files]
         for writer, header in zip(writers, headers, strict=True):
             writer.writerow(header)
-        for row, observations, plans in records(database):
+        for row, observations, plans, branches in records(database):
             writers[0].writerow(["" if value is None else value for value in asdict(row).values()])
             for seen in observations.values():
                 writers[1].writerow(
@@ -68,15 +76,17 @@ def to_csv(database: Database, directory) -> list[Path]:
                     [row.id, row.index, plan.stage, plan.planner, plan.value, plan.seconds,
                      plan.iterations]
                 )  # fmt: skip
+            for stage, (kind, taken) in branches.items():
+                writers[3].writerow([row.id, row.index, stage, kind, json.dumps(taken)])
     return paths
 
 
 def to_json(database: Database, path) -> Path:
-    """Write every episode, with its observations and plans, as one JSON document."""
+    """Write every episode, with its observations, plans and branches, as one JSON document."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     episodes = []
-    for row, observations, plans in records(database):
+    for row, observations, plans, branches in records(database):
         record = asdict(row)
         record["total_reward"] = json_number(row.total_reward)
         record["observations"] = [
@@ -93,6 +103,10 @@ def to_json(database: Database, path) -> Path:
              "seconds": json_number(plan.seconds)}
             for plan in plans
         ]  # fmt: skip
+        record["branches"] = [
+            {"stage": stage, "kind": kind, "taken": taken}
+            for stage, (kind, taken) in branches.items()
+        ]
         episodes.append(record)
     document = {
         "schema_version": SCHEMA_VERSION,
