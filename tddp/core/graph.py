@@ -108,8 +108,11 @@ class Graph:
         processes: list[ProcessInfo],
         digraph: nx.DiGraph,
         branchings: dict[str, BranchInfo] | None = None,
+        origin: dict[str, str] | None = None,
     ):
         self.stages = stages
+        # Each stage's original: itself, or for a copy of an unrolled loop (T#k) T.
+        self.origin: dict[str, str] = origin or {name: name for name in stages}
         self.branchings: dict[str, BranchInfo] = branchings or {}
         self.processes = processes
         self.digraph = digraph
@@ -395,7 +398,7 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             )
     if problems:
         raise GraphError(problems, lines.source)
-    return Graph(stages, processes, digraph, branchings)
+    return Graph(stages, processes, digraph, branchings, stage_origin)
 
 
 def _branchings(

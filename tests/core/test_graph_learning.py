@@ -160,3 +160,119 @@ def test_an_environment_without_select_is_a_clear_error(tmp_path):
     }
     with pytest.raises(tddp.TddpError, match="cannot carry out skill selections"):
         tddp.learn(tddp.load_task(data), 1, tmp_path / "x.sqlite", progress=False)
+
+
+def retry_data() -> dict:
+    """A grasp retried after a drop, at most 3 visits; p_held = 0.2 + 0.6 f in the truth,
+    learned by lwr from the recorded outcomes of every visit."""
+    return {
+        "name": "retry",
+        "stages": {
+            "grasp": {"state": {"g": [-1, 1]}, "action": {"f": [0, 1]}},
+            "attempt": {
+                "state": {"g": None},
+                "action": {"f": [0, 1]},
+                "bifurcation": {"branches": ["held", "dropped"], "model": {"plugin": "lwr"}},
+            },
+            "held": {
+                "state": {"y": None},
+                "reward": {"plugin": "quadratic", "target": {"y": 1.0}},
+            },
+            "dropped": {"state": {"y": None}},
+        },
+        "processes": [
+            {"from": ["grasp"], "to": "attempt", "model": {"plugin": "linear", "A": [[1.0]],
+                                                         "B": [[1.0]]}},
+            {"from": ["attempt"], "to": "held", "model": {"plugin": "linear", "A": [[1.0]],
+                                                        "B": [[0.0]]}},
+            {"from": ["attempt"], "to": "dropped", "model": {"plugin": "linear", "A": [[1.0]],
+                                                           "B": [[0.0]]}},
+            {"from": ["dropped"], "to": "grasp", "model": {"plugin": "linear", "A": [[0.5]]},
+             "visits": 3},
+        ],
+        "planner": {"plugin": "cma", "budget": 60},
+        "environment": {
+            "plugin": "simulated",
+            "branches": {
+                "attempt": {"plugin": "linear", "A": [[0.0], [0.0]], "B": [[0.6], [-0.6]],
+                            "c": [0.2, 0.8]}
+            },
+        },
+    }  # fmt: skip
+
+
+def test_loop_visits_are_recorded_learned_and_resumed_identically(tmp_path):
+    task = tddp.load_task(retry_data())
+    tddp.learn(task, 12, tmp_path / "a.sqlite", seed=1, progress=False)
+    a = rows(tddp.Database(tmp_path / "a.sqlite", reuse=True))
+    visits = 0
+    for _, _, seen, branches in a:
+        # Visit k happens only after visit k − 1 dropped; each visit records its outcome.
+        for k, name in enumerate(["attempt", "attempt#2", "attempt#3"]):
+            suffix = "" if k == 0 else f"#{k + 1}"
+            if name in seen:
+                visits += 1
+                (taken,) = branches[name][1]
+                assert taken in (f"held{suffix}", f"dropped{suffix}")
+                later = f"attempt#{k + 2}"
+                assert (later in seen) == (taken == f"dropped{suffix}" and k < 2)
+    model = task.graph.branchings["attempt"].model
+    assert task.graph.branchings["attempt#3"].model is model
+    x, _ = tddp.Database(tmp_path / "a.sqlite", reuse=True).bifurcation_samples(
+        "attempt", ["held", "dropped"], acting=True
+    )
+    assert 12 == len(x) < visits  # the copies add their own samples to the one model
+    tddp.learn(tddp.load_task(retry_data()), 6, tmp_path / "b.sqlite", seed=1, progress=False)
+    tddp.learn(
+        tddp.load_task(retry_data()), 12, tmp_path / "b.sqlite", seed=1, reuse=True,
+        progress=False,
+    )  # fmt: skip
+    assert rows(tddp.Database(tmp_path / "b.sqlite", reuse=True)) == a
+
+
+def test_simulated_branch_frequencies_match_the_true_probabilities():
+    """Over 2000 episodes' draws at speed 0.5 the flow starts with p = 0.6: the Wilson 95 %
+    interval of the observed rate contains it."""
+    task = tddp.load_task(task_data())
+    env = task.environment()
+    flows, n = 0, 2000
+    for seed in range(n):
+        env.reset(seed)
+        env.select("start", "shake")
+        seen = env.step("shake", np.array([0.5]))
+        assert len({"flowing", "stuck"} & set(seen)) == 1  # Σ p = 1: exactly one
+        flows += "flowing" in seen
+    rate, z = flows / n, 1.96
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert centre - half <= 0.6 <= centre + half
+
+
+def test_the_same_graph_from_python_objects():
+    data = task_data()
+    stages = {}
+    for name, block in data["stages"].items():
+        block = dict(block)
+        if "bifurcation" in block:
+            block["bifurcation"] = tddp.Bifurcation(**block["bifurcation"])
+        stages[name] = tddp.Stage(**block)
+    spec = tddp.TaskSpec(
+        name=data["name"],
+        stages=stages,
+        processes=[tddp.Process(**p) for p in data["processes"]],
+        planner=data["planner"],
+        environment=data["environment"],
+    )
+    built, loaded = tddp.load_task(spec), tddp.load_task(data)
+    assert built.hash == loaded.hash
+    retry = retry_data()
+    assert tddp.load_task(
+        tddp.TaskSpec(
+            name="retry",
+            stages={n: tddp.Stage(**{k: v for k, v in b.items() if k != "bifurcation"},
+                                  bifurcation=tddp.Bifurcation(**b["bifurcation"])
+                                  if "bifurcation" in b else None)
+                    for n, b in retry["stages"].items()},
+            processes=[tddp.Process(**p) for p in retry["processes"]],
+        )
+    ).stages == tddp.load_task(retry).stages  # fmt: skip

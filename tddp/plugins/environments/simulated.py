@@ -84,6 +84,9 @@ class SimulatedEnvironment(Environment):
                 )
             self.truth[stage] = registry.make("model", block, graph.producer[stage].context)
         for stage, process in graph.producer.items():
+            original = graph.origin[stage]
+            if stage not in self.truth and original != stage and original in self.truth:
+                self.truth[stage] = self.truth[original]  # a copy of an unrolled loop
             if stage not in self.truth:
                 if process.model.learned:
                     raise ValueError(
@@ -131,6 +134,9 @@ class SimulatedEnvironment(Environment):
                 "model", block, graph.branchings[stage].context
             )
         for stage in bifurcating:
+            original = graph.origin[stage]
+            if stage not in self.branch_truth and original in self.branch_truth:
+                self.branch_truth[stage] = self.branch_truth[original]
             if stage not in self.branch_truth:
                 model = graph.branchings[stage].model
                 if getattr(model, "learned", False):
