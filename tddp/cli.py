@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -18,15 +19,40 @@ from rich.table import Table
 
 from tddp.core import registry
 from tddp.core.errors import TddpError, ValidationError
-from tddp.reporting import RECENT, RewardSummary, number
+from tddp.reporting import (
+    RECENT,
+    SCORE_MEANING,
+    RewardSummary,
+    mean_se,
+    number,
+    reward_scale,
+    window,
+)
 
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Plan and learn through temporally decomposed dynamics.",
 )
-console = Console()
 errors = Console(stderr=True)
+
+
+def _console() -> Console:
+    """Rich output on a terminal; when piped, lines as long as their content, never wrapped.
+
+    Made per call so that the check sees the stream of the moment (tests swap it).
+    """
+    if sys.stdout.isatty():
+        return Console()
+    return Console(width=100_000, soft_wrap=True, no_color=True)
+
+
+def _plain(doc: str) -> str:
+    """A docstring's first line without reST/markdown markup (``x``, [`x`][y], `x`)."""
+    first = doc.strip().splitlines()[0] if doc.strip() else ""
+    first = re.sub(r"\[`([^`]+)`\]\[[^\]]*\]", r"\1", first)
+    return re.sub(r"`+([^`]+)`+", r"\1", first)
+
 
 PluginsOption = typer.Option(
     None,
@@ -79,7 +105,7 @@ def validate(
                 ) from None
     except TddpError as error:
         _fail(error)
-    console.print(
+    _console().print(
         f"{path}: valid task {task.name!r} — {len(task.graph.stages)} stages, "
         f"{len(task.graph.processes)} processes",
         markup=False,
@@ -96,9 +122,8 @@ def plugins(plugins: list[str] = PluginsOption):
         _fail(error)
     table = Table("kind", "name", "from", "description")
     for entry in registry.entries():
-        doc = (entry.factory.__doc__ or "").strip().splitlines()
-        table.add_row(entry.kind, entry.name, entry.origin, doc[0] if doc else "")
-    console.print(table)
+        table.add_row(entry.kind, entry.name, entry.origin, _plain(entry.factory.__doc__ or ""))
+    _console().print(table)
 
 
 def _json_arg(text: str, what: str):
@@ -131,9 +156,17 @@ def plan(
 
             database = open_database(task, db, reuse=True, must_exist=True)
             warm_start(task, database)
+        known = _json_arg(state, "--state")
+        outside = task.outside_bounds(stage, known)
+        if outside:
+            print(
+                f"warning: --state of stage {stage!r} lies outside the task's bounds "
+                f"({'; '.join(outside)}); the models extrapolate there",
+                file=sys.stderr,
+            )
         result = task.plan(
             stage,
-            _json_arg(state, "--state"),
+            known,
             database=database,
             observed=_json_arg(observed, "--observed"),
             seed=seed,
@@ -149,8 +182,10 @@ def plan(
                 "value": result.value if math.isfinite(result.value) else None,
                 "seconds": result.seconds,
                 "iterations": result.iterations,
+                # The task's planner; "random_fallback" says whether it was bypassed.
                 "planner": result.planner,
-                "random": result.random,
+                "random_fallback": result.random,
+                "fallback_reason": result.fallback or None,
             },
             indent=2,
         )
@@ -197,7 +232,14 @@ def learn(
     print(summary)
     rewards, _ = _rewards(db)
     if rewards and not quiet:
-        table = Table("episodes", "mean reward", "min", "max", title="learning curve")
+        table = Table(
+            "episodes",
+            "mean reward",
+            "min",
+            "max",
+            title="learning curve",
+            caption=reward_scale(task.spec.best_reward),
+        )
         for start in range(0, len(rewards), 10):
             block = rewards[start : start + 10]
             summary = RewardSummary.of(block)
@@ -207,7 +249,7 @@ def learn(
                 number(summary.min),
                 number(summary.max),
             )
-        console.print(table)
+        _console().print(table)
 
 
 @app.command()
@@ -271,7 +313,7 @@ def suite_list(plugins: list[str] = PluginsOption):
                 table.add_row(name, variant, label, origin)
     except TddpError as error:
         _fail(error)
-    console.print(table)
+    _console().print(table)
 
 
 @suite_app.command("run")
@@ -295,6 +337,7 @@ def suite_run(
     from tddp.core.task import load_task
 
     rows = []
+    best: set[float | None] = set()
     try:
         _load_plugins(plugins)
         available = suites.variants(name)
@@ -306,6 +349,7 @@ def suite_run(
             )
         for key in chosen:
             task = load_task(available[key])
+            best.add(task.spec.best_reward)
             began = time.perf_counter()
             print(f"{name}/{key}: {episodes} episodes", file=sys.stderr)
             run(task, episodes, out / name / f"{key}.sqlite", seed, progress=None)
@@ -315,25 +359,28 @@ def suite_run(
     table = Table(
         "variant",
         "episodes",
-        "first 10 mean",
-        "last 10 mean",
+        f"first {RECENT} mean",
+        f"last {RECENT} mean",
         "best",
         "failed",
         "seconds",
         title=f"suite {name}, seed {seed}",
+        caption=f"{reward_scale(best.pop() if len(best) == 1 else None)}; the episodes "
+        "each mean covers in brackets (the windows overlap below 20 episodes)",
     )
     for key, (rewards, failed), seconds in rows:
         summary = RewardSummary.of(rewards)
         table.add_row(
             key,
             str(len(rewards) + failed),
-            number(RewardSummary.of(rewards[:RECENT]).mean),
-            number(summary.last10),
+            f"{number(RewardSummary.of(rewards[:RECENT]).mean)} "
+            f"({window(len(rewards), first=True)})",
+            f"{number(summary.last10)} ({window(len(rewards), first=False)})",
             number(summary.max),
             str(failed),
             f"{seconds:.1f}",
         )
-    console.print(table)
+    _console().print(table)
 
 
 def _rewards(path: Path) -> tuple[list[float], int]:
@@ -408,10 +455,48 @@ def experiment(
     for condition, trial, error in report.failed:
         last = error.strip().splitlines()[-1] if error.strip() else "?"
         print(f"  {condition} #{trial}: {last}", file=sys.stderr)
+    if report.results and not quiet:
+        _condition_table(spec, report.results)
     for figure in written:
         print(figure)
     if report.failed:
         raise typer.Exit(1)
+
+
+def _condition_table(spec, results) -> None:
+    """Per-condition mean ± SE of the trial scores, with what a score is and how good."""
+    from tddp.experiments.summary import best_reward, condition_scores
+
+    scores = condition_scores(results, [c.name for c in spec.conditions])
+    table = Table(
+        "condition",
+        "trials",
+        "mean score ± SE",
+        "min",
+        "max",
+        title=f"experiment {spec.name}: score per condition",
+        caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
+        "SE = sample SD / √trials",
+    )
+    for name, values in scores.items():
+        mean, se = mean_se(values)
+        spread = f" ± {number(se)}" if math.isfinite(se) else ""
+        finite = [v for v in values if math.isfinite(v)]
+        table.add_row(
+            name,
+            str(len(values)),
+            number(mean) + spread,
+            number(min(finite)) if finite else "-",
+            number(max(finite)) if finite else "-",
+        )
+    _console().print(table)
+    fewest = min(len(v) for v in scores.values())
+    if fewest < 3:
+        print(
+            f"warning: {fewest} trial(s) per condition; with fewer than 3 the conditions "
+            "cannot be compared (set trials: 3 or more in the experiment file)",
+            file=sys.stderr,
+        )
 
 
 @app.command("plot")

@@ -50,6 +50,24 @@ class Result:
     def rewards(self) -> list[float]:
         return [e.total_reward for e in self.episodes if e.total_reward is not None]
 
+    @property
+    def note(self) -> str:
+        """What a run that ran nothing did instead ("" when it ran episodes)."""
+        if self.episodes or not self.skipped:
+            return ""
+        return (
+            f"nothing to run: {self.database} already holds episodes 1-{self.skipped}; "
+            "ask for more episodes to continue it"
+        )
+
+    def __repr__(self) -> str:
+        failed = sum(e.status == "failed" for e in self.episodes)
+        text = (
+            f"Result(episodes=<{len(self.episodes)} run, {failed} failed>, "
+            f"skipped={self.skipped}, database={self.database!r}"
+        )
+        return text + (f", note={self.note!r})" if self.note else ")")
+
 
 def episode_seeds(seed: int, index: int) -> tuple[int, np.random.SeedSequence]:
     """(environment seed, planner seed sequence) of episode ``index`` of a run."""
@@ -306,9 +324,11 @@ def learn(
         warm_start(task, other_db)
     warm_start(task, db)
     finished = db.done_indices()
+    _check_seed(db, seed)
     todo = [i for i in range(episodes) if i not in finished]
     result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", database)))
     if not todo:
+        log.warning(result.note)
         return result
     planner = planner or task.planner()
     carried = db.latest_state("planner")
@@ -322,6 +342,21 @@ def learn(
     with bar:
         result.episodes = run_episodes(task, todo, seed, db, planner=planner, callbacks=hooks)
     return result
+
+
+def _check_seed(db: Database, seed: int) -> None:
+    """Refuse to resume a run with another root seed than the one it was started with.
+
+    Each episode's environment seed derives from the root seed and its index
+    (`episode_seeds`), so the stored seeds tell which root seed a run used.
+    """
+    for row in db.episodes():
+        if row.seed != episode_seeds(seed, row.index)[0]:
+            raise TddpError(
+                f"{db.path}: episode {row.index + 1} was run with another root seed than "
+                f"--seed {seed}; resume with the seed the run was started with, or give "
+                "another database (or delete this one) to start afresh"
+            )
 
 
 @dataclass

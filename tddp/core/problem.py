@@ -33,6 +33,8 @@ class Plan:
     planner: str = ""
     vector: np.ndarray = field(default_factory=lambda: np.zeros(0))
     random: bool = False  # chosen at random because a model could not predict yet
+    #: Why the plan is uniform random instead of the planner's ("" when it is not).
+    fallback: str = ""
     info: dict[str, Any] = field(default_factory=dict)
     selections: dict[str, str] = field(default_factory=dict)  # selecting stage -> skill
 
@@ -83,13 +85,25 @@ class Problem:
     @property
     def ready(self) -> bool:
         """Whether every model this plan depends on can predict."""
+        return not self.unready()
+
+    def unready(self) -> list[str]:
+        """What this plan depends on that cannot predict yet: processes as ``a->b``, and
+        branchings (whose learned skill models are not ready) by their stage."""
         below = set(self.graph.descendants(self.stage)) - self.skipped
-        processes = all(p.model.ready for p in self.graph.processes if p.output in below)
-        return processes and all(
-            getattr(b.model, "ready", True)
+        waiting = [
+            f"{'+'.join(p.inputs)}->{p.output}"
+            for p in self.graph.processes
+            if p.output in below and not p.model.ready
+        ]
+        waiting += [
+            f"the branching at {name}"
             for name, b in self.graph.branchings.items()
-            if not b.selection and (name == self.stage or name in below)
-        )
+            if not b.selection
+            and (name == self.stage or name in below)
+            and not getattr(b.model, "ready", True)
+        ]
+        return waiting
 
     def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
         flat = np.asarray(flat, float)

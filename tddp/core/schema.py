@@ -225,6 +225,11 @@ class TaskSpec(pydantic.BaseModel):
         min_length=1, max_length=MAX_NAME, description="Task name; recorded with every episode."
     )
     description: str = Field(default="", description="Free text for people.")
+    best_reward: float | None = Field(
+        default=None,
+        description="The highest total reward an episode can reach, where the task knows "
+        "it; printed with every reward summary (pouring: 0.55).",
+    )
     stages: dict[str, Stage] = Field(min_length=1, description="Stages by name.")
     processes: list[Process] = Field(default_factory=list, description="Processes (edges).")
     evaluation: Evaluation = Field(default_factory=Evaluation, description="Evaluation J_n.")

@@ -82,9 +82,15 @@ class Task:
 
     @property
     def hash(self) -> str:
-        """SHA-256 of the canonical definition (what a database was written for)."""
+        """SHA-256 of the canonical definition (what a database was written for).
+
+        ``best_reward`` is left out: it describes the reward for people and changes
+        nothing an episode records.
+        """
         canonical = json.dumps(
-            self.spec.model_dump(by_alias=True), sort_keys=True, default=_canonical
+            self.spec.model_dump(by_alias=True, exclude={"best_reward"}),
+            sort_keys=True,
+            default=_canonical,
         )
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
@@ -112,6 +118,23 @@ class Task:
                 f"state of stage {stage!r}: expected {info.dim} values, got {vector.shape}"
             )
         return vector
+
+    def outside_bounds(self, stage: str, state: Mapping[str, float] | np.ndarray) -> list[str]:
+        """The dimensions of ``state`` outside the stage's declared bounds, as readable text.
+
+        Planning there is legitimate (the models extrapolate), but the learned region and
+        the reference search lie within the bounds, so callers warn about it.
+        """
+        info = self.graph.check_stage(stage)
+        vector = self.state_vector(stage, state)
+        out = []
+        for name, value, (low, high) in zip(
+            info.context.state_names, vector, info.context.state_bounds, strict=True
+        ):
+            # NaN bounds mean an unbounded dimension.
+            if value < low or value > high:
+                out.append(f"{name}={value:g} outside [{low:g}, {high:g}]")
+        return out
 
     def action_vector(self, stage: str, action: Mapping[str, float] | np.ndarray) -> np.ndarray:
         info = self.graph.check_stage(stage)
@@ -315,7 +338,13 @@ class Task:
             value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
             return problem.to_plan(np.zeros(0), value)
         if not problem.ready and not getattr(planner, "model_free", False):
-            return problem.to_plan(problem.random(rng, 1)[0], np.nan, random=True)
+            return problem.to_plan(
+                problem.random(rng, 1)[0],
+                np.nan,
+                random=True,
+                fallback=f"the learned model of {', '.join(problem.unready())} cannot predict "
+                "yet (too few samples); the actions are uniform random within their bounds",
+            )
         plan = planner.plan(problem, database, rng)
         plan.selections = dict(problem.selections)
         return plan

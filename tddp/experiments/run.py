@@ -73,6 +73,8 @@ class Report:
     skipped: list[tuple[str, int]] = field(default_factory=list)
     failed: list[tuple[str, int, str]] = field(default_factory=list)
     seconds: float = 0.0
+    #: Every complete trial's result (run now or before), in no particular order.
+    results: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _complete(item: TrialItem) -> dict | None:
@@ -180,5 +182,6 @@ def run_experiment(
                     if on_result is not None:
                         on_result(outcome.value)
     write_summary(directory, results, experiment.conditions[0].name)
+    report.results = results
     report.seconds = time.perf_counter() - began
     return report

@@ -41,13 +41,21 @@ def test_learn_then_plan_with_models_from_the_database(tmp_path):
     cold = json.loads(
         runner.invoke(app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}']).output
     )
-    assert cold["random"] is True and cold["value"] is None
+    assert (
+        cold["random_fallback"] is True
+        and "cannot predict yet" in cold["fallback_reason"]
+        and cold["value"] is None
+    )
     warm = runner.invoke(
         app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}', "--db", str(db)]
     )
     assert warm.exit_code == 0, warm.output
     plan = json.loads(warm.output)
-    assert plan["random"] is False and plan["value"] > -0.2
+    assert (
+        plan["random_fallback"] is False
+        and plan["fallback_reason"] is None
+        and plan["value"] > -0.2
+    )
     again = runner.invoke(app, ["learn", str(LEARN), "-n", "12", "--db", str(db), "--seed", "2"])
     assert "0 episodes run, 12 already done" in again.output
 

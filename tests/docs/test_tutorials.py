@@ -103,8 +103,8 @@ def test_tutorial_1_yaml_task(tmp_path):
     assert "valid task 'slide' — 3 stages, 2 processes" in done.stdout
     assert "learning curve" in done.stdout
     before, after = plans(done.stdout)
-    assert before["random"] is True
-    assert after["random"] is False
+    assert before["random_fallback"] is True
+    assert after["random_fallback"] is False
     assert abs(after["actions"]["start"]["push"] - 1.5) < 0.1  # 0.6 + 0.6·1.5 = 1.5
     assert (tmp_path / "work/runs/slide-csv/episodes.csv").exists()
 
@@ -127,7 +127,7 @@ def test_tutorial_3_model_plugin_package(tmp_path):
     assert "(tddp-friction)" in done.stdout
     assert "valid task 'slide-friction'" in done.stdout
     (plan,) = plans(done.stdout)
-    assert plan["random"] is False
+    assert plan["random_fallback"] is False
     assert abs(plan["actions"]["start"]["push"] - 2.30) < 0.02
     assert list((tmp_path / "site-packages").glob("tddp_friction-*.dist-info/entry_points.txt"))
 

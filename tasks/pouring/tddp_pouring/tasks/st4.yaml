@@ -1,6 +1,8 @@
 # St4 of Sec. IV-C: x3 is replaced by (a_rcv4 − a_spill4), the final reward, and x4 is removed.
 name: pouring-st4
 description: Pouring 100 bouncing spheres; St4 decomposition of Sec. IV-C.
+# 100 balls in the receiver, none spilled, the receiver still: 0.0055 per ball.
+best_reward: 0.55
 stages:
   x0:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}

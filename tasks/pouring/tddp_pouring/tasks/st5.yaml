@@ -4,6 +4,8 @@
 # at x4. Stage and action names: tddp_pouring/stages.py.
 name: pouring-st5
 description: Pouring 100 bouncing spheres; St5 decomposition of Sec. IV-C.
+# 100 balls in the receiver, none spilled, the receiver still: 0.0055 per ball.
+best_reward: 0.55
 stages:
   x0:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
