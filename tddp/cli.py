@@ -455,7 +455,7 @@ def experiment(
     for condition, trial, error in report.failed:
         last = error.strip().splitlines()[-1] if error.strip() else "?"
         print(f"  {condition} #{trial}: {last}", file=sys.stderr)
-    if report.results and not quiet:
+    if report.results:
         _condition_table(spec, report.results)
     for figure in written:
         print(figure)

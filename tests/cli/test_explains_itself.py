@@ -1,0 +1,122 @@
+"""What tddp prints says what it means: reward scale, windows, fallbacks, surprises."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import tddp
+from tddp.cli import app
+from tddp.core.errors import TddpError
+from tddp.reporting import mean_se, reward_scale, window
+
+ROOT = Path(__file__).parents[2]
+LEARN = ROOT / "tests" / "data" / "learn-task.yaml"
+SLIDE = ROOT / "examples" / "tutorial-1" / "slide.yaml"
+runner = CliRunner()
+
+
+def test_reward_scale_names_the_best_value_when_declared():
+    assert "best possible 0.55" in reward_scale(0.55)
+    assert "declares no best" in reward_scale(None)
+    st5 = ROOT / "tasks" / "pouring" / "st5.yaml"
+    assert tddp.load_task(st5).spec.best_reward == pytest.approx(0.55)
+
+
+def test_best_reward_leaves_the_task_hash_alone(tmp_path):
+    text = LEARN.read_text()
+    with_best = tmp_path / "best.yaml"
+    with_best.write_text(text.replace("name: learn-lwr\n", "name: learn-lwr\nbest_reward: 0.0\n"))
+    assert tddp.load_task(with_best).hash == tddp.load_task(LEARN).hash
+
+
+def test_windows_say_which_episodes_they_cover():
+    assert window(5, first=True) == "1-5" and window(5, first=False) == "1-5"
+    assert window(25, first=True) == "1-10" and window(25, first=False) == "16-25"
+    assert window(0, first=True) == "-"
+
+
+def test_mean_se_is_the_sample_standard_error():
+    mean, se = mean_se([1.0, 2.0, 3.0, float("nan")])
+    assert mean == pytest.approx(2.0) and se == pytest.approx(1.0 / 3**0.5)
+    assert mean_se([4.0])[0] == 4.0 and mean_se([4.0])[1] != mean_se([4.0])[1]
+
+
+def test_learn_table_states_the_reward_scale(tmp_path):
+    done = runner.invoke(app, ["learn", str(LEARN), "-n", "3", "--db", str(tmp_path / "a.sqlite")])
+    assert done.exit_code == 0, done.output
+    assert "total reward per episode: higher is better" in done.output
+
+
+def test_plan_json_says_why_it_fell_back_to_random():
+    cold = runner.invoke(app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}'])
+    plan = json.loads(cold.stdout)
+    assert plan["planner"] == "random" and plan["random_fallback"] is True
+    assert (
+        "start->middle" in plan["fallback_reason"] and "cannot predict" in plan["fallback_reason"]
+    )
+
+
+def test_a_state_outside_the_bounds_is_warned_about():
+    far = runner.invoke(app, ["plan", str(SLIDE), "-s", "start", "--state", '{"x": 9}'])
+    assert far.exit_code == 0
+    assert "outside the task's bounds" in far.stderr and "x=9 outside [0, 1]" in far.stderr
+    near = runner.invoke(app, ["plan", str(SLIDE), "-s", "start", "--state", '{"x": 0.5}'])
+    assert "outside" not in near.stderr
+
+
+def test_learn_on_a_full_database_says_so(tmp_path, caplog):
+    task, db = tddp.load_task(LEARN), tmp_path / "run.sqlite"
+    tddp.learn(task, 3, db, progress=False)
+    with caplog.at_level(logging.WARNING, logger="tddp.learn"):
+        again = tddp.learn(tddp.load_task(LEARN), 3, db, progress=False)
+    assert again.skipped == 3 and not again.episodes
+    assert "nothing to run" in caplog.text and "ask for more episodes" in caplog.text
+    assert "nothing to run" in repr(again) and "skipped=3" in repr(again)
+    more = tddp.learn(tddp.load_task(LEARN), 4, db, progress=False)
+    assert "note" not in repr(more) and len(more.episodes) == 1
+
+
+def test_resuming_with_another_seed_is_refused_with_how_to_start_afresh(tmp_path):
+    db = tmp_path / "run.sqlite"
+    tddp.learn(tddp.load_task(LEARN), 2, db, seed=1, progress=False)
+    with pytest.raises(TddpError, match="another root seed.*start afresh"):
+        tddp.learn(tddp.load_task(LEARN), 4, db, seed=2, progress=False)
+    assert len(tddp.learn(tddp.load_task(LEARN), 3, db, seed=1, progress=False).episodes) == 1
+
+
+def test_piped_output_is_not_wrapped():
+    listed = runner.invoke(app, ["plugins"])
+    lines = listed.stdout.splitlines()
+    assert any(len(line) > 100 for line in lines)
+    assert "``" not in listed.stdout
+    valid = runner.invoke(app, ["validate", str(LEARN)])
+    assert valid.stdout.count("\n") == 1 and "3 stages" in valid.stdout
+
+
+EXPERIMENT = """\
+name: two-trials
+task: {task}
+kind: online
+trials: {trials}
+online: {{episodes: 3}}
+conditions:
+  a:
+  b: {{planner: {{samples: 8}}}}
+"""
+
+
+def test_experiment_ends_with_mean_and_se_per_condition_and_warns_below_3_trials(tmp_path):
+    path = tmp_path / "exp.yaml"
+    path.write_text(EXPERIMENT.format(trials=2, task=LEARN))
+    done = runner.invoke(
+        app, ["experiment", str(path), "--out", str(tmp_path / "out"), "--no-plot", "-q"]
+    )
+    assert done.exit_code == 0, done.output
+    assert "score per condition" in done.stdout and "mean score ± SE" in done.stdout
+    assert "score = a trial's mean total reward over its last 10 episodes" in done.stdout
+    assert "fewer than 3 the conditions cannot be compared" in done.stderr
