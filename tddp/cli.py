@@ -11,9 +11,11 @@ import json
 import math
 import re
 import sys
+import typing
 from pathlib import Path
 
 import typer
+import typer.core
 from rich.console import Console
 from rich.table import Table
 
@@ -29,11 +31,62 @@ from tddp.reporting import (
     window,
 )
 
+
+def metavar(param) -> str | None:
+    """How help shows an option's value: INTEGER, FLOAT, PATH or TEXT; nothing for a flag.
+
+    Shared with the generated CLI page (docs/scripts/gen_pages.py), so both read alike.
+    """
+    if getattr(param, "is_flag", False):
+        return None
+    annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+    for arg in typing.get_args(annotation) or (annotation,):
+        if typing.get_origin(arg) is list:
+            arg = typing.get_args(arg)[0]
+        if arg is not type(None) and isinstance(arg, type):
+            return {"int": "INTEGER", "float": "FLOAT", "Path": "PATH"}.get(arg.__name__, "TEXT")
+    return "TEXT"
+
+
+# typer >= 0.2x prints Python annotations (<bool>, <list[str]>) in help; these CLI-style
+# names replace them for every option and argument of this app.
+# The usage line likewise shows an argument as NAME (required) or [NAME], not {name}.
+for _kind in (typer.core.TyperOption, typer.core.TyperArgument):
+    _kind.display_type_rich = lambda self, ctx: metavar(self)
+
+
+def _usage_name(self) -> str:
+    name = self.name.upper() if self.required else f"[{self.name.upper()}]"
+    return name + ("..." if self.nargs != 1 else "")
+
+
+typer.core.TyperArgument._usage_display_name = _usage_name
+
+
+def _version(show: bool) -> None:
+    if show:
+        from importlib.metadata import version
+
+        print(f"tddp {version('tddp')}")
+        raise typer.Exit()
+
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Plan and learn through temporally decomposed dynamics.",
 )
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Plan and learn through temporally decomposed dynamics."""
+
+
 errors = Console(stderr=True)
 
 
@@ -90,7 +143,10 @@ def validate(
     plugins: list[str] = PluginsOption,
     environment: bool = typer.Option(True, help="Also build the environment."),
 ):
-    """Check a task file; exit 0 when valid, 1 with located errors."""
+    """Check a task file; exit 0 when valid, 1 with located errors.
+
+    Example: tddp validate examples/tutorial-1/slide.yaml
+    """
     try:
         task = _load(path, plugins)
         if environment and task.spec.environment is not None:
@@ -115,7 +171,10 @@ def validate(
 
 @app.command()
 def plugins(plugins: list[str] = PluginsOption):
-    """List every registered plugin by kind, with where it came from."""
+    """List every registered plugin by kind, with where it came from.
+
+    Example: tddp plugins --plugins my_plugins.py
+    """
     try:
         _load_plugins(plugins)
     except TddpError as error:
@@ -147,7 +206,10 @@ def plan(
     seed: int = typer.Option(0, help="Random seed of the planner."),
     plugins: list[str] = PluginsOption,
 ):
-    """Plan the actions of a stage and every later stage; print the plan as JSON."""
+    """Plan the actions of a stage and every later stage; print the plan as JSON.
+
+    Example: tddp plan slide.yaml --stage start --state '{"x": 0.6}' --db runs/slide.sqlite
+    """
     try:
         task = _load(path, plugins)
         database = None
@@ -209,7 +271,10 @@ def learn(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     plugins: list[str] = PluginsOption,
 ):
-    """On-line learning: plan, act, observe, learn; resumes a database it finds."""
+    """On-line learning: plan, act, observe, learn; resumes a database it finds.
+
+    Example: tddp learn slide.yaml --episodes 30 --db runs/slide.sqlite
+    """
     from tddp.core.learning import learn as run
 
     try:
@@ -258,7 +323,10 @@ def export(
     csv: Path | None = typer.Option(None, "--csv", help="Directory for CSV files."),
     json_path: Path | None = typer.Option(None, "--json", help="JSON file to write."),
 ):
-    """Export an episode database to CSV files and/or JSON."""
+    """Export an episode database to CSV files and/or JSON.
+
+    Example: tddp export runs/slide.sqlite --csv runs/slide-csv --json runs/slide.json
+    """
     from tddp.core.database import Database
 
     if csv is None and json_path is None:
@@ -283,7 +351,10 @@ def new_task(
     name: str = typer.Argument(..., help="Task name; also the files' stem."),
     directory: Path = typer.Option(Path("."), "--dir", "-d", help="Folder to write into."),
 ):
-    """Write a commented task-file skeleton NAME.yaml and a plugin module NAME_plugins.py."""
+    """Write a commented task-file skeleton NAME.yaml and a plugin module NAME_plugins.py.
+
+    Example: tddp new-task reach --dir tasks
+    """
     from tddp.scaffold import new_task as write
 
     try:
@@ -301,7 +372,10 @@ app.add_typer(suite_app, name="suite")
 
 @suite_app.command("list")
 def suite_list(plugins: list[str] = PluginsOption):
-    """List every suite and its variants."""
+    """List every suite and its variants.
+
+    Example: tddp suite list
+    """
     from tddp.core import suites
 
     try:
@@ -329,7 +403,10 @@ def suite_run(
     seed: int = typer.Option(0, help="Root seed of every run."),
     plugins: list[str] = PluginsOption,
 ):
-    """A short learning run of each variant, then a summary table."""
+    """A short learning run of each variant, then a summary table.
+
+    Example: tddp suite run pouring St5 -n 20 --out runs/suite
+    """
     import time
 
     from tddp.core import suites
@@ -424,7 +501,10 @@ def experiment(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     plugins: list[str] = PluginsOption,
 ):
-    """Run conditions × trials in parallel; resumes the trials a results folder lacks."""
+    """Run conditions × trials in parallel; resumes the trials a results folder lacks.
+
+    Example: tddp experiment tasks/pouring/experiments/fig7.yaml --workers 2
+    """
     from tddp.experiments import load_experiment, plot_results, run_experiment
     from tddp.experiments.schema import folder_name
 
@@ -508,7 +588,10 @@ def plot_command(
     y: str | None = typer.Option(None, "--y", help="Surface: second dimension."),
     plugins: list[str] = PluginsOption,
 ):
-    """Figures from a results folder: bars (off-line), learning curves, J surfaces."""
+    """Figures from a results folder: bars (off-line), learning curves, J surfaces.
+
+    Example: tddp plot runs/fig7 --stage x1 --x rcv_x --y pour_x
+    """
     from tddp.experiments import plot_results
 
     try:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import re
 import sys
-import typing
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -160,11 +159,9 @@ def _is_argument(param) -> bool:
 
 
 def _metavar(param) -> str:
-    annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
-    for arg in typing.get_args(annotation) or (annotation,):
-        if arg is not type(None) and isinstance(arg, type):
-            return {"int": "INTEGER", "float": "FLOAT", "Path": "PATH"}.get(arg.__name__, "TEXT")
-    return "TEXT"
+    from tddp.cli import metavar
+
+    return metavar(param) or ""
 
 
 def _commands(group, prefix: str):

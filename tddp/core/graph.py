@@ -211,7 +211,8 @@ def _build_plugin(
         problems.append(lines.message(loc + ("plugin",), str(error)))
         return None
     except pydantic.ValidationError as error:
-        problems.extend(pydantic_problems(error, lines, loc))
+        config = registry.lookup(kind, block["plugin"]).factory.Config
+        problems.extend(pydantic_problems(error, lines, loc, model=config))
         return None
     try:
         return entry.factory(config, context)

@@ -8,6 +8,9 @@ the dotted field, and says what was expected::
 
 from __future__ import annotations
 
+import difflib
+import types
+import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -240,19 +243,67 @@ def parse_yaml(text: str, source: str = "<string>") -> tuple[Any, LineMap]:
 
 
 def pydantic_problems(
-    error: pydantic.ValidationError, lines: LineMap, prefix: Location = ()
+    error: pydantic.ValidationError,
+    lines: LineMap,
+    prefix: Location = (),
+    model: type[pydantic.BaseModel] | None = None,
 ) -> list[str]:
-    """One located message per pydantic error."""
+    """One located message per pydantic error.
+
+    With ``model`` (the class validated), an unknown key gets the closest field names of
+    the model it sits in as a "did you mean".
+    """
     out = []
     for item in error.errors(include_url=False):
-        loc = prefix + tuple(part for part in item["loc"] if not _is_union_tag(part))
+        path = tuple(part for part in item["loc"] if not _is_union_tag(part))
+        loc = prefix + path
         text = item["msg"]
         if item["type"] == "extra_forbidden":
             text = "unknown key (not a field here; check its spelling and indentation)"
+            fields = _fields_at(model, path[:-1]) if model is not None else []
+            close = difflib.get_close_matches(str(path[-1]), fields, n=2, cutoff=0.6)
+            if close:
+                text = f"unknown key; did you mean {' or '.join(map(repr, close))}?"
         elif item["type"] == "missing":
             text = "required field is missing"
         out.append(lines.message(loc, text))
     return out
+
+
+def _fields_at(model: Any, path: Location) -> list[str]:
+    """The field names (aliases) of the pydantic model that ``path`` from ``model`` reaches."""
+    annotation: Any = model
+    for part in path:
+        annotation = _strip_union(annotation)
+        if _is_model(annotation):
+            fields = {f.alias or n: f for n, f in annotation.model_fields.items()}
+            field = fields.get(str(part)) or annotation.model_fields.get(str(part))
+            if field is None:
+                return []
+            annotation = field.annotation
+        elif typing.get_origin(annotation) in (dict, list, tuple, Mapping):
+            annotation = typing.get_args(annotation)[
+                -1 if typing.get_origin(annotation) is not list else 0
+            ]
+        else:
+            return []
+    annotation = _strip_union(annotation)
+    if not _is_model(annotation):
+        return []
+    return [f.alias or n for n, f in annotation.model_fields.items()]
+
+
+def _is_model(annotation: Any) -> bool:
+    return isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel)
+
+
+def _strip_union(annotation: Any) -> Any:
+    """A union's model member (or its one other member besides None); else ``annotation``."""
+    if typing.get_origin(annotation) not in (typing.Union, types.UnionType):
+        return annotation
+    members = [a for a in typing.get_args(annotation) if a is not type(None)]
+    models = [a for a in members if _is_model(a)]
+    return models[0] if models else members[0] if len(members) == 1 else annotation
 
 
 def _is_union_tag(part: Any) -> bool:

@@ -74,7 +74,8 @@ class Task:
         except PluginError as error:
             problems.append(self.lines.message(loc + ("plugin",), str(error)))
         except pydantic.ValidationError as error:
-            problems.extend(pydantic_problems(error, self.lines, loc))
+            config = registry.lookup(kind, block["plugin"]).factory.Config
+            problems.extend(pydantic_problems(error, self.lines, loc, model=config))
 
     @property
     def name(self) -> str:
@@ -389,5 +390,5 @@ def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:
     try:
         spec = TaskSpec.model_validate(data)
     except pydantic.ValidationError as error:
-        raise ValidationError(pydantic_problems(error, lines), name) from None
+        raise ValidationError(pydantic_problems(error, lines, model=TaskSpec), name) from None
     return Task(spec, lines, name)

@@ -308,7 +308,9 @@ def load_experiment(path: str | Path, allow_address: bool = False) -> Experiment
     try:
         spec = ExperimentSpec.model_validate(data)
     except pydantic.ValidationError as error:
-        raise ValidationError(pydantic_problems(error, lines), str(path)) from None
+        raise ValidationError(
+            pydantic_problems(error, lines, model=ExperimentSpec), str(path)
+        ) from None
     problems: list[str] = []
     _check_kind(spec, lines, problems)
     if spec.defaults is not None and spec.defaults.task is not None:
