@@ -372,19 +372,20 @@ app.add_typer(suite_app, name="suite")
 
 @suite_app.command("list")
 def suite_list(plugins: list[str] = PluginsOption):
-    """List every suite and its variants.
+    """List every suite and its variants, with each variant's task name and description.
 
     Example: tddp suite list
     """
     from tddp.core import suites
+    from tddp.core.task import load_task
 
     try:
         _load_plugins(plugins)
-        table = Table("suite", "variant", "task", "from")
+        table = Table("suite", "variant", "task", "description", "from")
         for name, origin in suites.suites().items():
-            for variant, task in suites.variants(name).items():
-                label = Path(task).name if isinstance(task, str | Path) else task.get("name", "")
-                table.add_row(name, variant, label, origin)
+            for variant, source in suites.variants(name).items():
+                task = load_task(source)
+                table.add_row(name, variant, task.name, task.spec.description, origin)
     except TddpError as error:
         _fail(error)
     _console().print(table)

@@ -202,7 +202,11 @@ def lookup(kind: str, name: str) -> Entry:
         close = difflib.get_close_matches(str(name), known, n=3, cutoff=0.5)
         hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
         listing = ", ".join(known) or "none"
-        raise PluginError(f"unknown {kind} plugin {name!r}{hint} (registered: {listing})")
+        raise PluginError(
+            f"unknown {kind} plugin {name!r}{hint} (registered: {listing}); a plugin "
+            "defined in your own module is registered by importing it first: "
+            "--plugins MODULE.py on the command line, import it in Python"
+        )
     return entry
 
 

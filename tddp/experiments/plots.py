@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tddp.core import registry  # noqa: E402
 from tddp.core.database import Database  # noqa: E402
 from tddp.core.errors import TddpError  # noqa: E402
 from tddp.core.learning import warm_start  # noqa: E402
@@ -187,6 +188,21 @@ def _surface_database(directory: Path, result: Mapping[str, Any]) -> Path:
     raise TddpError(f"no database of {result['condition']} trial {result['trial']}")
 
 
+def _task_of(result: Mapping[str, Any]):
+    """A trial's task, after importing the plugin modules the trial imported."""
+    configuration = result["configuration"]
+    recorded = [p for p in configuration.get("plugins") or [] if Path(p).exists() or "/" not in p]
+    registry.load_modules(recorded)
+    try:
+        return load_task(configuration["task"])
+    except TddpError as error:
+        where = configuration.get("task_file") or "the trial's task"
+        raise TddpError(
+            f"{where} (condition {result['condition']!r}): "
+            + str(error).replace("<task>:", "line ")
+        ) from None
+
+
 def estimate_surface(
     result: Mapping[str, Any], database: Path, stage: str, x: str, y: str, grid: int = 25
 ) -> dict[str, Any]:
@@ -197,7 +213,7 @@ def estimate_surface(
     of the database's samples. Returns ``x``, ``y`` (grid,), ``value`` (grid, grid) with
     ``value[j, i]`` at ``(x[i], y[j])``, and the samples' ``points`` (M, 2).
     """
-    task = load_task(result["configuration"]["task"])
+    task = _task_of(result)
     with Database(database, readonly=True) as db:
         if warm_start(task, db) == 0:
             raise TddpError(f"{database}: no samples to learn the models from")
@@ -300,7 +316,7 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
     if not chosen:
         return None
     if "stage" not in spec or "x" not in spec or "y" not in spec:
-        default = _default_surface(load_task(chosen[0]["configuration"]["task"]))
+        default = _default_surface(_task_of(chosen[0]))
         if default is None:
             return None
         spec = {**default, **spec}

@@ -125,6 +125,8 @@ def run_trial(item: TrialItem) -> dict[str, Any]:
             "task_file": item.task_file,
             "online": item.online,
             "offline": None if item.offline is None else item.offline.public(),
+            # What the trial imported first, so that `tddp plot` can rebuild its task.
+            "plugins": list(item.plugins),
         },
         "database": "db.sqlite",
     }

@@ -20,10 +20,11 @@ def task_file(name: str) -> Path:
     return TASKS / f"{name}.yaml"
 
 
-def _variant(base: str, name: str, **environment) -> dict:
+def _variant(base: str, name: str, what: str, **environment) -> dict:
     spec = yaml.safe_load(task_file(base).read_text())
     spec = copy.deepcopy(spec)
     spec["name"] = f"pouring-{name}"
+    spec["description"] = f"{spec['description']} {what}"
     spec["environment"].update(environment)
     return spec
 
@@ -36,7 +37,9 @@ def pouring_suite() -> dict[str, object]:
         "st5": task_file("st5"),
         "st4": task_file("st4"),
         "st3": task_file("st3"),
-        "st5-less-bouncy": _variant("st5", "st5-less-bouncy", material="less_bouncy"),
-        "st5-wide": _variant("st5", "st5-wide", receiver="wide"),
-        "st5-narrow": _variant("st5", "st5-narrow", receiver="narrow"),
+        "st5-less-bouncy": _variant(
+            "st5", "st5-less-bouncy", "A less bouncy material.", material="less_bouncy"
+        ),
+        "st5-wide": _variant("st5", "st5-wide", "A wider receiver.", receiver="wide"),
+        "st5-narrow": _variant("st5", "st5-narrow", "A narrower receiver.", receiver="narrow"),
     }
