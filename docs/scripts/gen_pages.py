@@ -6,11 +6,14 @@ Used as a mkdocs hook (``hooks:`` in mkdocs.yml) and by the tests:
   with its type, default and description, then every registered plugin's options from its
   pydantic ``Config``;
 - ``cli.md``: every ``tddp`` command, argument and option, from the typer app;
+
+both committed under docs/ (so that they read on a code host too) and checked for drift
+by tests/docs/test_site.py;
 and, on request, the tables of ``performance.md``: between ``<!-- bench: NAME -->`` and
 ``<!-- /bench -->`` go the tables of ``bench/results/NAME.json``, the last run of
 ``bench/NAME.py`` (results are not committed, so the page keeps the tables it was given).
 
-    python docs/scripts/gen_pages.py OUT_DIR        # write the generated pages to a folder
+    python docs/scripts/gen_pages.py docs           # refresh the committed generated pages
     python docs/scripts/gen_pages.py --performance  # refresh docs/performance.md's tables
 """
 
@@ -108,8 +111,9 @@ def task_file_reference() -> str:
         "# Task-file reference",
         "",
         "This page is generated from the pydantic schema (`tddp.core.schema`) and from the",
-        "`Config` of every registered plugin when the site is built; it cannot drift from the",
-        "code. [Task files](../task-files.md) explains the format with an example.",
+        "`Config` of every registered plugin by `python docs/scripts/gen_pages.py docs`; a",
+        "test fails when it differs from the code. [Task files](../task-files.md) explains",
+        "the format with an example.",
         "",
         "## Fields",
         "",
@@ -181,8 +185,9 @@ def cli_reference() -> str:
     lines = [
         "# Command line",
         "",
-        "This page is generated from the `tddp` command itself when the site is built.",
-        "Every command also answers `--help`.",
+        "This page is generated from the `tddp` command itself by",
+        "`python docs/scripts/gen_pages.py docs`; a test fails when it differs from the",
+        "command. Every command also answers `--help`.",
         "",
         f"`tddp` — {root.help}",
         "",

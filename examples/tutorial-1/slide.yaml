@@ -3,6 +3,7 @@
 # action whose process (how far a puck slides) is learned from the episodes.
 name: slide
 description: Push a puck; it slides and stops; the reward is for stopping at 1.5.
+best_reward: 0.0                 # -(x - 1.5)², so 0 when it stops exactly at 1.5
 stages:
   start:
     state:  {x: [0.0, 1.0]}           # where the puck is; drawn uniformly per episode

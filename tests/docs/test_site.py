@@ -84,3 +84,12 @@ def test_performance_tables_follow_the_results(tmp_path):
     table = gen.bench_tables("demo", results)
     assert "| a | b |" in table and "| 1 | 0.5 |" in table
     assert "run `python bench/missing.py`" in gen.bench_tables("missing", results)
+
+
+def test_generated_pages_are_committed_and_current():
+    for uri, content in generator().pages().items():
+        committed = ROOT / "docs" / uri
+        assert committed.is_file(), f"docs/{uri} is missing: python docs/scripts/gen_pages.py docs"
+        assert committed.read_text() == content, (
+            f"docs/{uri} differs from the code: python docs/scripts/gen_pages.py docs"
+        )

@@ -2,7 +2,9 @@
 
 A tutorial's ``bash`` blocks run in order, as one script, in a scratch copy of
 ``examples/``, with this environment's ``tddp``, ``python`` and ``pip``. A block that
-shows a file (``--8<-- "path"``) must name a file that those commands use. ``pip
+shows a file (```` ```yaml title="path" ````) holds that file's text exactly, so that the
+tutorial reads the same on a code host and in the built site, and names a file that
+those commands use. ``pip
 install -e DIR`` installs DIR for real (built by pip into a scratch ``--target`` that is
 put on PYTHONPATH), so the rest of the test suite does not see the tutorial's package.
 """
@@ -22,8 +24,8 @@ import pytest
 
 ROOT = Path(__file__).parents[2]
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
-BLOCK = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
-SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$')
+BLOCK = re.compile(r"^```(\w*)([^\n]*)\n(.*?)^```", re.S | re.M)
+TITLE = re.compile(r'title="([^"]+)"')
 LANGUAGES = {"bash", "python", "yaml", "toml", "text", ""}
 
 # `pip install -e DIR` in a tutorial installs DIR into $TUTORIAL_TARGET instead.
@@ -40,12 +42,17 @@ pip() {
 
 
 def blocks(path: Path) -> list[tuple[str, str]]:
-    return BLOCK.findall(path.read_text())
+    """``(language, code)`` of every fenced block."""
+    return [(lang, code) for lang, _, code in BLOCK.findall(path.read_text())]
 
 
-def snippet(code: str) -> str | None:
-    match = SNIPPET.match(code.strip())
-    return match.group(1) if match else None
+def shown_files(path: Path) -> list[tuple[str, str, str | None]]:
+    """``(language, code, file it shows or None)`` of every fenced block."""
+    out = []
+    for lang, info, code in BLOCK.findall(path.read_text()):
+        title = TITLE.search(info)
+        out.append((lang, code, title.group(1) if title else None))
+    return out
 
 
 def run_tutorial(path: Path, tmp_path: Path) -> subprocess.CompletedProcess:
@@ -83,17 +90,20 @@ def plans(stdout: str) -> list[dict]:
 
 @pytest.mark.parametrize("path", TUTORIALS, ids=lambda p: p.stem)
 def test_every_block_is_run_or_used(path):
-    found = blocks(path)
+    found = shown_files(path)
     assert found, f"{path.name} has no code blocks"
-    shell = "\n".join(code for lang, code in found if lang == "bash")
+    assert "--8<--" not in path.read_text(), f"{path.name}: show the code, not a snippet line"
+    shell = "\n".join(code for lang, code, _ in found if lang == "bash")
     installed = re.findall(r"pip install -e (\S+)", shell)
-    for lang, code in found:
+    for lang, code, included in found:
         assert lang in LANGUAGES, f"{path.name}: a ```{lang} block is neither run nor shown"
-        included = snippet(code)
         if lang in ("python", "yaml", "toml"):
             assert included, f"{path.name}: a ```{lang} block must show a runnable file"
         if included:
             assert (ROOT / included).is_file(), f"{path.name}: {included} does not exist"
+            assert code == (ROOT / included).read_text(), (
+                f"{path.name}: the block titled {included} differs from the file"
+            )
             used = included in shell or any(included.startswith(d + "/") for d in installed)
             assert used, f"{path.name}: {included} is shown but no command uses it"
 
@@ -102,6 +112,11 @@ def test_tutorial_1_yaml_task(tmp_path):
     done = run_tutorial(ROOT / "docs/tutorials/1-yaml-task.md", tmp_path)
     assert "valid task 'slide' — 3 stages, 2 processes" in done.stdout
     assert "learning curve" in done.stdout
+    # The output the tutorial shows is today's output, digit for digit.
+    shown = next(
+        c for lang, c in blocks(ROOT / "docs/tutorials/1-yaml-task.md") if "learning curve" in c
+    )
+    assert shown in done.stdout, f"the tutorial shows:\n{shown}\ntoday's output:\n{done.stdout}"
     before, after = plans(done.stdout)
     assert before["random_fallback"] is True
     assert after["random_fallback"] is False
