@@ -530,7 +530,7 @@ def experiment(
     except TddpError as error:
         _fail(error)
     print(
-        f"{report.directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
+        f"{directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
         f"complete, {len(report.failed)} failed ({report.seconds:.1f} s)"
     )
     for condition, trial, error in report.failed:

@@ -151,6 +151,14 @@ def test_tutorial_4_planner_plugin_in_an_experiment(tmp_path):
     done = run_tutorial(ROOT / "docs/tutorials/4-planner-plugin.md", tmp_path)
     assert "valid online experiment 'compare-planners' — 3 conditions × 3 trials" in done.stdout
     assert "9 trials run, 0 already complete, 0 failed" in done.stdout
+    # The output the tutorial shows is today's, but for the seconds the run took.
+    shown = next(
+        c
+        for lang, c in blocks(ROOT / "docs/tutorials/4-planner-plugin.md")
+        if "score per condition" in c
+    )
+    seconds = re.compile(r"\(\d+\.\d s\)")
+    assert seconds.sub("(s)", shown) in seconds.sub("(s)", done.stdout), done.stdout
     assert done.stdout.strip().endswith("cma gd zoom")
     rows = list(csv.DictReader((tmp_path / "work/runs/compare/summary.csv").open()))
     plan_seconds = {}
