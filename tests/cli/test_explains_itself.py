@@ -120,3 +120,12 @@ def test_experiment_ends_with_mean_and_se_per_condition_and_warns_below_3_trials
     assert "score per condition" in done.stdout and "mean score ± SE" in done.stdout
     assert "score = a trial's mean total reward over its last 10 episodes" in done.stdout
     assert "fewer than 3 the conditions cannot be compared" in done.stderr
+
+
+def test_export_leaves_no_wal_files(tmp_path):
+    db = tmp_path / "run.sqlite"
+    tddp.learn(tddp.load_task(LEARN), 2, db, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.sqlite"]
+    done = runner.invoke(app, ["export", str(db), "--json", str(tmp_path / "out.json")])
+    assert done.exit_code == 0, done.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "run.sqlite"]

@@ -70,6 +70,11 @@ class Connection:
                     f"{error}. Pass a path in a writable directory."
                 ) from None
         mode = "ro" if self.readonly else ("rw" if exists else "rwc")
+        # A read-only connection to a WAL database makes -wal and -shm files that only a
+        # writing connection removes; when none were there, close() tidies them away.
+        self._tidy = self.readonly and not any(
+            path.with_name(path.name + suffix).exists() for suffix in ("-wal", "-shm")
+        )
         uri = f"{path.resolve().as_uri()}?mode={mode}"
         with self._translated("opening it"):
             return sqlite3.connect(uri, uri=True, timeout=self.timeout, isolation_level=None)
@@ -248,6 +253,23 @@ class Connection:
             self._connection.close()
             self._connection = None
             self._buffers.clear()
+            if getattr(self, "_tidy", False):
+                self._remove_wal_files()
+
+    def _remove_wal_files(self) -> None:
+        """Let SQLite itself remove the -wal/-shm files a read-only connection left.
+
+        The last connection to close removes them when it may write; one short writable
+        connection does that, and leaves them to any other connection still open.
+        """
+        if not any(self.path.with_name(self.path.name + s).exists() for s in ("-wal", "-shm")):
+            return
+        with contextlib.suppress(sqlite3.Error, OSError):
+            connection = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=rw", uri=True)
+            try:
+                connection.execute("PRAGMA schema_version").fetchone()
+            finally:
+                connection.close()
 
     def __enter__(self) -> Self:
         return self
