@@ -319,14 +319,26 @@ def learn(
     if episodes < 0:
         raise TddpError(f"episodes must be >= 0, got {episodes}")
     db = open_database(task, database, reuse=reuse)
-    for other in warm or []:
-        other_db = open_database(task, other, reuse=True, must_exist=True)
-        warm_start(task, other_db)
+    try:
+        for other in warm or []:
+            other_db = open_database(task, other, reuse=True, must_exist=True)
+            try:
+                warm_start(task, other_db)
+            finally:
+                if other_db is not other:
+                    other_db.close()
+        return _learn(task, episodes, db, seed, planner, progress, callback, database)
+    finally:
+        if db is not database:  # opened here from a path: closed here
+            db.close()
+
+
+def _learn(task, episodes, db, seed, planner, progress, callback, given) -> Result:
     warm_start(task, db)
     finished = db.done_indices()
     _check_seed(db, seed)
     todo = [i for i in range(episodes) if i not in finished]
-    result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", database)))
+    result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", given)))
     if not todo:
         log.warning(result.note)
         return result
