@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import textwrap
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -144,17 +145,42 @@ def learning_curves(experiment, results, window: int = 10) -> dict[str, dict[str
             "mean": mean,
             "stderr": spread,
             "trials": np.array(len(runs)),
+            "runs": stack,  # (trials, episodes): each trial's smoothed rewards
         }
     return out
 
 
-def curves_figure(experiment, results, window: int = 10) -> plt.Figure:
+#: Line styles and markers cycled with the colours, so that overlapping curves stay apart.
+_STYLES = [("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"), ((0, (5, 1, 1, 1)), "v")]
+
+
+def curves_figure(
+    experiment, results, window: int = 10, per_trial: bool | None = None
+) -> plt.Figure:
+    """Mean learning curve ± SE per condition; ``per_trial`` adds every trial's curve.
+
+    The first ``window - 1`` episodes average fewer episodes than the window; they are
+    shaded. ``per_trial`` defaults to the experiment's ``plots.per_trial``.
+    """
+    if per_trial is None:
+        per_trial = bool(experiment.get("plots", {}).get("per_trial", False))
     curves = learning_curves(experiment, results, window)
     figure, axis = plt.subplots(figsize=(7.5, 4.8))
-    for condition, curve in curves.items():
+    for number, (condition, curve) in enumerate(curves.items()):
+        style, marker = _STYLES[number % len(_STYLES)]
+        every = max(len(curves), len(curve["episode"]) // 8)  # distinct marker offsets
         (line,) = axis.plot(
-            curve["episode"], curve["mean"], label=f"{condition} ({int(curve['trials'])} trials)"
+            curve["episode"],
+            curve["mean"],
+            linestyle=style,
+            marker=marker,
+            markevery=(number % every, every),
+            markersize=4,
+            label=f"{condition} ({int(curve['trials'])} trials)",
         )
+        if per_trial:
+            for run in curve["runs"]:
+                axis.plot(curve["episode"], run, color=line.get_color(), alpha=0.3, lw=0.7)
         axis.fill_between(
             curve["episode"],
             curve["mean"] - curve["stderr"],
@@ -163,8 +189,14 @@ def curves_figure(experiment, results, window: int = 10) -> plt.Figure:
             alpha=0.2,
             linewidth=0,
         )
+    if window > 1:
+        axis.axvspan(
+            0.5, min(window - 0.5, len(next(iter(curves.values()))["episode"]) + 0.5),
+            color="0.85", alpha=0.5, lw=0,
+            label=f"episodes 1-{window - 1}: averaged over fewer than {window}",
+        )  # fmt: skip
     axis.set_xlabel("episode")
-    axis.set_ylabel(f"reward (moving average over {window} episodes)")
+    axis.set_ylabel(f"total reward (moving average over {window} episodes)")
     axis.set_title(f"{experiment['name']}: mean over trials ± one standard error")
     axis.grid(alpha=0.3)
     axis.legend(fontsize="small")
@@ -285,7 +317,30 @@ def estimate_surface(
             for kind, index in picked
         ]
     )
-    return {"x": axes_values[0], "y": axes_values[1], "value": value, "points": sample_points}
+    fixed = {
+        f"{stage}.{name}": float(base_state[k])
+        for k, name in enumerate(info.context.state_names)
+        if ("state", k) not in picked
+    }
+    for s, vector in base_actions.items():
+        names = graph.stages[s].action_names
+        fixed.update(
+            {
+                f"{s}.{n}": float(vector[k])
+                for k, n in enumerate(names)
+                if (s != stage or ("action", k) not in picked)
+            }
+        )
+    for s, vector in observed.items():
+        names = graph.stages[s].context.state_names
+        fixed.update({f"{s}.{n}": float(v) for n, v in zip(names, vector, strict=True)})
+    return {
+        "x": axes_values[0],
+        "y": axes_values[1],
+        "value": value,
+        "points": sample_points,
+        "fixed": fixed,  # every other input, held at the median of the samples
+    }
 
 
 def _default_surface(task) -> dict[str, str] | None:
@@ -336,24 +391,58 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
         estimates.append((result, data))
     if not estimates:
         return None
+    finite = np.concatenate([d["value"][np.isfinite(d["value"])] for _, d in estimates])
+    low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if high <= low:
+        low, high = low - 0.5, high + 0.5
+    levels = np.linspace(low, high, 21)  # one colour scale across the panels
+    # The other inputs are held at each trial's sample medians: once above the panels
+    # when they agree (to 3 digits), else above each panel.
+    same = len({_held(d["fixed"], 10_000) for _, d in estimates}) == 1
+    columns = 1 if len(estimates) == 1 else 2
+    rows = -(-len(estimates) // columns)
     figure, axes = plt.subplots(
-        1, len(estimates), figsize=(5.2 * len(estimates), 4.4), squeeze=False
+        rows,
+        columns,
+        figsize=(5.0 * columns + 1.2, 4.2 * rows + 1.4),
+        squeeze=False,
+        layout="constrained",
     )
-    for axis, (result, data) in zip(axes[0], estimates, strict=True):
-        mesh = axis.contourf(data["x"], data["y"], data["value"], levels=20, cmap="viridis")
+    for axis, (result, data) in zip(axes.ravel(), estimates, strict=False):
+        mesh = axis.contourf(
+            data["x"], data["y"], data["value"], levels=levels, cmap="viridis", extend="neither"
+        )
         axis.scatter(
             data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",
-            linewidths=0.3, label="samples",
+            linewidths=0.3, label="observed samples (the trial's episodes)",
         )  # fmt: skip
-        figure.colorbar(mesh, ax=axis, label=f"estimated J at {spec['stage']}")
-        axis.set_xlabel(spec["x"].split(":")[-1])
-        axis.set_ylabel(spec["y"].split(":")[-1])
+        axis.set_xlabel(spec["x"].replace(":", " "))
+        axis.set_ylabel(spec["y"].replace(":", " "))
         axis.set_xlim(data["x"][0], data["x"][-1])
         axis.set_ylim(data["y"][0], data["y"][-1])
         axis.set_title(f"{result['condition']} (trial {result['trial']})", fontsize="medium")
-    figure.suptitle(f"{experiment['name']}: estimated J at {spec['stage']}")
-    figure.tight_layout()
+        if not same:
+            axis.set_title(_held(data["fixed"], 60), fontsize="x-small", loc="left", pad=18)
+    for axis in axes.ravel()[len(estimates) :]:
+        axis.remove()
+    figure.legend(
+        *axes.ravel()[0].get_legend_handles_labels(), loc="outside lower left", fontsize="small"
+    )
+    panels = axes.ravel()[: len(estimates)].tolist()
+    figure.colorbar(mesh, ax=panels, label=f"estimated J at {spec['stage']}")
+    title = f"{experiment['name']}: estimated J at {spec['stage']} (axes in the task's units)"
+    if same:
+        title += "\n" + _held(estimates[0][1]["fixed"], 110)
+    figure.suptitle(title, fontsize="medium")
     return figure
+
+
+def _held(fixed: Mapping[str, float], width: int) -> str:
+    """The held-fixed inputs as wrapped text: ``held at the samples' medians: a = 1, ...``."""
+    if not fixed:
+        return "nothing else held fixed"
+    text = "held at the samples' medians: " + ", ".join(f"{k} = {v:.3g}" for k, v in fixed.items())
+    return "\n".join(textwrap.wrap(text, width))
 
 
 # -- everything --------------------------------------------------------------------------

@@ -130,6 +130,9 @@ class Surface(Strict):
 class Plots(Strict):
     surface: Surface | None = None
     window: int = Field(default=10, ge=1, description="Moving-average window of the curves.")
+    per_trial: bool = Field(
+        default=False, description="Also draw every trial's curve, thin, under the means."
+    )
 
 
 class ExperimentSpec(Strict):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -139,3 +140,36 @@ def test_cli_check_accepts_the_pouring_experiments():
     for path in files:
         outcome = CliRunner().invoke(app, ["experiment", str(path), "--check"])
         assert outcome.exit_code == 0, outcome.output
+
+
+def test_surface_panels_share_one_colour_scale_and_state_what_is_held(results):
+    kind, directory = results
+    figure = draw(directory)["surface"]
+    panels = [a for a in figure.axes if a.get_label() != "<colorbar>"]
+    colorbars = [a for a in figure.axes if a.get_label() == "<colorbar>"]
+    assert len(colorbars) == 1  # one scale for every panel
+    levels = {tuple(np.round(c.levels, 12)) for a in panels for c in a.collections[:1]
+              if hasattr(c, "levels")}  # fmt: skip
+    assert len(levels) <= 1
+    if len(panels) > 1:  # two columns, not a strip
+        assert len({round(a.get_position().x0, 3) for a in panels}) == 2
+    legend = figure.legends[0].get_texts()[0].get_text()
+    assert "observed samples" in legend
+    text = figure.get_suptitle() + " ".join(a.get_title(loc="left") for a in panels)
+    assert "held at the samples' medians" in text or "nothing else held fixed" in text
+
+
+def test_curves_mark_the_early_windows_and_can_draw_every_trial(results):
+    kind, directory = results
+    if kind != "online":
+        pytest.skip("learning curves are drawn for on-line experiments")
+    from tddp.experiments.plots import curves_figure, load_results
+
+    experiment, runs = load_results(directory)
+    plain = curves_figure(experiment, runs, window=3, per_trial=False)
+    labels = plain.axes[0].get_legend_handles_labels()[1]
+    assert any("episodes 1-2: averaged over fewer than 3" in label for label in labels)
+    styles = {line.get_linestyle() for line in plain.axes[0].get_lines()}
+    assert len(styles) == len(labels) - 1  # one line style per condition
+    every = curves_figure(experiment, runs, window=3, per_trial=True)
+    assert len(every.axes[0].get_lines()) == len(plain.axes[0].get_lines()) + len(runs)
