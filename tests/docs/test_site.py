@@ -86,10 +86,19 @@ def test_performance_tables_follow_the_results(tmp_path):
     assert "run `python bench/missing.py`" in gen.bench_tables("missing", results)
 
 
-def test_generated_pages_are_committed_and_current():
-    for uri, content in generator().pages().items():
+def test_generated_pages_are_committed_and_current(tmp_path):
+    # A fresh process: the test session registers plugins of its own.
+    import subprocess
+    import sys
+
+    script = ROOT / "docs" / "scripts" / "gen_pages.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    for uri in generator().GENERATED:
         committed = ROOT / "docs" / uri
         assert committed.is_file(), f"docs/{uri} is missing: python docs/scripts/gen_pages.py docs"
-        assert committed.read_text() == content, (
+        assert committed.read_text() == (tmp_path / uri).read_text(), (
             f"docs/{uri} differs from the code: python docs/scripts/gen_pages.py docs"
         )
