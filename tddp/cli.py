@@ -25,7 +25,6 @@ from tddp.reporting import (
     RECENT,
     SCORE_MEANING,
     RewardSummary,
-    mean_se,
     number,
     reward_scale,
     window,
@@ -545,33 +544,53 @@ def experiment(
 
 
 def _condition_table(spec, results) -> None:
-    """Per-condition mean ± SE of the trial scores, with what a score is and how good."""
-    from tddp.experiments.summary import best_reward, condition_scores
+    """Per condition: the trial scores' mean ± SE and the paired difference from the first.
 
-    scores = condition_scores(results, [c.name for c in spec.conditions])
+    The rows are comparison.csv's (tddp.experiments.comparison), which also holds the
+    failure rates with their Wilson intervals.
+    """
+    from tddp.experiments.comparison import comparison_rows
+    from tddp.experiments.summary import best_reward
+
+    baseline = spec.conditions[0].name
+    order = {c.name: n for n, c in enumerate(spec.conditions)}
+    rows = sorted(
+        comparison_rows(results, baseline),
+        key=lambda r: (order.get(r["condition"], 0), r["model_set"]),
+    )
+    offline = spec.spec.kind == "offline"
     table = Table(
         "condition",
+        *(["model set"] if offline else []),
         "trials",
         "mean score ± SE",
-        "min",
-        "max",
+        f"difference from {baseline} [95 % CI]",
+        "wins/losses",
         title=f"experiment {spec.name}: score per condition",
         caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
-        "SE = sample SD / √trials",
+        "SE = sample SD / √trials; differences paired by trial, bootstrap interval; "
+        "comparison.csv adds failure rates",
     )
-    for name, values in scores.items():
-        mean, se = mean_se(values)
+    for row in rows:
+        se = row["se_score"]
         spread = f" ± {number(se)}" if math.isfinite(se) else ""
-        finite = [v for v in values if math.isfinite(v)]
+        difference = wins = ""
+        if row.get("baseline"):
+            difference = (
+                f"{number(row['difference'])} [{number(row['difference_low'])}, "
+                f"{number(row['difference_high'])}]"
+            )
+            wins = f"{row['wins']}/{row['losses']}"
         table.add_row(
-            name,
-            str(len(values)),
-            number(mean) + spread,
-            number(min(finite)) if finite else "-",
-            number(max(finite)) if finite else "-",
+            row["condition"],
+            *([row["model_set"]] if offline else []),
+            str(row["trials"]),
+            number(row["mean_score"]) + spread,
+            difference,
+            wins,
         )
     _console().print(table)
-    fewest = min(len(v) for v in scores.values())
+    fewest = min((r["trials"] for r in rows), default=0)
     if fewest < 3:
         print(
             f"warning: {fewest} trial(s) per condition; with fewer than 3 the conditions "

@@ -52,7 +52,7 @@ class RewardSummary:
 #: What a trial's score is, where one is printed (tddp.experiments.summary.trial_score).
 SCORE_MEANING = {
     "online": "score = a trial's mean total reward over its last 10 episodes",
-    "offline": "score = a trial's mean total reward over its test episodes of every model set",
+    "offline": "score = a trial's mean total reward over its test episodes of the model set",
 }
 
 
@@ -61,16 +61,6 @@ def reward_scale(best: float | None) -> str:
     if best is None:
         return "total reward per episode: higher is better (the task declares no best value)"
     return f"total reward per episode: higher is better, best possible {best:.4g}"
-
-
-def mean_se(values: Iterable[float]) -> tuple[float, float]:
-    """Mean and standard error (sample SD / √n) of the finite ``values``; NaN when undefined."""
-    finite = [float(v) for v in values if v is not None and math.isfinite(v)]
-    if not finite:
-        return math.nan, math.nan
-    if len(finite) == 1:
-        return finite[0], math.nan
-    return float(np.mean(finite)), float(np.std(finite, ddof=1) / math.sqrt(len(finite)))
 
 
 def window(count: int, first: bool, size: int = RECENT) -> str:

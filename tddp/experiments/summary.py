@@ -90,24 +90,6 @@ def write_summary(
     return path
 
 
-def condition_scores(
-    results: list[Mapping[str, Any]], order: list[str] | None = None
-) -> dict[str, list[float]]:
-    """Every condition's trial scores (`trial_score`), by trial number.
-
-    ``order`` lists the conditions first (the experiment file's order); conditions of
-    ``results`` not in it follow in sorted order.
-    """
-    by_condition: dict[str, list[tuple[int, float]]] = {}
-    for result in results:
-        by_condition.setdefault(result["condition"], []).append(
-            (result["trial"], trial_score(result))
-        )
-    names = [c for c in order or [] if c in by_condition]
-    names += sorted(c for c in by_condition if c not in names)
-    return {name: [score for _, score in sorted(by_condition[name])] for name in names}
-
-
 def best_reward(results: list[Mapping[str, Any]]) -> float | None:
     """The best possible total reward the conditions' tasks declare, when they all agree."""
     declared = {(r.get("configuration", {}).get("task") or {}).get("best_reward") for r in results}

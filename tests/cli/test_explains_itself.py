@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 import tddp
 from tddp.cli import app
 from tddp.core.errors import TddpError
-from tddp.reporting import mean_se, reward_scale, window
+from tddp.reporting import reward_scale, window
 
 ROOT = Path(__file__).parents[2]
 LEARN = ROOT / "tests" / "data" / "learn-task.yaml"
@@ -38,12 +38,6 @@ def test_windows_say_which_episodes_they_cover():
     assert window(5, first=True) == "1-5" and window(5, first=False) == "1-5"
     assert window(25, first=True) == "1-10" and window(25, first=False) == "16-25"
     assert window(0, first=True) == "-"
-
-
-def test_mean_se_is_the_sample_standard_error():
-    mean, se = mean_se([1.0, 2.0, 3.0, float("nan")])
-    assert mean == pytest.approx(2.0) and se == pytest.approx(1.0 / 3**0.5)
-    assert mean_se([4.0])[0] == 4.0 and mean_se([4.0])[1] != mean_se([4.0])[1]
 
 
 def test_learn_table_states_the_reward_scale(tmp_path):
@@ -118,6 +112,7 @@ def test_experiment_ends_with_mean_and_se_per_condition_and_warns_below_3_trials
     )
     assert done.exit_code == 0, done.output
     assert "score per condition" in done.stdout and "mean score ± SE" in done.stdout
+    assert "difference from a [95 % CI]" in done.stdout
     assert "score = a trial's mean total reward over its last 10 episodes" in done.stdout
     assert "fewer than 3 the conditions cannot be compared" in done.stderr
 
