@@ -44,6 +44,7 @@ from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
 from tddp.core.schema import MAX_DIMENSIONS
 from tddp.plugins.models import learned
+from tddp.plugins.models.compiled import announce_compilation
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
@@ -180,6 +181,7 @@ class LWRModel(Model):
 
         A sample with a NaN or inf is refused with ``TddpError`` and nothing is added.
         """
+        announce_compilation("the lwr model")
         what = f"lwr update{self._where()}"
         x, y = learned.sample_batch(inputs, outputs, what)
         if self.input_dim is None:
@@ -213,6 +215,7 @@ class LWRModel(Model):
                 f"{self.config.min_samples} before it can predict; check `model.ready` first "
                 "(planners then choose actions at random)"
             )
+        announce_compilation("the lwr model")
         dim = self.input_dim
         mean, cov = learned.query_belief(mean, cov, dim, f"lwr predict{self._where()}")
         self._refresh()
