@@ -3,6 +3,11 @@
 ``reset(seed) -> {"x0"}``; ``step("x0", [h_g]) -> {"x1"}``; ``step("x1", [pour_x, pour_z])``
 (world coordinates) runs the whole pour and returns the remaining stages (St5: x2, x3, x4;
 St4: x2, x3; St3: x2). Names and bounds: ``tddp_pouring.stages``.
+
+The ``skills`` decomposition (a skill graph, ``select: [tip, shake]`` at x2): ``step("x1")``
+only moves to the pouring point and returns ``{"x2"}``; ``select("x2", skill)`` returns
+``{skill: x2}``; ``step(skill, parameters)`` runs that skill and returns its x3 and x4
+(``tip_x3, tip_x4`` or ``shake_x3, shake_x4``).
 """
 
 from __future__ import annotations
@@ -16,10 +21,13 @@ from pydantic import Field, model_validator
 from tddp_pouring import stages
 from tddp_pouring.state_machine import PouringEpisode, PouringFailure
 
+ALL_ACTION_NAMES = stages.ACTION_NAMES | stages.SKILL_ACTION_NAMES
+ALL_ACTION_BOUNDS = stages.ACTION_BOUNDS | stages.SKILL_ACTION_BOUNDS
+
 
 def check_action(stage: str, action) -> np.ndarray:
     """``action`` as a vector within the bounds of ``stage``, or a clear TddpError."""
-    names, bounds = stages.ACTION_NAMES[stage], stages.ACTION_BOUNDS[stage]
+    names, bounds = ALL_ACTION_NAMES[stage], ALL_ACTION_BOUNDS[stage]
     vector = np.asarray(action, float).reshape(-1)
     if vector.shape != (len(names),):
         raise tddp.TddpError(
@@ -40,8 +48,10 @@ class PouringEnvironment(tddp.Environment):
     """The MuJoCo pouring scene of Sec. IV driven by the grasp-and-pour state machine."""
 
     class Config(tddp.PluginConfig):
-        decomposition: Literal["st5", "st4", "st3"] = Field(
-            "st5", description="Stage decomposition of Sec. IV-C."
+        decomposition: Literal["st5", "st4", "st3", "skills"] = Field(
+            "st5",
+            description="Stage decomposition of Sec. IV-C, or the skill graph 'skills' "
+            "(tip or shake after x2).",
         )
         material: Literal["bouncy", "less_bouncy"] = Field(
             "bouncy", description="Ball restitution: bouncy 0.70 (the paper's), less_bouncy 0.30."
@@ -70,8 +80,8 @@ class PouringEnvironment(tddp.Environment):
             return self
 
     stage_dims = stages.STAGE_DIMS
-    action_names = stages.ACTION_NAMES
-    action_bounds = stages.ACTION_BOUNDS
+    action_names = ALL_ACTION_NAMES
+    action_bounds = ALL_ACTION_BOUNDS
 
     def __init__(self, config: Config, task=None):
         super().__init__(config, task)
@@ -90,6 +100,17 @@ class PouringEnvironment(tddp.Environment):
         """The task's stages, state and action names must be this decomposition's."""
         wanted = stages.STAGE_DIMS[self.config.decomposition]
         graph = task.graph
+        if self.config.decomposition == "skills":
+            branching = graph.branchings.get("x2")
+            if (
+                branching is None
+                or not branching.selection
+                or set(branching.branches) != set(stages.SKILL_ACTION_NAMES)
+            ):
+                raise ValueError(
+                    "pouring skills: stage 'x2' must select the skills "
+                    f"{', '.join(stages.SKILL_ACTION_NAMES)} (select: [tip, shake])"
+                )
         if list(graph.stages) != list(wanted):
             raise ValueError(
                 f"pouring {self.config.decomposition}: the task's stages are "
@@ -102,7 +123,7 @@ class PouringEnvironment(tddp.Environment):
                     f"pouring {self.config.decomposition}: stage {name!r} has state "
                     f"{list(info.context.state_names)}; the environment observes {list(dims)}"
                 )
-            actions = stages.ACTION_NAMES.get(name, ())
+            actions = self._actions().get(name, ())
             if info.action_names != actions:
                 raise ValueError(
                     f"pouring: stage {name!r} has action {list(info.action_names)}; the "
@@ -117,27 +138,62 @@ class PouringEnvironment(tddp.Environment):
         self._next = "x0"
         return stages.decompose(observed, self.config.decomposition)
 
+    def _actions(self) -> dict[str, tuple[str, ...]]:
+        """The stages that take an action in this decomposition, with their names."""
+        if self.config.decomposition == "skills":
+            return ALL_ACTION_NAMES
+        return stages.ACTION_NAMES
+
     def step(self, stage: str, action: np.ndarray) -> dict[str, np.ndarray]:
-        if stage not in stages.ACTION_NAMES:
+        if stage not in self._actions():
             raise tddp.TddpError(
                 f"pouring: stage {stage!r} takes no action; the actions are "
-                f"at stages {', '.join(stages.ACTION_NAMES)}"
+                f"at stages {', '.join(self._actions())}"
             )
         if stage != self._next:
             expected = "reset(seed) first" if self._next is None else f"stage {self._next!r}"
             raise tddp.TddpError(f"pouring: step({stage!r}) out of order; expected {expected}")
         vector = check_action(stage, action)
+        skills = self.config.decomposition == "skills"
         try:
             if stage == "x0":
                 observed = self.episode.grasp(vector[0])
                 self._next = "x1"
-            else:
+            elif stage == "x1" and skills:
+                observed = self.episode.move(vector[0], vector[1])
+                self._next = "select x2"
+            elif stage == "x1":
                 observed = self.episode.pour(vector[0], vector[1])
+                self._next = None
+            else:  # a skill
+                run = self.episode.tip if stage == "tip" else self.episode.shake
+                observed = {f"{stage}_{k}": v for k, v in run(*vector).items()}
                 self._next = None
         except PouringFailure as error:
             self._next = None
             raise tddp.EpisodeFailure(f"pouring: {error}") from error
         return stages.decompose(observed, self.config.decomposition)
+
+    def select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
+        """Carry out the skill chosen at x2 (``tip`` or ``shake``): returns ``{skill: x2}``;
+        the skill's parameters follow with ``step(skill, ...)``."""
+        if self.config.decomposition != "skills":
+            raise tddp.TddpError(
+                f"pouring {self.config.decomposition}: no stage selects a skill "
+                "(the skill graph is decomposition 'skills')"
+            )
+        if stage != "x2":
+            raise tddp.TddpError(f"pouring: stage {stage!r} selects no skill; x2 does")
+        if skill not in stages.SKILL_ACTION_NAMES:
+            raise tddp.TddpError(
+                f"pouring: stage 'x2' selects one of "
+                f"{', '.join(stages.SKILL_ACTION_NAMES)}, got {skill!r}"
+            )
+        if self._next != "select x2":
+            expected = "reset(seed) first" if self._next is None else f"stage {self._next!r}"
+            raise tddp.TddpError(f"pouring: select('x2') out of order; expected {expected}")
+        self._next = skill
+        return {skill: self.episode.result_state("x2")}
 
     def close(self) -> None:
         self.episode = None

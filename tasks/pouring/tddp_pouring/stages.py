@@ -36,9 +36,33 @@ STAGE_DIMS: dict[str, dict[str, tuple[str, ...]]] = {
         "x1": ("rcv_x", "rcv_y", "h_g"),
         "x2": ("total",),  # a_rcv - a_spill - receiver-movement penalty
     },
+    # the skill graph: after the move to the receiver (x2), tip or shake, each with its
+    # own parameters and its own x3 and x4; a skill's first stage repeats x2
+    "skills": {
+        "x0": ("rcv_x", "rcv_y"),
+        "x1": ("rcv_x", "rcv_y", "h_g"),
+        "x2": ("d_rcv_x", "d_rcv_y", "v_rcv", "pour_x_rel", "pour_z_rel"),
+        "tip": ("d_rcv_x", "d_rcv_y", "v_rcv", "pour_x_rel", "pour_z_rel"),
+        "tip_x3": ("flow_x_rel", "flow_y_rel", "flow_var", "pour_z_rel"),
+        "tip_x4": ("a_rcv", "neg_a_spill"),
+        "shake": ("d_rcv_x", "d_rcv_y", "v_rcv", "pour_x_rel", "pour_z_rel"),
+        "shake_x3": ("flow_x_rel", "flow_y_rel", "flow_var", "pour_z_rel"),
+        "shake_x4": ("a_rcv", "neg_a_spill"),
+    },
 }
 STAGES = STAGE_DIMS["st5"]
 ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x", "pour_z")}
+# The skills' parameters, ranges of the authors' later script: tipping steps per tick
+# (rad; sm1's 0.7 and 0.2 dtheta_max are 0.014 and 0.004) and shake_A's speed (m/s) and
+# axis (amplitude m, direction rad from vertical: offset (A sin phi, A cos phi) in x, z).
+SKILL_ACTION_NAMES = {
+    "tip": ("dtheta1", "dtheta2"),
+    "shake": ("shake_speed", "shake_amp", "shake_angle"),
+}
+SKILL_ACTION_BOUNDS = {
+    "tip": np.array([[0.01, 0.02], [0.002, 0.005]]),
+    "shake": np.array([[0.7, 0.9], [0.05, 0.1], [-np.pi / 2, np.pi / 2]]),
+}
 # pour_x covers the receiver's whole range and both sides of it (the authors' later script
 # used [0.2, 1.2]); below pour_z 0.25 the tipped source meets the receiver's rim.
 ACTION_BOUNDS = {
@@ -64,8 +88,9 @@ def amount_reward(x4: np.ndarray) -> np.ndarray:
 
 
 def decompose(observed: dict[str, np.ndarray], decomposition: str) -> dict[str, np.ndarray]:
-    """The St5 stage states mapped to St4 or St3 (Sec. IV-C)."""
-    if decomposition == "st5":
+    """The St5 stage states mapped to St4 or St3 (Sec. IV-C); the skill graph's stages
+    are observed under their own names."""
+    if decomposition in ("st5", "skills"):
         return dict(observed)
     out = {k: observed[k] for k in ("x0", "x1") if k in observed}
     if "x2" not in observed:
@@ -77,5 +102,7 @@ def decompose(observed: dict[str, np.ndarray], decomposition: str) -> dict[str, 
         total = amount_reward(observed["x4"]) + receiver_penalty(observed["x2"])
         out["x2"] = np.array([total])
     else:
-        raise ValueError(f"unknown decomposition {decomposition!r}; expected st5, st4 or st3")
+        raise ValueError(
+            f"unknown decomposition {decomposition!r}; expected st5, st4, st3 or skills"
+        )
     return out

@@ -62,6 +62,8 @@ class Skill:
     pour_time_limit: float = 40.0  # s of flow control, as sm1
     empty_patience: float = 2.0  # s at theta_max without flow
     settle_end: float = 1.5  # s after tipping back
+    shake_pause: float = 0.1  # s after each shaking cycle, as shake_A
+    shake_patience: float = 3.0  # s of shaking without flow before giving up, as shake_A
 
 
 @dataclass
@@ -86,6 +88,19 @@ class EpisodeResult:
     wall_time: float
     physics_time: float
     class_names: dict[int, str] = field(default_factory=lambda: dict(CLASS_NAMES))
+
+
+def _bounded(name: str, value: float) -> float:
+    """``value`` of the skill parameter ``name`` inside its bounds, or a clear ValueError."""
+    for skill, names in stages.SKILL_ACTION_NAMES.items():
+        if name in names:
+            low, high = stages.SKILL_ACTION_BOUNDS[skill][names.index(name)]
+    value = float(value)
+    if not (low <= value <= high):  # also rejects NaN
+        raise ValueError(
+            f"skill parameter {name} = {value:g} is outside its bounds [{low:g}, {high:g}]"
+        )
+    return value
 
 
 def _smoothstep(s: float) -> float:
@@ -181,6 +196,13 @@ class PouringEpisode:
         """Move the pouring point to ``(pour_x, pour_z)`` (world, m), tip with flow control,
         return; returns ``{"x2", "x3", "x4"}``."""
         self._expect("x1", "pour")
+        out = self.move(pour_x, pour_z)
+        return out | self.tip()
+
+    def move(self, pour_x: float, pour_z: float) -> dict[str, np.ndarray]:
+        """Move the pouring point to ``(pour_x, pour_z)`` (world, m) and let it settle;
+        returns ``{"x2"}``. A skill (``tip`` or ``shake``) follows."""
+        self._expect("x1", "move")
         self._actions["a1"] = np.array([pour_x, pour_z], float)
         sk, physics, task = self.skill, self.physics, self.task
         target_x = float(pour_x)
@@ -222,7 +244,23 @@ class PouringEpisode:
             ]
         )
 
-        # flow control
+        self._observations["x2"] = self._finite("x2", x2)
+        self._pour_z, self._pre_z = float(pour_z), float(pre_z)
+        self.stage = "x2"
+        return {"x2": self._observations["x2"].copy()}
+
+    def tip(self, dtheta1: float | None = None, dtheta2: float | None = None):
+        """The tipping skill (sm1's flow control): tip by ``dtheta1`` rad per tick (through
+        the servo, ``servo_gain`` x as fast per second) to the first flow or 90 deg, then by
+        ``dtheta2`` while nothing flows, hold while it flows; then return. ``None`` takes
+        sm1's 0.7 and 0.2 dtheta_max (0.014, 0.004). Returns ``{"x3", "x4"}``."""
+        self._expect("x2", "tip")
+        sk, physics, task = self.skill, self.physics, self.task
+        fast_step = 0.7 * sk.dtheta_max if dtheta1 is None else _bounded("dtheta1", dtheta1)
+        slow_step = 0.2 * sk.dtheta_max if dtheta2 is None else _bounded("dtheta2", dtheta2)
+        if dtheta1 is not None or dtheta2 is not None:
+            self._actions["tip"] = np.array([fast_step, slow_step])
+        pour_z, pre_z = self._pour_z, self._pre_z
         self._mark("flow_control")
         task.start_flow_filter()
         theta, idle, reason, started = self._targets[2], 0.0, "timeout", False
@@ -241,7 +279,7 @@ class PouringEpisode:
             # would sag if its target were the sensed angle, as sm1 sets its velocity servo's)
             if not flowing:  # fast until the first flow (or 90 deg), then slowly
                 fast = not started and theta < sk.theta_flow
-                rate = (0.7 if fast else 0.2) * sk.dtheta_max * sk.servo_gain  # rad/s
+                rate = (fast_step if fast else slow_step) * sk.servo_gain  # rad/s
                 theta = min(theta + rate * scene.CONTROL_TIMESTEP, sk.theta_max)
             idle = idle + scene.CONTROL_TIMESTEP if (theta >= sk.theta_max and not flowing) else 0.0
             if idle >= sk.empty_patience:
@@ -253,6 +291,64 @@ class PouringEpisode:
                 self._targets[1] = max(self._targets[1] - step_down, pour_z)
             self._targets[2] = theta
             self._tick()
+        return self._finish(reason)
+
+    def shake(self, speed: float, amplitude: float, angle: float) -> dict[str, np.ndarray]:
+        """The shaking skill (after the authors' shake_A): tip as ``tip`` does at sm1's
+        rates to the first flow or 90 deg; from then on shake the pouring point between its
+        place p0 and p0 + ``amplitude`` (sin ``angle``, cos ``angle``) in (x, z) (m, rad
+        from vertical) at ``speed`` m/s, pausing ``shake_pause`` s after each stroke pair,
+        holding the angle while balls flow and tipping on slowly while none do. (shake_A
+        tips to 0.9 pi before shaking; bouncy balls pour out as an avalanche before that
+        angle, so the shaking would never act.) Stop rules as tipping, and
+        ``shake_patience`` s without flow at ``theta_max``. Returns ``{"x3", "x4"}``."""
+        self._expect("x2", "shake")
+        speed = _bounded("shake_speed", speed)
+        amplitude = _bounded("shake_amp", amplitude)
+        angle = _bounded("shake_angle", angle)
+        self._actions["shake"] = np.array([speed, amplitude, angle])
+        sk, task = self.skill, self.task
+        self._mark("flow_control")
+        task.start_flow_filter()
+        home = self._targets[:2].copy()
+        axis = amplitude * np.array([math.sin(angle), math.cos(angle)])
+        step = speed * scene.CONTROL_TIMESTEP
+        n_stroke = max(1, math.ceil(amplitude / step))
+        # one shaking cycle: out along the axis, back, pause (positions relative to home)
+        cycle = [axis * min(1.0, i * step / amplitude) for i in range(1, n_stroke + 1)]
+        cycle += [axis * max(0.0, 1.0 - i * step / amplitude) for i in range(1, n_stroke + 1)]
+        cycle += [np.zeros(2)] * self._ticks(sk.shake_pause)
+        theta, reason, started, shaking, idle = self._targets[2], "timeout", False, None, 0.0
+        fast = 0.7 * sk.dtheta_max * sk.servo_gain * scene.CONTROL_TIMESTEP  # rad per tick
+        slow = 0.2 * sk.dtheta_max * sk.servo_gain * scene.CONTROL_TIMESTEP
+        for tick in range(self._ticks(sk.pour_time_limit)):
+            counts = task.counts()
+            if counts["rcv"] * stages.AMOUNT_PER_BALL >= sk.target_amount:
+                reason = "poured"
+                break
+            if counts["spill"] >= sk.spill_limit:
+                reason = "spilled"
+                break
+            flowing = counts["flow"] > 0
+            started = started or flowing
+            if shaking is None and (started or theta >= sk.theta_flow):
+                shaking = tick  # from here on the source is held tipped and shaken
+            if not flowing:
+                theta = min(theta + (slow if shaking is not None else fast), sk.theta_max)
+            idle = idle + scene.CONTROL_TIMESTEP if (theta >= sk.theta_max and not flowing) else 0.0
+            if idle >= sk.shake_patience:
+                reason = "empty"
+                break
+            if shaking is not None:
+                self._targets[:2] = home + cycle[(tick - shaking) % len(cycle)]
+            self._targets[2] = theta
+            self._tick()
+        return self._finish(reason)
+
+    def _finish(self, reason: str) -> dict[str, np.ndarray]:
+        """Observe x3, tip back while lifting, let the balls land, observe x4."""
+        sk, physics, task = self.skill, self.physics, self.task
+        pre_z = self._pre_z
         rcv3 = physics.receiver_position()
         flow = task.flow_position
         if flow is None:  # nothing flowed low enough to observe: the pouring point
@@ -281,7 +377,6 @@ class PouringEpisode:
         x4 = np.array([counts["rcv"], -counts["spill"]], float) * stages.AMOUNT_PER_BALL
         self._end_reason, self._counts = reason, counts
         out = {
-            "x2": self._finite("x2", x2),
             "x3": self._finite("x3", x3),
             "x4": self._finite("x4", x4),
         }
@@ -292,11 +387,20 @@ class PouringEpisode:
 
     def _expect(self, stage: str, call: str) -> None:
         if self.stage != stage:
-            order = "reset(seed) -> grasp(h_g) -> pour(pour_x, pour_z)"
+            order = (
+                "reset(seed) -> grasp(h_g) -> pour(pour_x, pour_z), or move(pour_x, pour_z) "
+                "-> tip(...) or shake(speed, amplitude, angle)"
+            )
             raise ValueError(
                 f"{call}() called out of order (the episode is at "
                 f"{self.stage or 'not reset'}; the order is {order})"
             )
+
+    def result_state(self, stage: str) -> np.ndarray:
+        """A copy of the state observed at ``stage`` in the current episode."""
+        if stage not in self._observations:
+            raise ValueError(f"stage {stage!r} has not been observed in this episode")
+        return self._observations[stage].copy()
 
     def result(self) -> EpisodeResult:
         """The finished episode's observations and diagnostics."""

@@ -16,7 +16,7 @@ TASKS = Path(__file__).parent / "tasks"
 
 
 def task_file(name: str) -> Path:
-    """Path of a bundled task file: ``st5``, ``st4``, ``st3`` or ``quick``."""
+    """Path of a bundled task file: ``st5``, ``st4``, ``st3`` or ``st5-skills``."""
     return TASKS / f"{name}.yaml"
 
 
@@ -32,7 +32,7 @@ def _variant(base: str, name: str, what: str, **environment) -> dict:
 @tddp.suite("pouring")
 def pouring_suite() -> dict[str, object]:
     """St5/St4/St3 (Sec. IV-C) with the paper's bouncy material, plus St5 with a less bouncy
-    material and with a wider and a narrower receiver."""
+    material and with a wider and a narrower receiver, and the skill graph (tip or shake)."""
     return {
         "st5": task_file("st5"),
         "st4": task_file("st4"),
@@ -42,4 +42,5 @@ def pouring_suite() -> dict[str, object]:
         ),
         "st5-wide": _variant("st5", "st5-wide", "A wider receiver.", receiver="wide"),
         "st5-narrow": _variant("st5", "st5-narrow", "A narrower receiver.", receiver="narrow"),
+        "st5-skills": task_file("st5-skills"),
     }

@@ -45,7 +45,15 @@ def test_every_state_has_declared_bounds_holding_the_observed_states(name, over,
 def test_suite_lists_every_variant_and_each_loads():
     assert "pouring" in suites.suites()
     variants = suites.variants("pouring")
-    assert set(variants) == {"st5", "st4", "st3", "st5-less-bouncy", "st5-wide", "st5-narrow"}
+    assert set(variants) == {
+        "st5",
+        "st4",
+        "st3",
+        "st5-less-bouncy",
+        "st5-wide",
+        "st5-narrow",
+        "st5-skills",
+    }
     materials = set()
     for task in variants.values():
         loaded = tddp.load_task(task)
