@@ -1,7 +1,7 @@
 """Wall time and outcomes of pouring episodes (tddp-pouring), over seeds.
 
     python bench/pouring.py [--seeds 20] [--actions random|reasonable] [--material bouncy]
-                            [--receiver default] [--name pouring]
+                            [--receiver default] [--name pouring] [--skills]
 
 Each seed draws its actions from ``numpy.random.default_rng(1000 + seed)``:
 
@@ -14,6 +14,13 @@ environment does). Reports, per episode and as median / min / max: the end reaso
 -a_spill, the receiver's displacement at x2 and at the end of the episode, simulated time,
 wall time and its split between mj_step (physics) and everything else (Python: the state
 machine, per-tick sensing, dm_control's step wrapper). Target: median <= 1.5 s per episode.
+
+``--skills`` compares the two skills instead: per seed, the same (h_g, pour_x, pour_z) and
+move to the pouring point, then once tipping and once shaking, each with parameters drawn
+uniformly within its bounds from ``default_rng(2000 + seed)``. It reports each skill's
+a_rcv − a_spill (the x2 penalty is the same for both: the move is identical), which is
+better per seed (shares with Wilson 95 % intervals) and the paired difference
+tip − shake with its bootstrap 95 % interval.
 """
 
 from __future__ import annotations
@@ -28,7 +35,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from _table import report  # noqa: E402
-from tddp_pouring import ACTION_BOUNDS, PouringEpisode  # noqa: E402
+from tddp_pouring import ACTION_BOUNDS, PouringEpisode, stages  # noqa: E402
+
+from tddp.experiments.statistics import paired_difference, wilson  # noqa: E402
 
 
 def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
@@ -41,6 +50,67 @@ def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
     return np.array([h_g, receiver_x + dx, pour_z])
 
 
+def compare_skills(args) -> None:
+    """Tip against shake per seed (``--skills``)."""
+    episode = PouringEpisode(material=args.material, receiver=args.receiver, record=False)
+    rows, rewards = [], {"tip": [], "shake": []}
+    for seed in range(args.seeds):
+        rng = np.random.default_rng(2000 + seed)
+        params = {
+            skill: rng.uniform(bounds[:, 0], bounds[:, 1])
+            for skill, bounds in stages.SKILL_ACTION_BOUNDS.items()
+        }
+        row = [seed]
+        for skill in ("tip", "shake"):
+            start = time.perf_counter()
+            x0 = episode.reset(seed)["x0"]
+            h_g, pour_x, pour_z = draw_actions(args.actions, seed, float(x0[0]))
+            episode.grasp(h_g)
+            episode.move(pour_x, pour_z)
+            x4 = getattr(episode, skill)(*params[skill])["x4"]
+            reward = float(stages.amount_reward(x4))
+            rewards[skill].append(reward)
+            row += [
+                " ".join(f"{v:.3g}" for v in params[skill]),
+                episode._end_reason,
+                round(reward, 4),
+                time.perf_counter() - start,
+            ]
+        better = rewards["tip"][-1] - rewards["shake"][-1]
+        rows.append(row + ["tip" if better > 0 else "shake" if better < 0 else "tie"])
+    diff = paired_difference(rewards["tip"], rewards["shake"])
+    n = args.seeds
+    shares = {
+        "tip_better": diff.wins,
+        "shake_better": diff.losses,
+        "ties": diff.ties,
+        "tip_better_wilson95": wilson(diff.wins, n),
+        "shake_better_wilson95": wilson(diff.losses, n),
+    }
+    columns = ["seed", "tip params", "tip end", "tip R", "tip wall s"]
+    columns += ["shake params", "shake end", "shake R", "shake wall s", "better"]
+    summary = {
+        "actions": args.actions,
+        "material": args.material,
+        "receiver": args.receiver,
+        "seeds": n,
+        "mean_reward": {k: float(np.mean(v)) for k, v in rewards.items()},
+        "paired_tip_minus_shake": [diff.mean, diff.low, diff.high],
+        **shares,
+    }
+    report(args.name, columns, rows, extra={"summary": summary})
+    print(
+        f"{n} seeds ({args.actions} actions, {args.material}, {args.receiver}): tip better in "
+        f"{diff.wins} ({100 * diff.wins / n:.0f} %, Wilson 95 % "
+        f"{100 * shares['tip_better_wilson95'][0]:.0f}–{100 * shares['tip_better_wilson95'][1]:.0f}"
+        f" %), shake better in {diff.losses} ({100 * diff.losses / n:.0f} %, "
+        f"{100 * shares['shake_better_wilson95'][0]:.0f}–"
+        f"{100 * shares['shake_better_wilson95'][1]:.0f} %), ties {diff.ties}; mean "
+        f"a_rcv − a_spill tip − shake {diff.mean:+.4f}, bootstrap 95 % "
+        f"[{diff.low:+.4f}, {diff.high:+.4f}]"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -48,7 +118,11 @@ def main() -> None:
     parser.add_argument("--material", default="bouncy")
     parser.add_argument("--receiver", default="default")
     parser.add_argument("--name", default="pouring", help="results file bench/results/NAME.json")
+    parser.add_argument("--skills", action="store_true", help="tip against shake per seed")
     args = parser.parse_args()
+    if args.skills:
+        compare_skills(args)
+        return
 
     start = time.perf_counter()
     episode = PouringEpisode(material=args.material, receiver=args.receiver, record=False)
