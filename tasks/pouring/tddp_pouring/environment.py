@@ -102,15 +102,20 @@ class PouringEnvironment(tddp.Environment):
         graph = task.graph
         if self.config.decomposition == "skills":
             branching = graph.branchings.get("x2")
-            if (
-                branching is None
-                or not branching.selection
-                or set(branching.branches) != set(stages.SKILL_ACTION_NAMES)
-            ):
+            skills = set(stages.SKILL_ACTION_NAMES)
+            offered = set(branching.branches) if branching is not None else set()
+            if branching is None or not branching.selection or not offered <= skills:
                 raise ValueError(
-                    "pouring skills: stage 'x2' must select the skills "
+                    "pouring skills: stage 'x2' must select skills among "
                     f"{', '.join(stages.SKILL_ACTION_NAMES)} (select: [tip, shake])"
                 )
+            # a task may offer one skill only (a baseline): the other's stages are absent
+            absent = skills - offered
+            wanted = {
+                name: dims
+                for name, dims in wanted.items()
+                if not any(name == s or name.startswith(f"{s}_") for s in absent)
+            }
         if list(graph.stages) != list(wanted):
             raise ValueError(
                 f"pouring {self.config.decomposition}: the task's stages are "
