@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tddp
+import yaml
 
 from tddp_pouring import PouringEpisode, stages
 
@@ -167,3 +168,42 @@ def test_the_skill_graph_learns_online_with_both_skills(tmp_path):
             assert f"{taken[0]}_x4" in observed and f"{other}_x4" not in observed
     finally:
         store.close()
+
+
+@pytest.mark.parametrize("skill", ["tip", "shake"])
+def test_one_skill_baselines_run_only_their_skill(skill):
+    task = tddp.load_task(TASKS / f"st5-{skill}.yaml")
+    assert task.graph.branchings["x2"].branches == (skill,)
+    env = task.environment()
+    try:
+        env.reset(1)
+        env.step("x0", [OVER[0]])
+        x2 = env.step("x1", [float(env.episode.result_state("x0")[0]) - 0.17, OVER[2]])
+        assert set(env.select("x2", skill)) == {skill}
+        np.testing.assert_array_equal(env.episode.result_state("x2"), x2["x2"])
+        params = stages.SKILL_ACTION_BOUNDS[skill].mean(axis=1)
+        assert set(env.step(skill, params)) == {f"{skill}_x3", f"{skill}_x4"}
+    finally:
+        env.close()
+
+
+def test_a_selection_of_an_unknown_skill_is_refused_by_the_environment():
+    spec = yaml.safe_load((TASKS / "st5-skills.yaml").read_text())
+    spec["stages"]["x2"]["select"] = ["tip", "stir"]
+    spec["stages"]["stir"] = spec["stages"].pop("shake")
+    for process in spec["processes"]:
+        process["to"] = "stir" if process["to"] == "shake" else process["to"]
+        process["from"] = ["stir" if s == "shake" else s for s in process["from"]]
+    with pytest.raises(ValueError, match="'x2' must select skills among tip, shake"):
+        tddp.load_task(spec).environment()
+
+
+def test_the_skill_experiment_file_is_valid():
+    from tddp.experiments import load_experiment
+
+    experiment = load_experiment(TASKS / "experiments" / "skills.yaml")
+    names = {c.name: c for c in experiment.conditions}
+    assert set(names) == {"Select", "Always-tip", "Always-shake"}
+    assert experiment.spec.trials == 10 and experiment.spec.online.episodes == 100
+    offered = {n: c.task["stages"]["x2"]["select"] for n, c in names.items()}
+    assert offered == {"Select": ["tip", "shake"], "Always-tip": ["tip"], "Always-shake": ["shake"]}
