@@ -13,3 +13,5 @@ conditions:
   Select:
   Always-tip: {task: ../st5-tip.yaml}
   Always-shake: {task: ../st5-shake.yaml}
+plots:
+  surface: {stage: x1, x: rcv_x, y: pour_x, conditions: [Select, Always-tip, Always-shake]}
