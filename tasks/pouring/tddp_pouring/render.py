@@ -252,6 +252,12 @@ def from_database(path: Path, episode: int | None) -> tuple[int, float, float, f
             row = found[0]
             which = f"episode {episode} (total reward {row.total_reward:.4g})"
         observed = database.observations(row.id)
+    skills = sorted({"tip", "shake"} & set(observed))
+    if skills:  # re-simulating would replace the episode's skill by the plain pour
+        raise tddp.TddpError(
+            f"{path}: episode {row.index + 1} is a skill-graph episode ({skills[0]}); "
+            "rendering re-simulates the plain pour only"
+        )
     try:
         h_g = float(observed["x0"].action[0])
         pour_x, pour_z = (float(v) for v in observed["x1"].action[:2])

@@ -52,3 +52,20 @@ def test_render_help_explains_every_option_with_examples(capsys):
     for option in ("--seed", "--out", "--h-g", "--pour-x", "--pour-z", "--db", "--episode"):
         line = next(l for l in shown.splitlines() if l.strip().startswith(option))
         assert len(line.split(None, 2)) == 3, line  # the option, its metavar and a help text
+
+
+def test_render_refuses_a_skill_graph_episode(tmp_path):
+    import pytest
+    import tddp
+
+    from tddp_pouring.render import from_database
+
+    path = tmp_path / "skills.sqlite"
+    with tddp.Database(path) as database:
+        episode = database.begin_episode(0, 7)
+        database.record_observation(episode, "x0", [0.7, 0.0], [0.3])
+        database.record_observation(episode, "x1", [0.7, 0.0, 0.3], [0.55, 0.35])
+        database.record_observation(episode, "shake", [0.0] * 5, [0.8, 0.07, 0.0])
+        database.finish_episode(episode, "done", total_reward=0.3)
+    with pytest.raises(tddp.TddpError, match=r"episode 1 is a skill-graph episode \(shake\)"):
+        from_database(path, None)
