@@ -255,13 +255,19 @@ def pydantic_problems(
     """
     out = []
     for item in error.errors(include_url=False):
-        path = tuple(part for part in item["loc"] if not _is_union_tag(part))
+        raw = tuple(item["loc"])
+        extra = item["type"] == "extra_forbidden" and bool(raw)
+        # An unknown key is the location's last part, whatever it looks like ("[" too).
+        path = tuple(part for part in raw[:-1] if not _is_union_tag(part)) + raw[-1:]
+        if not extra:
+            path = tuple(part for part in path if not _is_union_tag(part))
         loc = prefix + path
         text = item["msg"]
         if item["type"] == "extra_forbidden":
             text = "unknown key (not a field here; check its spelling and indentation)"
-            fields = _fields_at(model, path[:-1]) if model is not None else []
-            close = difflib.get_close_matches(str(path[-1]), fields, n=2, cutoff=0.6)
+            fields = _fields_at(model, path[:-1]) if model is not None and extra else []
+            key = str(path[-1]) if extra else ""
+            close = difflib.get_close_matches(key, fields, n=2, cutoff=0.6)
             if close:
                 text = f"unknown key; did you mean {' or '.join(map(repr, close))}?"
         elif item["type"] == "missing":

@@ -448,3 +448,16 @@ def test_a_hostile_value_anywhere_is_refused_or_learns(data, value):
 
     with tempfile.TemporaryDirectory(prefix="tddp-hostile-") as scratch:
         learn(task, 2, Path(scratch) / "episodes.sqlite", seed=0, progress=False)
+
+
+def test_an_unknown_key_that_looks_like_a_union_tag_is_located():
+    spec = {
+        "name": "t",
+        "stages": {
+            "a": {"state": {"p": [0.0, 1.0]}, "action": {"u": [0.0, 1.0]}},
+            "b": {"state": {"q": None}},
+        },
+        "processes": [{"from": ["a"], "to": "b", "model": {"plugin": "lwr", "[": 1}}],
+    }
+    with pytest.raises(tddp.ValidationError, match=r"processes\[0\]\.model\.\[: unknown key"):
+        tddp.load_task(spec)
