@@ -1,7 +1,8 @@
-"""Fuzzing task and experiment files: every mutated file must end in a valid result or a
-clean, located refusal — never a traceback — within 20 s and 3 GB.
+"""Fuzzing task and experiment files, command lines, databases and plugins: every case
+must end in a valid result or a clean, located refusal — never a traceback — within 20 s
+and 3 GB.
 
-    python bench/fuzz.py --tasks 1000 --experiments 200 --seed 0
+    python bench/fuzz.py --tasks 1000 --experiments 200 --cli 300 --runtime 100 --seed 0
 
 Families (mutations drawn from ``--seed``):
 
@@ -16,6 +17,10 @@ Families (mutations drawn from ``--seed``):
 - ``experiment``: the bundled experiment files mutated the same ways plus hostile names,
   trial counts, ``offline.random_planner`` blocks, condition task paths (NUL bytes),
   executor addresses and condition overrides; each runs ``tddp experiment FILE --check``.
+- ``cli`` and ``runtime``: hostile arguments, output paths and damaged databases, and
+  faulty plugins during ``tddp learn`` (bench/fuzz_commands.py). A refused command must
+  leave its database's bytes as they were, and a runtime case's database must stay
+  consistent; column ``touched-or-inconsistent`` counts those that did not.
 
 Each case runs in a forked child (the parent imports tddp once) with ``RLIMIT_AS`` at
 3 GB; the parent kills it at 20 s. Outcomes: ``valid`` (exit 0), ``refused`` (exit 1 or 2
@@ -29,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
 import os
 import re
@@ -45,6 +51,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
+import fuzz_commands  # noqa: E402
 from _table import RESULTS, report  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -403,6 +410,60 @@ def run_case(family: str, text: str, work: Path) -> dict:
     return result
 
 
+def command_families(args, rng, scratch: Path, kept: Path, details: list) -> list[list]:
+    """The ``cli`` and ``runtime`` families (bench/fuzz_commands.py): one row each."""
+    bases = fuzz_commands.bases(scratch)
+    rows = []
+    for family, count in (("cli", args.cli), ("runtime", args.runtime)):
+        tally = {k: 0 for k in ("valid", "refused", "traceback", "over-limit", "signal")}
+        spoiled = 0
+        slowest = largest = 0.0
+        kinds: dict[str, int] = {}
+        for i in range(count):
+            work = scratch / f"{family}-{i}"
+            work.mkdir()
+            if family == "cli":
+                label, commands, guard, check = fuzz_commands.cli_case(rng, i, work, bases)
+            else:
+                label, commands, guard, check = fuzz_commands.runtime_case(rng, i, work)
+            before = guard.read_bytes() if guard is not None and guard.exists() else None
+            log = work / "log.txt"
+            order = ["valid", "refused", "over-limit", "signal", "traceback"]
+            worst = "valid"
+            for argv in commands:
+                result = run(argv, log, work)
+                worst = max(worst, result["outcome"], key=order.index)
+                slowest = max(slowest, result["seconds"])
+                largest = max(largest, result["rss_mb"])
+            tally[worst] += 1
+            kind = ":".join(label.split(":")[:2])
+            kinds[kind] = kinds.get(kind, 0) + 1
+            # A refused command leaves the database it was given as it was.
+            touched = worst == "refused" and before is not None and guard.read_bytes() != before
+            broken = check is not None and not fuzz_commands.consistent(check)
+            spoiled += touched or broken
+            output = log.read_text(errors="replace") if log.exists() else ""
+            tail = output.strip().splitlines()[-1][:300] if output.strip() else ""
+            if worst not in ("valid", "refused") or touched or broken:
+                kept.mkdir(parents=True, exist_ok=True)
+                (kept / f"{family}-{i}.txt").write_text(
+                    f"{label}\n{json.dumps(commands)}\n\n{output}", errors="replace"
+                )
+                why = "touched" if touched else ("inconsistent" if broken else worst)
+                details.append({"case": f"{family}-{i}", "label": label, "outcome": why,
+                                "tail": tail})  # fmt: skip
+                print(f"  {family}-{i} {why} ({label[:80]}): {tail}")
+            shutil.rmtree(work, ignore_errors=True)
+        rows.append(
+            [family, count, tally["valid"], tally["refused"], tally["traceback"],
+             tally["over-limit"], tally["signal"], "-", "-", "-", spoiled, round(slowest, 2),
+             round(largest, 1)]
+        )  # fmt: skip
+        print(f"{family} cases by kind: {dict(sorted(kinds.items()))}")
+        details.append({"family": family, "kinds": kinds})
+    return rows
+
+
 def _simulated(path: Path) -> bool:
     try:
         data = yaml.safe_load(path.read_text())
@@ -427,6 +488,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", type=int, default=1000, help="Mutated task files.")
     parser.add_argument("--experiments", type=int, default=200, help="Mutated experiments.")
+    parser.add_argument("--cli", type=int, default=200, help="Command-line and database cases.")
+    parser.add_argument("--runtime", type=int, default=60, help="Runtime plugin faults.")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--name", default="fuzz", help="Results: bench/results/NAME.json.")
     args = parser.parse_args()
@@ -464,12 +527,14 @@ def main() -> None:
                 shutil.rmtree(work, ignore_errors=True)
             rows.append(
                 [family, count, tally["valid"], tally["refused"], tally["traceback"],
-                 tally["over-limit"], tally["signal"], learned, learn_refused, unlocated,
+                 tally["over-limit"], tally["signal"], learned, learn_refused, unlocated, "-",
                  round(slowest, 2), round(largest, 1)]
             )  # fmt: skip
+        if args.cli or args.runtime:
+            rows += command_families(args, rng, Path(scratch), kept, details)
     columns = ["family", "tried", "valid", "refused", "traceback", "over-limit", "signal",
-               "learn-ran", "learn-refused", "refused-unlocated", "slowest-s",
-               "peak-rss-MB"]  # fmt: skip
+               "learn-ran", "learn-refused", "refused-unlocated", "touched-or-inconsistent",
+               "slowest-s", "peak-rss-MB"]  # fmt: skip
     clean = [r[2] + r[3] for r in rows]  # valid or refused
     print(f"clean (valid or refused): {dict(zip([r[0] for r in rows], clean, strict=True))}")
     report(
@@ -478,7 +543,7 @@ def main() -> None:
         rows,
         {"seed": args.seed, "limits": {"seconds": SECONDS, "bytes": MEMORY}, "cases": details},
     )
-    if any(r[4] or r[5] or r[6] for r in rows):
+    if any(r[4] or r[5] or r[6] or (r[10] not in ("-", 0)) for r in rows):
         sys.exit(1)
 
 

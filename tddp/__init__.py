@@ -13,6 +13,7 @@ from tddp.core.errors import (
     EpisodeFailure,
     GraphError,
     PluginError,
+    PluginFault,
     TddpError,
     ValidationError,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "Environment",
     "environment",
     "EpisodeFailure",
+    "PluginFault",
     "Evaluation",
     "EvaluationSpec",
     "executor",

@@ -119,7 +119,16 @@ def _load_plugins(modules: list[str] | None) -> None:
 
 
 def _fail(error: Exception) -> None:
-    if isinstance(error, ValidationError):
+    if isinstance(error, OSError):
+        # A path that is a directory, a file, missing or not writable: say which and why.
+        where = error.filename if error.filename is not None else "?"
+        why = error.strerror or str(error)
+        if isinstance(error, FileExistsError | NotADirectoryError):
+            why += " (a file is where a directory is needed; pass a directory path)"
+        elif isinstance(error, IsADirectoryError):
+            why += " (a directory is where a file is needed; pass a file path)"
+        print(f"error: {where}: {why}", file=sys.stderr)
+    elif isinstance(error, ValidationError):
         for problem in error.problems[:20]:
             print(problem, file=sys.stderr)
         if len(error.problems) > 20:
@@ -158,7 +167,7 @@ def validate(
                         f"environment {task.spec.environment['plugin']!r}: {error}",
                     )
                 ) from None
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     _console().print(
         f"{path}: valid task {task.name!r} — {len(task.graph.stages)} stages, "
@@ -176,7 +185,7 @@ def plugins(plugins: list[str] = PluginsOption):
     """
     try:
         _load_plugins(plugins)
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     table = Table("kind", "name", "from", "description")
     for entry in registry.entries():
@@ -189,6 +198,35 @@ def _json_arg(text: str, what: str):
         return json.loads(text)
     except json.JSONDecodeError as error:
         raise TddpError(f"{what} is not valid JSON: {error.msg} at column {error.colno}") from None
+    except RecursionError:
+        raise TddpError(f"{what} is nested too deeply to be a state") from None
+
+
+def _state_arg(value, what: str):
+    """A state as JSON: ``{dimension: number}`` or ``[number, ...]``, every number finite."""
+    if isinstance(value, dict):
+        items = list(value.items())
+    elif isinstance(value, list):
+        items = list(enumerate(value))
+    else:
+        raise TddpError(
+            f"{what} must be a JSON object {{dimension: number}} or a list of numbers, "
+            f"got {json.dumps(value)[:80]}"
+        )
+    for key, entry in items:
+        if isinstance(entry, bool) or not isinstance(entry, int | float):
+            raise TddpError(f"{what}: {key!r} must be a number, got {json.dumps(entry)[:80]}")
+        if not math.isfinite(entry):
+            raise TddpError(f"{what}: {key!r} must be finite, got {entry}")
+    return value
+
+
+def _observed_arg(value) -> dict:
+    if not isinstance(value, dict):
+        raise TddpError(
+            "--observed must be a JSON object {stage: state}, got " + json.dumps(value)[:80]
+        )
+    return {stage: _state_arg(state, f"--observed[{stage!r}]") for stage, state in value.items()}
 
 
 @app.command()
@@ -202,7 +240,10 @@ def plan(
     db: Path | None = typer.Option(
         None, "--db", help="Episode database to plan with (models learned from it)."
     ),
-    seed: int = typer.Option(0, help="Random seed of the planner."),
+    seed: int = typer.Option(0, min=0, help="Random seed of the planner."),
+    reuse_db: bool = typer.Option(
+        False, "--reuse-db", help="Use a database written by another task definition."
+    ),
     plugins: list[str] = PluginsOption,
 ):
     """Plan the actions of a stage and every later stage; print the plan as JSON.
@@ -210,29 +251,24 @@ def plan(
     Example: tddp plan slide.yaml --stage start --state '{"x": 0.6}' --db runs/slide.sqlite
     """
     try:
+        given = _state_arg(_json_arg(state, "--state"), "--state")
+        others = _observed_arg(_json_arg(observed, "--observed"))
         task = _load(path, plugins)
         database = None
         if db is not None:
             from tddp.core.learning import open_database, warm_start
 
-            database = open_database(task, db, reuse=True, must_exist=True)
+            database = open_database(task, db, reuse=reuse_db, must_exist=True)
             warm_start(task, database)
-        known = _json_arg(state, "--state")
-        outside = task.outside_bounds(stage, known)
+        outside = task.outside_bounds(stage, given)
         if outside:
             print(
                 f"warning: --state of stage {stage!r} lies outside the task's bounds "
                 f"({'; '.join(outside)}); the models extrapolate there",
                 file=sys.stderr,
             )
-        result = task.plan(
-            stage,
-            known,
-            database=database,
-            observed=_json_arg(observed, "--observed"),
-            seed=seed,
-        )
-    except TddpError as error:
+        result = task.plan(stage, given, database=database, observed=others, seed=seed)
+    except (TddpError, OSError) as error:
         _fail(error)
     print(
         json.dumps(
@@ -256,9 +292,9 @@ def plan(
 @app.command()
 def learn(
     path: Path = typer.Argument(..., help="Task file (YAML)."),
-    episodes: int = typer.Option(..., "--episodes", "-n", help="Episodes in the run."),
+    episodes: int = typer.Option(..., "--episodes", "-n", min=0, help="Episodes in the run."),
     db: Path = typer.Option(..., "--db", help="Episode database; resumed when it exists."),
-    seed: int = typer.Option(0, help="Root seed of the run."),
+    seed: int = typer.Option(0, min=0, help="Root seed of the run."),
     reuse_db: bool = typer.Option(
         False, "--reuse-db", help="Use a database written by another task definition."
     ),
@@ -266,6 +302,12 @@ def learn(
         None,
         "--warm-start",
         help="Train the models first on this database's samples (may be repeated).",
+    ),
+    max_failures: int = typer.Option(
+        10,
+        "--max-failures",
+        min=0,
+        help="Stop after this many failed episodes in a row (0: never).",
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     plugins: list[str] = PluginsOption,
@@ -286,8 +328,9 @@ def learn(
             reuse=reuse_db,
             warm=warm_start or None,
             progress=False if quiet else None,
+            max_failures=max_failures or None,
         )
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     failed = sum(e.status == "failed" for e in result.episodes)
     summary = f"{db}: {len(result.episodes)} episodes run, {result.skipped} already done"
@@ -327,19 +370,25 @@ def export(
     Example: tddp export runs/slide.sqlite --csv runs/slide-csv --json runs/slide.json
     """
     from tddp.core.database import Database
+    from tddp.core.database.export import check_csv_directory, check_json_path
 
     if csv is None and json_path is None:
         _fail(TddpError("give --csv DIR and/or --json FILE"))
     try:
         if not db.exists():
             raise TddpError(f"{db}: no such database")
+        # Output paths first: a refused export does not even open the database.
+        if csv is not None:
+            check_csv_directory(csv)
+        if json_path is not None:
+            check_json_path(json_path)
         with Database(db, readonly=True) as database:
             written = []
             if csv is not None:
                 written += database.export_csv(csv)
             if json_path is not None:
                 written.append(database.export_json(json_path))
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     for path in written:
         print(path)
@@ -358,7 +407,7 @@ def new_task(
 
     try:
         paths = write(name, directory)
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     for path in paths:
         print(path)
@@ -385,7 +434,7 @@ def suite_list(plugins: list[str] = PluginsOption):
             for variant, source in suites.variants(name).items():
                 task = load_task(source)
                 table.add_row(name, variant, task.name, task.spec.description, origin)
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     _console().print(table)
 
@@ -394,13 +443,13 @@ def suite_list(plugins: list[str] = PluginsOption):
 def suite_run(
     name: str = typer.Argument(..., help="Suite name, e.g. pouring."),
     variant: list[str] = typer.Argument(None, help="Variants to run (default: all)."),
-    episodes: int = typer.Option(20, "--episodes", "-n", help="Episodes per variant."),
+    episodes: int = typer.Option(20, "--episodes", "-n", min=0, help="Episodes per variant."),
     out: Path = typer.Option(
         Path("runs/suite"),
         "--out",
         help="Folder for the databases (one per variant; resumed when present).",
     ),
-    seed: int = typer.Option(0, help="Root seed of every run."),
+    seed: int = typer.Option(0, min=0, help="Root seed of every run."),
     plugins: list[str] = PluginsOption,
 ):
     """A short learning run of each variant, then a summary table.
@@ -431,7 +480,7 @@ def suite_run(
             print(f"{name}/{key}: {episodes} episodes", file=sys.stderr)
             run(task, episodes, out / name / f"{key}.sqlite", seed, progress=None)
             rows.append((key, _rewards(out / name / f"{key}.sqlite"), time.perf_counter() - began))
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     table = Table(
         "variant",
@@ -526,7 +575,7 @@ def experiment(
             progress=False if quiet else None,
         )
         written = plot_results(directory) if plot and not report.failed else []
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     print(
         f"{directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
@@ -618,7 +667,7 @@ def plot_command(
         _load_plugins(plugins)
         surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
         written = plot_results(directory, out, surface=surface or None)
-    except TddpError as error:
+    except (TddpError, OSError) as error:
         _fail(error)
     for figure in written:
         print(figure)

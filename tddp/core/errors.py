@@ -37,3 +37,17 @@ class EpisodeFailure(TddpError):
 
 class DatabaseError(TddpError):
     """The episode database cannot be opened or written as asked."""
+
+
+class PluginFault(EpisodeFailure):
+    """A plugin raised, or returned something unusable, while it was asked for something.
+
+    ``kind`` (model, reward, planner, environment), ``plugin`` (its registered name) and
+    ``where`` (the stage or process it served) say whose fault it is; ``reason`` says all
+    three and the plugin's own message. During an episode it is recorded as a failed
+    episode, like any [`EpisodeFailure`][tddp.EpisodeFailure].
+    """
+
+    def __init__(self, kind: str, plugin: str, where: str, message: str):
+        self.kind, self.plugin, self.where = kind, plugin, where
+        super().__init__(f"{kind} plugin {plugin!r} at {where}: {message}")

@@ -26,6 +26,7 @@ import numpy as np
 from tddp.core import layout
 from tddp.core.errors import TddpError
 from tddp.core.expectation import Expansion, expand, moments
+from tddp.core.faults import blamed
 from tddp.core.graph import Graph, StageInfo
 
 
@@ -169,14 +170,16 @@ def forward(
         ctx = process.context
         mean_in = process.assemble(means, acts, batch)
         cov_in = process.assemble_covariance(covs, batch)
-        mean_out, cov_out, jac = process.model.predict(mean_in, cov_in)
-        means[process.output] = np.asarray(mean_out, float).reshape(batch, ctx.output_dim)
-        covs[process.output] = np.asarray(cov_out, float).reshape(
-            batch, ctx.output_dim, ctx.output_dim
-        )
-        rollout.jacobians[process.index] = np.asarray(jac, float).reshape(
-            batch, ctx.output_dim, ctx.input_dim
-        )
+        with blamed("model", process.model, f"process {ctx.name}"):
+            # A None, scalar or wrongly shaped return fails here, in the model's name.
+            mean_out, cov_out, jac = process.model.predict(mean_in, cov_in)
+            means[process.output] = np.asarray(mean_out, float).reshape(batch, ctx.output_dim)
+            covs[process.output] = np.asarray(cov_out, float).reshape(
+                batch, ctx.output_dim, ctx.output_dim
+            )
+            rollout.jacobians[process.index] = np.asarray(jac, float).reshape(
+                batch, ctx.output_dim, ctx.input_dim
+            )
         rollout.processes.append(process.index)
         rollout.stages.append(process.output)
     _probabilities(graph, rollout, {start} | targets, batch)
@@ -228,7 +231,9 @@ def evaluate(
     # ∂J/∂p per bifurcating stage (B, branches): each term times its other factors.
     dprob = {name: np.zeros_like(p) for name, p in rollout.probabilities.items()}
     for name in rollout.stages:
-        result = criterion.terms(graph.stages[name], rollout.means[name], rollout.covs[name])
+        info = graph.stages[name]
+        with blamed("reward", info.reward, f"stage {name!r}"):
+            result = criterion.terms(info, rollout.means[name], rollout.covs[name])
         if result is None:
             continue
         term, grad, er, var = result

@@ -78,16 +78,33 @@ def expand(reward, mean: np.ndarray, cov: np.ndarray | None = None) -> Expansion
     """
     if hasattr(reward, "expansion"):
         value, gradient, hessian = reward.expansion(mean)
-        return Expansion(
+        out = Expansion(
             np.asarray(value, float), np.asarray(gradient, float), np.asarray(hessian, float)
         )
-    if hasattr(reward, "gradient") and hasattr(reward, "hessian"):
-        return Expansion(
+    elif hasattr(reward, "gradient") and hasattr(reward, "hessian"):
+        out = Expansion(
             np.asarray(reward.value(mean), float),
             np.asarray(reward.gradient(mean), float),
             np.asarray(reward.hessian(mean), float),
         )
-    return numeric_expansion(reward.value, mean, numeric_steps(mean, cov))
+    else:
+        out = numeric_expansion(reward.value, mean, numeric_steps(mean, cov))
+    return _checked(out, mean.shape)
+
+
+def _checked(expansion: Expansion, shape: tuple[int, int]) -> Expansion:
+    # A reward returning the wrong shape would otherwise broadcast into a wrong E[R].
+    batch, dim = shape
+    for name, got, want in (
+        ("value", expansion.value, (batch,)),
+        ("gradient", expansion.gradient, (batch, dim)),
+        ("hessian", expansion.hessian, (batch, dim, dim)),
+    ):
+        if got.shape != want:
+            raise ValueError(
+                f"its {name} has shape {got.shape} for a batch of {batch}; expected {want}"
+            )
+    return expansion
 
 
 def moments(expansion: Expansion, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

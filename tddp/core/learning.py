@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,11 +20,15 @@ import numpy as np
 
 from tddp.core import layout
 from tddp.core.database import Database
-from tddp.core.errors import EpisodeFailure, TddpError
+from tddp.core.errors import EpisodeFailure, PluginFault, TddpError
+from tddp.core.faults import blamed
 from tddp.core.task import Task
 from tddp.reporting import EpisodeCallback, EpisodeProgress, mode_of
 
 log = logging.getLogger("tddp.learn")
+
+#: Failed episodes in a row after which a run stops (a plugin that always fails).
+MAX_FAILURES = 10
 
 
 @dataclass
@@ -107,7 +111,8 @@ def warm_start(task: Task, database: Database) -> int:
                 f"and {outputs.shape[1]} outputs; this task expects {ctx.input_dim} and "
                 f"{ctx.output_dim}"
             )
-        process.model.update(inputs, outputs)
+        with blamed("model", process.model, f"process {ctx.name} (warm start)"):
+            process.model.update(inputs, outputs)
         added += len(inputs)
     for name, info in task.graph.branchings.items():
         if info.selection or not getattr(info.model, "learned", False):
@@ -131,7 +136,12 @@ def _stage_rewards(task: Task, states: Mapping[str, np.ndarray]) -> dict[str, fl
     for name, state in states.items():
         reward = task.graph.stages[name].reward
         if reward is not None:
-            out[name] = float(np.asarray(reward.value(state[None]), float).reshape(-1)[0])
+            with blamed("reward", reward, f"stage {name!r}"):
+                value = np.asarray(reward.value(state[None]), float).reshape(-1)
+                if value.shape != (1,) or not math.isfinite(value[0]):
+                    # SQLite would store a NaN total as NULL: a done episode without reward.
+                    raise ValueError(f"value() of one state returned {value.tolist()}")
+            out[name] = float(value[0])
     return out
 
 
@@ -164,8 +174,12 @@ def run_episode(
     status, reason = "done", None
     selected: dict[str, str] = {}
     selecting = {s for s, info in graph.branchings.items() if info.selection}
+    rewards: dict[str, float] = {}
+    carried = None
     try:
-        states.update(_checked(env.reset(env_seed), graph, "reset"))
+        with blamed("environment", env, "reset"):
+            observed = env.reset(env_seed)
+        states.update(_checked(observed, graph, "reset"))
         while True:
             pending = [
                 s
@@ -192,7 +206,9 @@ def run_episode(
             if graph.stages[stage].action_dim:
                 action = task.action_vector(stage, plan.actions[stage])
                 actions[stage] = action
-                states.update(_checked(env.step(stage, action), graph, f"step({stage})"))
+                with blamed("environment", env, f"step({stage})"):
+                    observed = env.step(stage, action)
+                states.update(_checked(observed, graph, f"step({stage})"))
             if stage in selecting:
                 selected[stage] = plan.selections[stage]
                 states.update(
@@ -202,24 +218,13 @@ def run_episode(
         missing = [s for s in graph.order if s not in states and s not in skipped]
         if missing:
             raise EpisodeFailure(f"the episode ended without observing {missing}")
+        rewards = _stage_rewards(task, states)
     except EpisodeFailure as failure:
         status, reason = "failed", failure.reason
-    rewards = _stage_rewards(task, states)
-    total = float(sum(rewards.values())) if status == "done" else None
-    if record is not None and episode_id is not None:
-        carried = getattr(planner if planner is not None else task.planner(), "state", None)
-        if carried is not None:
-            record.record_state(episode_id, "planner", carried())
-        for name in graph.order:
-            if name in states:
-                record.record_observation(
-                    episode_id, name, states[name], actions.get(name), rewards.get(name)
-                )
-        for name, skill in selected.items():
-            record.record_branch(episode_id, name, "selection", [skill])
-        for name, taken in _bifurcation_outcomes(graph, states, actions, status).items():
-            record.record_branch(episode_id, name, "bifurcation", taken)
-        record.finish_episode(episode_id, status, reason=reason, total_reward=total)
+        # The rewards of what was observed are kept where they can be computed.
+        rewards = _safe_rewards(task, states)
+    # The models learn before the episode is recorded, so that an update a model refuses
+    # is recorded as the episode's failure (a resumed run's warm start then meets it too).
     for process in graph.processes:
         if (
             update
@@ -231,12 +236,43 @@ def run_episode(
             )
         ):
             x = process.assemble(states, actions, batch=1)
-            process.model.update(x, states[process.output][None])
-    for name, taken in _bifurcation_outcomes(graph, states, actions, status).items():
+            try:
+                with blamed("model", process.model, f"process {process.context.name} (update)"):
+                    process.model.update(x, states[process.output][None])
+            except EpisodeFailure as failure:
+                status, reason = "failed", failure.reason
+    outcomes = _bifurcation_outcomes(graph, states, actions, status)
+    for name, taken in outcomes.items():
         info = graph.branchings[name]
         if update and getattr(info.model, "learned", False):
             x = layout.assemble(info.state_slices, info.action_slices, states, actions, 1)
-            info.model.update(x, np.array([[float(b in taken) for b in info.branches]]))
+            try:
+                with blamed("model", info.model, f"bifurcation {name!r} (update)"):
+                    info.model.update(x, np.array([[float(b in taken) for b in info.branches]]))
+            except EpisodeFailure as failure:
+                status, reason = "failed", failure.reason
+    if record is not None and episode_id is not None:
+        active = planner if planner is not None else task.planner()
+        if getattr(active, "state", None) is not None:
+            try:
+                with blamed("planner", active, "state()"):
+                    carried = _state_arrays(active.state())
+            except EpisodeFailure as failure:
+                status, reason, carried = "failed", failure.reason, None
+    total = float(sum(rewards.values())) if status == "done" else None
+    if record is not None and episode_id is not None:
+        if carried is not None:
+            record.record_state(episode_id, "planner", carried)
+        for name in graph.order:
+            if name in states:
+                record.record_observation(
+                    episode_id, name, states[name], actions.get(name), rewards.get(name)
+                )
+        for name, skill in selected.items():
+            record.record_branch(episode_id, name, "selection", [skill])
+        for name, taken in outcomes.items():
+            record.record_branch(episode_id, name, "bifurcation", taken)
+        record.finish_episode(episode_id, status, reason=reason, total_reward=total)
     return EpisodeResult(
         index, env_seed, status, total, reason, time.perf_counter() - began, plan_seconds
     )
@@ -244,9 +280,13 @@ def run_episode(
 
 def _select(env, stage: str, skill: str) -> dict[str, np.ndarray]:
     try:
-        return env.select(stage, skill)
-    except NotImplementedError as error:
-        raise TddpError(str(error)) from None
+        with blamed("environment", env, f"select({stage})"):
+            return env.select(stage, skill)
+    except PluginFault as fault:
+        if isinstance(fault.__cause__, NotImplementedError):
+            # An environment without skills for a task with selections: the run's error.
+            raise TddpError(str(fault.__cause__)) from None
+        raise
 
 
 def _not_taken(graph, states, selected) -> set[str]:
@@ -278,11 +318,44 @@ def _bifurcation_outcomes(graph, states, actions, status: str) -> dict[str, list
     return out
 
 
+def _state_arrays(state) -> dict[str, np.ndarray] | None:
+    """A planner's ``state()`` as {name: numeric array}; anything else is the planner's fault."""
+    if state is None:
+        return None
+    if not isinstance(state, Mapping):
+        raise TypeError(f"state() returned {type(state).__name__}, not {{name: array}}")
+    arrays = {str(key): np.asarray(value) for key, value in state.items()}
+    for key, array in arrays.items():
+        if array.dtype.kind not in "biuf":  # objects would need pickle, which tddp never uses
+            raise TypeError(f"state() entry {key!r} is not numeric (dtype {array.dtype})")
+    return arrays
+
+
+def _safe_rewards(task: Task, states: Mapping[str, np.ndarray]) -> dict[str, float]:
+    try:
+        return _stage_rewards(task, states)
+    except EpisodeFailure:
+        return {}
+
+
 def _checked(observed, graph, where: str) -> dict[str, np.ndarray]:
+    if not isinstance(observed, Mapping):
+        raise EpisodeFailure(
+            f"environment {where} returned {type(observed).__name__}, "
+            "not a mapping {stage: state}"
+        )
     out = {}
-    for name, state in dict(observed).items():
-        info = graph.check_stage(name)
-        vector = np.asarray(state, float).reshape(-1)
+    for name, state in observed.items():
+        if not isinstance(name, str) or name not in graph.stages:
+            raise EpisodeFailure(f"environment {where} returned an unknown stage {name!r}")
+        info = graph.stages[name]
+        try:
+            vector = np.asarray(state, float).reshape(-1)
+        except (TypeError, ValueError):
+            raise EpisodeFailure(
+                f"environment {where} returned a state of stage {name!r} that is not a "
+                f"vector of numbers: {str(state)[:200]}"
+            ) from None
         if vector.shape != (info.dim,):
             raise EpisodeFailure(
                 f"{where} returned {vector.size} values for stage {name!r}, "
@@ -307,6 +380,7 @@ def learn(
     planner=None,
     progress: bool | None = None,
     callback: Callable[[EpisodeResult], None] | None = None,
+    max_failures: int | None = MAX_FAILURES,
 ) -> Result:
     """Run episodes ``0 .. episodes-1`` of a run, skipping those already in ``database``.
 
@@ -315,6 +389,8 @@ def learn(
             paper's Fig. 7 plans with models learned beforehand).
         progress: ``True`` a rich progress bar, ``False`` nothing, ``None`` (default) the
             bar when stderr is a terminal and plain log lines otherwise.
+        max_failures: failed episodes in a row after which the run stops with a
+            [`TddpError`][tddp.TddpError] (see `run_episodes`); ``None`` never stops.
     """
     if episodes < 0:
         raise TddpError(f"episodes must be >= 0, got {episodes}")
@@ -327,32 +403,37 @@ def learn(
             finally:
                 if other_db is not other:
                     other_db.close()
-        return _learn(task, episodes, db, seed, planner, progress, callback, database)
+        return _learn(task, episodes, db, seed, planner, progress, callback, database, max_failures)
     finally:
         if db is not database:  # opened here from a path: closed here
             db.close()
 
 
-def _learn(task, episodes, db, seed, planner, progress, callback, given) -> Result:
+def _learn(task, episodes, db, seed, planner, progress, callback, given, max_failures) -> Result:
     warm_start(task, db)
     finished = db.done_indices()
     _check_seed(db, seed)
-    todo = [i for i in range(episodes) if i not in finished]
-    result = Result(skipped=episodes - len(todo), database=str(getattr(db, "path", given)))
-    if not todo:
+    # Lazily: a huge episode count costs nothing before its episodes run.
+    skipped = sum(1 for i in finished if 0 <= i < episodes)
+    todo = (i for i in range(episodes) if i not in finished)
+    result = Result(skipped=skipped, database=str(getattr(db, "path", given)))
+    if skipped == episodes:
         log.warning(result.note)
         return result
     planner = planner or task.planner()
     carried = db.latest_state("planner")
     if carried is not None and hasattr(planner, "restore"):
-        planner.restore(carried)
+        with blamed("planner", planner, f"restore from {db.path}"):
+            planner.restore(carried)
     recent = [row.total_reward for row in db.episodes("done")]
     bar = EpisodeProgress(episodes, result.skipped, mode_of(progress), recent)
     hooks: list[EpisodeCallback] = [bar]
     if callback is not None:
         hooks.append(_FunctionCallback(callback))
     with bar:
-        result.episodes = run_episodes(task, todo, seed, db, planner=planner, callbacks=hooks)
+        result.episodes = run_episodes(
+            task, todo, seed, db, planner=planner, callbacks=hooks, max_failures=max_failures
+        )
     return result
 
 
@@ -381,7 +462,7 @@ class _FunctionCallback:
 
 def run_episodes(
     task: Task,
-    indices: Sequence[int],
+    indices: Iterable[int],
     seed: int,
     record: Database,
     *,
@@ -390,6 +471,7 @@ def run_episodes(
     stored_index: Callable[[int], int] | None = None,
     update: bool = True,
     callbacks: Sequence[EpisodeCallback] = (),
+    max_failures: int | None = MAX_FAILURES,
 ) -> list[EpisodeResult]:
     """The episode runner: episodes ``indices`` of a run, each begun, run and recorded.
 
@@ -406,13 +488,19 @@ def run_episodes(
         stored_index: the index an episode is recorded under (default its own index).
         update: whether the learned models learn from each episode.
         callbacks: objects whose ``on_episode(outcome)`` is called after every episode.
+        max_failures: after this many failed episodes in a row the run stops with a
+            [`TddpError`][tddp.TddpError] naming the last reason (every episode so far is
+            recorded; a resumed run redoes none of them); ``None`` never stops.
 
     Returns:
         One `EpisodeResult` per index, in order.
     """
+    if max_failures is not None and max_failures < 1:
+        raise TddpError(f"max_failures must be >= 1 or None, got {max_failures}")
     planner = planner or task.planner()
     env = task.environment()
     outcomes = []
+    streak = 0
     try:
         for index in indices:
             stored = index if stored_index is None else stored_index(index)
@@ -431,6 +519,12 @@ def run_episodes(
             outcomes.append(outcome)
             for callback in callbacks:
                 callback.on_episode(outcome)
+            streak = streak + 1 if outcome.status == "failed" else 0
+            if max_failures is not None and streak >= max_failures:
+                raise TddpError(
+                    f"stopped after {streak} failed episodes in a row (the limit, max_failures="
+                    f"{max_failures}); the last, episode {outcome.index}: {outcome.reason}"
+                )
     finally:
         env.close()
     return outcomes

@@ -22,6 +22,7 @@ from tddp.core.evaluation import (
     Criterion,
     ExpectedReward,
 )
+from tddp.core.faults import blamed
 from tddp.core.graph import Graph, build_graph
 from tddp.core.loader import LineMap, pydantic_problems, read_yaml, require_mapping
 from tddp.core.problem import Belief, Plan, Problem
@@ -333,8 +334,7 @@ class Task:
         plan.planner = plan.planner or name
         return plan
 
-    @staticmethod
-    def _plan_one(problem: Problem, planner, database, rng) -> Plan:
+    def _plan_one(self, problem: Problem, planner, database, rng) -> Plan:
         if problem.dim == 0:
             value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
             return problem.to_plan(np.zeros(0), value)
@@ -346,7 +346,18 @@ class Task:
                 fallback=f"the learned model of {', '.join(problem.unready())} cannot predict "
                 "yet (too few samples); the actions are uniform random within their bounds",
             )
-        plan = planner.plan(problem, database, rng)
+        stage = problem.stage
+        with blamed("planner", planner, f"stage {stage!r}"):
+            plan = planner.plan(problem, database, rng)
+            if not isinstance(plan, Plan):
+                raise TypeError(f"plan() returned {type(plan).__name__}, not a tddp.Plan")
+            # An action missing, of the wrong size or not finite fails here, in the
+            # planner's name, rather than later in the environment or the database.
+            if self.graph.stages[stage].action_dim and stage not in plan.actions:
+                raise TypeError(f"the plan has no action for stage {stage!r}")
+            for name, action in plan.actions.items():
+                if not np.all(np.isfinite(self.action_vector(name, action))):
+                    raise ValueError(f"the action of stage {name!r} is not finite: {action}")
         plan.selections = dict(problem.selections)
         return plan
 

@@ -12,7 +12,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Self
 
-from tddp.core.database.schema import SCHEMA, SCHEMA_VERSION, SQLITE_HEADER, TABLES
+from tddp.core.database.schema import (
+    CONTENT_CHECKS,
+    SCHEMA,
+    SCHEMA_VERSION,
+    SQLITE_HEADER,
+    TABLES,
+)
 from tddp.core.errors import DatabaseError
 
 
@@ -24,6 +30,7 @@ class Connection:
     timeout: float
     _connection: sqlite3.Connection | None
     _buffers: dict  # episode id -> what it recorded so far (cleared on close)
+    _wal_pending: bool = False
 
     # -- opening ---------------------------------------------------------------------------
 
@@ -80,8 +87,11 @@ class Connection:
             return sqlite3.connect(uri, uri=True, timeout=self.timeout, isolation_level=None)
 
     def _prepare(self, task_name: str | None, task_hash: str | None, reuse: bool) -> None:
+        created = False
         with self._translated("opening it"):
             tables = self._tables()
+            if tables and not self.readonly:
+                self._check_integrity()
             if not tables:
                 if self.readonly:
                     raise DatabaseError(
@@ -90,6 +100,7 @@ class Connection:
                     )
                 self._create_schema(task_name, task_hash)
                 tables = self._tables()
+                created = True
             if "meta" not in tables:
                 raise DatabaseError(
                     f"{self.path} is an SQLite database but not a tddp database (it has tables "
@@ -103,6 +114,8 @@ class Connection:
                     f"{self.path} lacks the tables {sorted(missing)} of schema version "
                     f"{SCHEMA_VERSION}; the database is damaged."
                 )
+            if not self.readonly and not created:
+                self._check_contents()
             stored_name, stored_hash = meta.get("task_name"), meta.get("task_hash")
             if task_hash is not None and stored_hash is not None and task_hash != stored_hash:
                 if not reuse:
@@ -127,13 +140,57 @@ class Connection:
                 self._connection.execute("PRAGMA foreign_keys = ON")
                 # FULL: a committed episode survives a power cut too, at one fsync per episode.
                 self._connection.execute("PRAGMA synchronous = FULL")
-                mode = self._connection.execute("PRAGMA journal_mode = WAL").fetchone()[0]
-                if str(mode).lower() != "wal":
-                    warnings.warn(
-                        f"{self.path}: SQLite could not switch to WAL mode (it is in {mode!r} "
-                        "mode); readers will wait for writers.",
-                        stacklevel=3,
-                    )
+                # An existing file switches to WAL (which rewrites its header) only when
+                # something is first written, so that a run refused after opening it (a
+                # damaged row, another task's samples) leaves its bytes as they were.
+                self._wal_pending = True
+                if created:
+                    self._switch_to_wal()
+
+    def _switch_to_wal(self) -> None:
+        self._wal_pending = False
+        mode = self._connection.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+        if str(mode).lower() != "wal":
+            warnings.warn(
+                f"{self.path}: SQLite could not switch to WAL mode (it is in {mode!r} "
+                "mode); readers will wait for writers.",
+                stacklevel=4,
+            )
+
+    def _check_integrity(self) -> None:
+        """Refuse to write into a file SQLite finds damaged, before anything is written.
+
+        ``PRAGMA quick_check`` reads every page once (milliseconds per megabyte) but skips
+        the index-to-table cross checks of ``integrity_check``; it finds what a byte flip
+        in a page does.
+        """
+        rows = self._connection.execute("PRAGMA quick_check(5)").fetchall()
+        problems = [str(row[0]) for row in rows]
+        if problems != ["ok"]:
+            raise DatabaseError(
+                f"{self.path} is damaged (SQLite's quick_check: {'; '.join(problems)}); it was "
+                "left untouched and nothing will be added to it. Export what is readable with "
+                "`tddp export`, or pass another path."
+            )
+
+    def _check_contents(self) -> None:
+        """Refuse, before anything is written, rows whose types no tddp writes.
+
+        The readers check every value they read, but a run reads some rows only midway
+        (a planner reading a past episode), after it has begun writing; one SQL pass per
+        table over the column types and blob lengths (no blob is read) finds them first.
+        """
+        for table, where in CONTENT_CHECKS.items():
+            row = self._connection.execute(
+                f"SELECT rowid FROM {table} WHERE {where} LIMIT 1"
+            ).fetchone()
+            if row is not None:
+                raise DatabaseError(
+                    f"{self.path}: row {row[0]} of table {table!r} holds a value no tddp "
+                    "writes (a wrong type, or a vector blob of the wrong length); the "
+                    "database is damaged. It was left untouched; export what is readable "
+                    "with `tddp export`, or pass another path."
+                )
 
     def _tables(self) -> set[str]:
         rows = self._connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
@@ -235,6 +292,8 @@ class Connection:
         """``BEGIN IMMEDIATE`` ... ``COMMIT``; rolled back on any exception."""
         connection = self._db
         with self._translated(action):
+            if self._wal_pending:
+                self._switch_to_wal()
             connection.execute("BEGIN IMMEDIATE")
         try:
             yield connection

@@ -18,6 +18,7 @@ from tddp.core.database.records import (
     json_vector,
 )
 from tddp.core.database.schema import SCHEMA_VERSION
+from tddp.core.errors import DatabaseError
 from tddp.core.files import atomic_open
 
 if TYPE_CHECKING:
@@ -44,9 +45,35 @@ def records(
             database._db.execute("COMMIT")
 
 
+def check_csv_directory(directory) -> Path:
+    """``directory`` as a Path, or a DatabaseError when it cannot hold the CSV files."""
+    directory = Path(directory)
+    for parent in (directory, *directory.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise DatabaseError(
+                    f"cannot export CSV files into {directory}: {parent} is a file, not a "
+                    "directory. Pass a directory path."
+                )
+            break
+    return directory
+
+
+def check_json_path(path) -> Path:
+    """``path`` as a Path, or a DatabaseError when no JSON file can be written there."""
+    path = Path(path)
+    if path.is_dir():
+        raise DatabaseError(
+            f"cannot export JSON to {path}: it is a directory. Pass a file path such as "
+            f"{path / 'episodes.json'}."
+        )
+    check_csv_directory(path.parent)
+    return path
+
+
 def to_csv(database: Database, directory) -> list[Path]:
     """Write episodes.csv, observations.csv, plans.csv and branches.csv into ``directory``."""
-    directory = Path(directory)
+    directory = check_csv_directory(directory)
     directory.mkdir(parents=True, exist_ok=True)
     names = ("episodes.csv", "observations.csv", "plans.csv", "branches.csv")
     headers = (
@@ -83,12 +110,13 @@ def to_csv(database: Database, directory) -> list[Path]:
 
 def to_json(database: Database, path) -> Path:
     """Write every episode, with its observations, plans and branches, as one JSON document."""
-    path = Path(path)
+    path = check_json_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     episodes = []
     for row, observations, plans, branches in records(database):
         record = asdict(row)
         record["total_reward"] = json_number(row.total_reward)
+        record["started"], record["ended"] = json_number(row.started), json_number(row.ended)
         record["observations"] = [
             {
                 "stage": seen.stage,

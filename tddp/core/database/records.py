@@ -77,10 +77,77 @@ def encode(name: str, value: Any) -> tuple[int, bytes]:
     return array.shape[0], array.astype(VECTOR_DTYPE, copy=False).tobytes()
 
 
+def damaged(where: str, what: str) -> DatabaseError:
+    """The one error every reader raises for contents no tddp writes."""
+    return DatabaseError(
+        f"{where}: {what}; the database is damaged (export what is readable with "
+        "`tddp export`, or pass another path)"
+    )
+
+
+def _number(value: Any, where: str, name: str, optional: bool = True) -> float | None:
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise damaged(where, f"{name} is {value!r} ({type(value).__name__}), not a number")
+    return float(value)
+
+
+def _whole(value: Any, where: str, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise damaged(where, f"{name} is {value!r} ({type(value).__name__}), not an integer")
+    return value
+
+
+def _text(value: Any, where: str, name: str) -> str | None:
+    if value is not None and not isinstance(value, str):
+        raise damaged(where, f"{name} is {value!r} ({type(value).__name__}), not text")
+    return value
+
+
+def episode_row(row: tuple, path) -> EpisodeRow:
+    """An `EpisodeRow` from the columns of ``episodes``, every column's type checked."""
+    id_, index, task_name, task_hash, seed, status, reason, total, started, ended = row
+    where = f"{path}, episode id {id_!r}"
+    _whole(id_, where, "its id")
+    if status not in ("running", "done", "failed"):
+        raise damaged(where, f"its status is {status!r}")
+    return EpisodeRow(
+        id_,
+        _whole(index, where, "its index"),
+        _text(task_name, where, "its task name"),
+        _text(task_hash, where, "its task hash"),
+        _whole(seed, where, "its seed"),
+        status,
+        _text(reason, where, "its reason"),
+        _number(total, where, "its total_reward"),
+        _number(started, where, "its start time", optional=False),
+        _number(ended, where, "its end time"),
+    )
+
+
+def plan_row(row: tuple, where: str) -> PlanRow:
+    stage, planner, value, seconds, iterations = row
+    value = _number(value, where, "a plan's value")
+    return PlanRow(
+        _text(stage, where, "a plan's stage") or "",
+        _text(planner, where, "a plan's planner") or "",
+        math.nan if value is None else value,
+        _number(seconds, where, "a plan's seconds", optional=False),
+        _whole(iterations, where, "a plan's iterations"),
+    )
+
+
+def reward_of(value: Any, where: str) -> float | None:
+    return _number(value, where, "the reward")
+
+
 def decode(dim: int | None, blob: bytes | None, where: str) -> np.ndarray | None:
     if blob is None:
         return None
-    if dim is None or len(blob) != 8 * dim:
+    if not isinstance(blob, bytes):
+        raise damaged(where, f"a stored vector is {type(blob).__name__}, not a blob")
+    if isinstance(dim, bool) or not isinstance(dim, int) or dim < 0 or len(blob) != 8 * dim:
         raise DatabaseError(
             f"{where}: the stored vector has {len(blob)} bytes but dimension {dim}; "
             "the database is damaged"

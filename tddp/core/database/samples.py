@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tddp.core import layout
-from tddp.core.database.records import VECTOR_DTYPE
+from tddp.core.database.records import damaged, decode
 from tddp.core.errors import DatabaseError
 
 if TYPE_CHECKING:
@@ -66,8 +66,15 @@ def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
             "samples cannot be stacked"
         )
     (dim,) = dims
-    blob = b"".join(seen[stage][at + 1] for _, seen in complete)
-    return np.frombuffer(blob, dtype=VECTOR_DTYPE).astype(np.float64).reshape(-1, dim)
+    # Each vector is decoded (and checked) on its own: a damaged one is named, not reshaped.
+    vectors = []
+    for index, seen in complete:
+        where = f"{database.path}, episode {index}, stage {stage!r}"
+        vector = decode(seen[stage][at], seen[stage][at + 1], where)
+        if vector is None:
+            raise damaged(where, "a stored vector is missing")
+        vectors.append(vector)
+    return np.stack(vectors).reshape(len(complete), -1)
 
 
 def bifurcation_samples(
@@ -83,7 +90,7 @@ def bifurcation_samples(
         (stage,),
     )
     complete = [
-        (index, {stage: (sd, s, ad, a)}, json.loads(taken))
+        (index, {stage: (sd, s, ad, a)}, _taken(database, index, stage, taken))
         for index, sd, s, ad, a, taken in rows
         if not acting or a is not None
     ]
@@ -95,3 +102,16 @@ def bifurcation_samples(
         x = np.concatenate([x, _column(database, pairs, stage, 2)], axis=1)
     y = np.array([[float(b in taken) for b in branches] for _, _, taken in complete])
     return x, y
+
+
+def _taken(database, index: int, stage: str, taken) -> list:
+    try:
+        value = json.loads(taken)
+    except (TypeError, ValueError, RecursionError):
+        value = None
+    if not isinstance(value, list):
+        raise damaged(
+            f"{database.path}, episode {index}, stage {stage!r}",
+            f"the branches taken are {str(taken)[:80]!r}, not a JSON list",
+        )
+    return value

@@ -64,3 +64,32 @@ TABLES = {"meta", "episodes", "observations", "plans", "branches", "states"}
 EPISODE_COLUMNS = (
     "id, episode_index, task_name, task_hash, seed, status, reason, total_reward, started, ended"
 )
+
+
+_NUMBER = "IN ('integer', 'real')"
+_VECTOR = "typeof({v}) != 'blob' OR typeof({d}) != 'integer' OR length({v}) != 8 * {d}"
+#: Table -> a WHERE clause true for the rows holding a value no tddp writes.
+CONTENT_CHECKS = {
+    "episodes": (
+        "typeof(episode_index) != 'integer' OR typeof(seed) != 'integer' "
+        f"OR typeof(started) NOT {_NUMBER} "
+        f"OR (total_reward IS NOT NULL AND typeof(total_reward) NOT {_NUMBER}) "
+        f"OR (ended IS NOT NULL AND typeof(ended) NOT {_NUMBER}) "
+        "OR (reason IS NOT NULL AND typeof(reason) != 'text') "
+        "OR (task_name IS NOT NULL AND typeof(task_name) != 'text') "
+        "OR (task_hash IS NOT NULL AND typeof(task_hash) != 'text')"
+    ),
+    "observations": (
+        "typeof(stage) != 'text' OR "
+        + _VECTOR.format(v="state", d="state_dim")
+        + " OR (action IS NOT NULL AND ("
+        + _VECTOR.format(v="action", d="action_dim")
+        + f")) OR (reward IS NOT NULL AND typeof(reward) NOT {_NUMBER})"
+    ),
+    "plans": (
+        "typeof(stage) != 'text' OR typeof(planner) != 'text' "
+        f"OR (value IS NOT NULL AND typeof(value) NOT {_NUMBER}) "
+        f"OR typeof(seconds) NOT {_NUMBER} OR typeof(iterations) != 'integer'"
+    ),
+    "states": "typeof(data) != 'blob' OR typeof(name) != 'text'",
+}

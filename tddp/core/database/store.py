@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import sqlite3
 import time
 from collections.abc import Sequence
@@ -20,10 +19,14 @@ from tddp.core.database.records import (
     EpisodeRow,
     Observation,
     PlanRow,
+    damaged,
     decode,
     encode,
+    episode_row,
     integer,
+    plan_row,
     real,
+    reward_of,
 )
 from tddp.core.database.samples import bifurcation_samples, process_samples
 from tddp.core.database.schema import EPISODE_COLUMNS, FINISHED, STATUSES
@@ -201,8 +204,13 @@ class Database(Connection):
         )
         if not rows:
             return None
-        with np.load(io.BytesIO(rows[0][0]), allow_pickle=False) as data:
-            return {key: data[key] for key in data.files}
+        try:
+            with np.load(io.BytesIO(rows[0][0]), allow_pickle=False) as data:
+                return {key: data[key] for key in data.files}
+        except Exception as error:  # np.load raises many kinds for a garbage blob
+            raise damaged(
+                f"{self.path}, the state {name!r}", f"it is not a readable array file ({error})"
+            ) from None
 
     def record_branch(self, episode: int, stage: str, kind: str, taken: list[str]) -> None:
         """Buffer which successors of ``stage`` the episode took.
@@ -318,18 +326,20 @@ class Database(Connection):
                 f"SELECT {EPISODE_COLUMNS} FROM episodes WHERE status = ? ORDER BY episode_index",
                 (status,),
             )
-        return [EpisodeRow(*row) for row in rows]
+        return [episode_row(row, self.path) for row in rows]
 
     def episode(self, episode: int) -> EpisodeRow:
         """The episode with id ``episode``."""
         rows = self._query(f"SELECT {EPISODE_COLUMNS} FROM episodes WHERE id = ?", (episode,))
         if not rows:
             raise DatabaseError(f"there is no episode id {episode} in {self.path}")
-        return EpisodeRow(*rows[0])
+        return episode_row(rows[0], self.path)
 
     def done_indices(self) -> set[int]:
         """Indices of the finished episodes (done or failed): a resumed run skips them."""
         rows = self._query("SELECT episode_index FROM episodes WHERE status IN ('done', 'failed')")
+        if any(isinstance(i, bool) or not isinstance(i, int) for (i,) in rows):
+            raise damaged(str(self.path), "an episode index is not an integer")
         return {index for (index,) in rows}
 
     def best_episodes(self, k: int, min_reward: float | None = None) -> list[EpisodeRow]:
@@ -346,7 +356,7 @@ class Database(Connection):
             "ORDER BY total_reward DESC, episode_index ASC LIMIT ?",
             (*parameters, int(k)),
         )
-        return [EpisodeRow(*row) for row in rows]
+        return [episode_row(row, self.path) for row in rows]
 
     def observations(self, episode: int) -> dict[str, Observation]:
         """Stage name -> what was observed there, in the order the stages were recorded."""
@@ -355,15 +365,19 @@ class Database(Connection):
             "WHERE episode = ? ORDER BY id",
             (episode,),
         )
-        return {
-            stage: Observation(
-                stage,
-                decode(state_dim, state, f"episode id {episode}, stage {stage!r}"),
-                decode(action_dim, action, f"episode id {episode}, stage {stage!r}"),
-                reward,
+        where = f"{self.path}, episode id {episode}"
+        out = {}
+        for stage, state_dim, state, action_dim, action, reward in rows:
+            at = f"{where}, stage {stage!r}"
+            if not isinstance(stage, str):
+                raise damaged(at, f"the stage name is {type(stage).__name__}, not text")
+            vector = decode(state_dim, state, at)
+            if vector is None:
+                raise damaged(at, "the state is missing")
+            out[stage] = Observation(
+                stage, vector, decode(action_dim, action, at), reward_of(reward, at)
             )
-            for stage, state_dim, state, action_dim, action, reward in rows
-        }
+        return out
 
     def plans(self, episode: int) -> list[PlanRow]:
         """The planner calls of an episode, in the order they were recorded."""
@@ -372,10 +386,7 @@ class Database(Connection):
             "WHERE episode = ? ORDER BY id",
             (episode,),
         )
-        return [
-            PlanRow(stage, planner, math.nan if value is None else value, seconds, iterations)
-            for stage, planner, value, seconds, iterations in rows
-        ]
+        return [plan_row(row, f"{self.path}, episode id {episode}") for row in rows]
 
     def actions_from(self, episode: int, stages: list[str]) -> dict[str, np.ndarray]:
         """The actions the episode took at ``stages`` (in that order), skipping action-less ones."""
