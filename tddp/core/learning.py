@@ -20,7 +20,7 @@ import numpy as np
 
 from tddp.core import layout
 from tddp.core.database import Database
-from tddp.core.errors import EpisodeFailure, PluginFault, TddpError
+from tddp.core.errors import DatabaseError, EpisodeFailure, PluginFault, TddpError
 from tddp.core.faults import blamed
 from tddp.core.task import Task
 from tddp.reporting import EpisodeCallback, EpisodeProgress, mode_of
@@ -444,6 +444,10 @@ def _check_seed(db: Database, seed: int) -> None:
     (`episode_seeds`), so the stored seeds tell which root seed a run used.
     """
     for row in db.episodes():
+        if row.index < 0:  # no run writes one; SeedSequence would refuse it with a traceback
+            raise DatabaseError(
+                f"{db.path}: episode index {row.index} is negative; the database is damaged"
+            )
         if row.seed != episode_seeds(seed, row.index)[0]:
             raise TddpError(
                 f"{db.path}: episode {row.index + 1} was run with another root seed than "

@@ -84,8 +84,8 @@ def test_hypothesis_any_json_state_plans_or_is_refused_cleanly(value):
     result = plan("--state", text)
     assert result.exit_code in (0, 1), result.output
     assert result.exception is None or isinstance(result.exception, SystemExit), result.output
-    if result.exit_code == 0:
-        assert json.loads(result.output)["stage"] == "start"
+    if result.exit_code == 0:  # the plan (a bounds warning on stderr may precede it)
+        assert '"stage": "start"' in result.output
 
 
 def test_negative_seeds_and_episode_counts_are_usage_errors(tmp_path):
