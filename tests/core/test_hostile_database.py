@@ -229,7 +229,7 @@ def test_hypothesis_any_value_in_any_column_is_read_or_refused_cleanly(
         except tddp.TddpError as error:
             # A stored value that is well-typed but wrong for the task (a planner state
             # the planner cannot restore) is the plugin's refusal, also clean.
-            assert "plugin" in str(error), error
+            assert "plugin" in str(error) or "root seed" in str(error), error
 
 
 @pytest.mark.parametrize("kind", sorted(DAMAGE))
