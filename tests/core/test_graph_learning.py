@@ -276,3 +276,20 @@ def test_the_same_graph_from_python_objects():
             processes=[tddp.Process(**p) for p in retry["processes"]],
         )
     ).stages == tddp.load_task(retry).stages  # fmt: skip
+
+
+@pytest.mark.parametrize("taken", ["not json", '{"a": 1}', "[1, 2]"])
+def test_damaged_branches_are_reported_as_damage(tmp_path, taken):
+    import sqlite3
+
+    task = tddp.load_task(task_data())
+    tddp.learn(task, 3, tmp_path / "run.sqlite", seed=3, progress=False)
+    with sqlite3.connect(tmp_path / "run.sqlite") as raw:
+        raw.execute("UPDATE branches SET taken = ?", (taken,))
+    db = tddp.Database(tmp_path / "run.sqlite", reuse=True)
+    episode = db.episodes()[0].id
+    with pytest.raises(
+        tddp.DatabaseError, match=r"stage '(start|shake)': the branches taken .*damaged"
+    ):
+        db.branches(episode)
+    db.close()

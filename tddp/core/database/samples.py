@@ -90,7 +90,11 @@ def bifurcation_samples(
         (stage,),
     )
     complete = [
-        (index, {stage: (sd, s, ad, a)}, _taken(database, index, stage, taken))
+        (
+            index,
+            {stage: (sd, s, ad, a)},
+            taken_branches(f"{database.path}, episode {index}, stage {stage!r}", taken),
+        )
         for index, sd, s, ad, a, taken in rows
         if not acting or a is not None
     ]
@@ -104,14 +108,18 @@ def bifurcation_samples(
     return x, y
 
 
-def _taken(database, index: int, stage: str, taken) -> list:
+def _where(database, index: int, stage: str) -> str:
+    return f"{database.path}, episode {index}, stage {stage!r}"
+
+
+def taken_branches(where: str, taken) -> list[str]:
+    """The stored JSON list of branches taken, or a damaged-database error at ``where``."""
     try:
         value = json.loads(taken)
     except (TypeError, ValueError, RecursionError):
         value = None
-    if not isinstance(value, list):
+    if not isinstance(value, list) or not all(isinstance(b, str) for b in value):
         raise damaged(
-            f"{database.path}, episode {index}, stage {stage!r}",
-            f"the branches taken are {str(taken)[:80]!r}, not a JSON list",
+            where, f"the branches taken are {str(taken)[:80]!r}, not a JSON list of names"
         )
     return value

@@ -28,7 +28,7 @@ from tddp.core.database.records import (
     real,
     reward_of,
 )
-from tddp.core.database.samples import bifurcation_samples, process_samples
+from tddp.core.database.samples import bifurcation_samples, process_samples, taken_branches
 from tddp.core.database.schema import EPISODE_COLUMNS, FINISHED, STATUSES
 from tddp.core.errors import DatabaseError
 
@@ -235,7 +235,11 @@ class Database(Connection):
         rows = self._query(
             "SELECT stage, kind, taken FROM branches WHERE episode = ? ORDER BY stage", (episode,)
         )
-        return {stage: (kind, json.loads(taken)) for stage, kind, taken in rows}
+        where = f"{self.path}, episode id {episode}"
+        return {
+            stage: (kind, taken_branches(f"{where}, stage {stage!r}", taken))
+            for stage, kind, taken in rows
+        }
 
     def bifurcation_samples(
         self, stage: str, branches: list[str], acting: bool
