@@ -1,8 +1,7 @@
 """The ``tddp`` command line (typer, rich).
 
-One module on purpose (about 440 lines): every command is a short function over the
-public surface, and typer's declared options and help texts make up most of it; split,
-the commands would only be harder to compare with each other and with docs/cli.md.
+Every command is a short function over the public surface; typer's declared options,
+help texts and the argument checks make up most of the module (about 690 lines).
 """
 
 from __future__ import annotations
