@@ -152,6 +152,14 @@ class PouringEpisode:
     def _mark(self, phase: str) -> None:
         self._phases[phase] = len(self.task.history_time)
 
+    def _stop(self, counts: dict[str, int]) -> str | None:
+        """sm1's stop rules: ``"poured"`` at the target amount, ``"spilled"`` at the limit."""
+        if counts["rcv"] * stages.AMOUNT_PER_BALL >= self.skill.target_amount:
+            return "poured"
+        if counts["spill"] >= self.skill.spill_limit:
+            return "spilled"
+        return None
+
     def _finite(self, stage: str, state: np.ndarray) -> np.ndarray:
         if not np.all(np.isfinite(state)):
             self.stage = None
@@ -267,11 +275,9 @@ class PouringEpisode:
         step_down = sk.height_speed * scene.CONTROL_TIMESTEP
         for _ in range(self._ticks(sk.pour_time_limit)):
             counts = task.counts()
-            if counts["rcv"] * stages.AMOUNT_PER_BALL >= sk.target_amount:
-                reason = "poured"
-                break
-            if counts["spill"] >= sk.spill_limit:
-                reason = "spilled"
+            stop = self._stop(counts)
+            if stop is not None:
+                reason = stop
                 break
             flowing = counts["flow"] > 0
             started = started or flowing
@@ -323,11 +329,9 @@ class PouringEpisode:
         slow = 0.2 * sk.dtheta_max * sk.servo_gain * scene.CONTROL_TIMESTEP
         for tick in range(self._ticks(sk.pour_time_limit)):
             counts = task.counts()
-            if counts["rcv"] * stages.AMOUNT_PER_BALL >= sk.target_amount:
-                reason = "poured"
-                break
-            if counts["spill"] >= sk.spill_limit:
-                reason = "spilled"
+            stop = self._stop(counts)
+            if stop is not None:
+                reason = stop
                 break
             flowing = counts["flow"] > 0
             started = started or flowing
