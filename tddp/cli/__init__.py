@@ -1,0 +1,71 @@
+"""The ``tddp`` command line (typer, rich).
+
+Every command is a short function over the public surface, in a module by what it works
+on; this module makes the app and lists the commands in the order help shows them:
+
+* ``tddp.cli.common``: help rendering, output, errors, argument checks;
+* ``tddp.cli.tasks``: ``validate``, ``plan``, ``learn`` (one task file);
+* ``tddp.cli.project``: ``plugins``, ``new-task`` (the installation, a new project);
+* ``tddp.cli.database``: ``export`` (an episode database);
+* ``tddp.cli.suite``: ``suite list``, ``suite run`` (bundled suites of task variants);
+* ``tddp.cli.experiments``: ``experiment``, ``plot`` (experiment files, results folders).
+
+The console script ``tddp``, ``python -m tddp`` and ``python -m tddp.cli`` all run
+[`main`][tddp.cli.main].
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from tddp.cli import database, experiments, project, suite, tasks
+from tddp.cli.common import errors, metavar
+
+
+def _version(show: bool) -> None:
+    if show:
+        from importlib.metadata import version
+
+        print(f"tddp {version('tddp')}")
+        raise typer.Exit()
+
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Plan and learn through temporally decomposed dynamics.",
+)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Plan and learn through temporally decomposed dynamics."""
+
+
+app.command()(tasks.validate)
+app.command()(project.plugins)
+app.command()(tasks.plan)
+app.command()(tasks.learn)
+app.command()(database.export)
+app.command("new-task")(project.new_task)
+app.add_typer(suite.app, name="suite")
+app.command()(experiments.experiment)
+app.command("plot")(experiments.plot_command)
+
+
+def main() -> None:
+    """Console entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        errors.print("interrupted")
+        sys.exit(130)
+
+
+__all__ = ["app", "main", "metavar"]

@@ -1,0 +1,5 @@
+"""``python -m tddp.cli``: the ``tddp`` command."""
+
+from tddp.cli import main
+
+main()

@@ -1,0 +1,157 @@
+"""What every command shares: help rendering, output, errors, argument checks.
+
+typer >= 0.2x prints Python annotations (``<bool>``, ``<list[str]>``) in help and shows
+arguments as ``{name}``; importing this module replaces both with CLI-style names
+(INTEGER, PATH, NAME, [NAME]) for every option and argument of the app.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+import typing
+from pathlib import Path
+
+import typer
+import typer.core
+from rich.console import Console
+
+from tddp.core import registry
+from tddp.core.errors import TddpError, ValidationError
+
+
+def metavar(param) -> str | None:
+    """How help shows an option's value: INTEGER, FLOAT, PATH or TEXT; nothing for a flag.
+
+    Shared with the generated CLI page (docs/scripts/gen_pages.py), so both read alike.
+    """
+    if getattr(param, "is_flag", False):
+        return None
+    annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+    for arg in typing.get_args(annotation) or (annotation,):
+        if typing.get_origin(arg) is list:
+            arg = typing.get_args(arg)[0]
+        if arg is not type(None) and isinstance(arg, type):
+            return {"int": "INTEGER", "float": "FLOAT", "Path": "PATH"}.get(arg.__name__, "TEXT")
+    return "TEXT"
+
+
+# typer >= 0.2x prints Python annotations (<bool>, <list[str]>) in help; these CLI-style
+# names replace them for every option and argument of this app.
+# The usage line likewise shows an argument as NAME (required) or [NAME], not {name}.
+for _kind in (typer.core.TyperOption, typer.core.TyperArgument):
+    _kind.display_type_rich = lambda self, ctx: metavar(self)
+
+
+def _usage_name(self) -> str:
+    name = self.name.upper() if self.required else f"[{self.name.upper()}]"
+    return name + ("..." if self.nargs != 1 else "")
+
+
+typer.core.TyperArgument._usage_display_name = _usage_name
+
+
+errors = Console(stderr=True)
+
+
+def console() -> Console:
+    """Rich output on a terminal; when piped, lines as long as their content, never wrapped.
+
+    Made per call so that the check sees the stream of the moment (tests swap it).
+    """
+    if sys.stdout.isatty():
+        return Console()
+    return Console(width=100_000, soft_wrap=True, no_color=True)
+
+
+def plain(doc: str) -> str:
+    """A docstring's first line without reST/markdown markup (``x``, [`x`][y], `x`)."""
+    first = doc.strip().splitlines()[0] if doc.strip() else ""
+    first = re.sub(r"\[`([^`]+)`\]\[[^\]]*\]", r"\1", first)
+    return re.sub(r"`+([^`]+)`+", r"\1", first)
+
+
+PluginsOption = typer.Option(
+    None,
+    "--plugins",
+    "-p",
+    help="A plugin module (file path or dotted name) to import first; may be repeated.",
+)
+
+
+def load_plugins(modules: list[str] | None) -> None:
+    registry.load_modules(modules)
+
+
+def fail(error: Exception) -> None:
+    if isinstance(error, OSError):
+        # A path that is a directory, a file, missing or not writable: say which and why.
+        where = error.filename if error.filename is not None else "?"
+        why = error.strerror or str(error)
+        if isinstance(error, FileExistsError | NotADirectoryError):
+            why += " (a file is where a directory is needed; pass a directory path)"
+        elif isinstance(error, IsADirectoryError):
+            why += " (a directory is where a file is needed; pass a file path)"
+        print(f"error: {where}: {why}", file=sys.stderr)
+    elif isinstance(error, ValidationError):
+        for problem in error.problems[:20]:
+            print(problem, file=sys.stderr)
+        if len(error.problems) > 20:
+            print(f"... and {len(error.problems) - 20} more problems", file=sys.stderr)
+    else:
+        print(f"error: {error}", file=sys.stderr)
+    raise typer.Exit(1)
+
+
+def load(path: Path, plugins: list[str] | None):
+    from tddp.core.task import load_task
+
+    load_plugins(plugins)
+    return load_task(path)
+
+
+def json_arg(text: str, what: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise TddpError(f"{what} is not valid JSON: {error.msg} at column {error.colno}") from None
+    except RecursionError:
+        raise TddpError(f"{what} is nested too deeply to be a state") from None
+
+
+def state_arg(value, what: str):
+    """A state as JSON: ``{dimension: number}`` or ``[number, ...]``, every number finite."""
+    if isinstance(value, dict):
+        items = list(value.items())
+    elif isinstance(value, list):
+        items = list(enumerate(value))
+    else:
+        raise TddpError(
+            f"{what} must be a JSON object {{dimension: number}} or a list of numbers, "
+            f"got {json.dumps(value)[:80]}"
+        )
+    for key, entry in items:
+        if isinstance(entry, bool) or not isinstance(entry, int | float):
+            raise TddpError(f"{what}: {key!r} must be a number, got {json.dumps(entry)[:80]}")
+        if not math.isfinite(entry):
+            raise TddpError(f"{what}: {key!r} must be finite, got {entry}")
+    return value
+
+
+def observed_arg(value) -> dict:
+    if not isinstance(value, dict):
+        raise TddpError(
+            "--observed must be a JSON object {stage: state}, got " + json.dumps(value)[:80]
+        )
+    return {stage: state_arg(state, f"--observed[{stage!r}]") for stage, state in value.items()}
+
+
+def episode_rewards(path: Path) -> tuple[list[float], int]:
+    from tddp.core.database import Database
+
+    with Database(path, readonly=True) as database:
+        rows = database.episodes()
+    rewards = [r.total_reward for r in rows if r.status == "done" and r.total_reward is not None]
+    return rewards, sum(r.status == "failed" for r in rows)

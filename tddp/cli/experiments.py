@@ -1,0 +1,167 @@
+"""Commands on experiment files and results folders: ``experiment`` and ``plot``."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from tddp.cli.common import PluginsOption, console, fail, load_plugins
+from tddp.core.errors import TddpError
+from tddp.reporting import SCORE_MEANING, number, reward_scale
+
+
+def _executor_block(name, workers, address, experiment) -> dict | None:
+    """The executor block: the experiment's own, with the command line's choices over it."""
+    if name is None and workers is None and address is None:
+        return None
+    block = dict(experiment.spec.executor)
+    if name is not None and name != block.get("plugin"):
+        block = {"plugin": name}
+    if workers is not None:
+        block["workers"] = workers
+    if address is not None:
+        block["address"] = address
+    return block
+
+
+def experiment(
+    path: Path = typer.Argument(..., help="Experiment file (YAML)."),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help="Results folder (default runs/<experiment name>)."
+    ),
+    executor: str | None = typer.Option(
+        None, "--executor", "-e", help="Executor plugin: local, dask or ray."
+    ),
+    workers: int | None = typer.Option(None, "--workers", "-w", help="Parallel workers."),
+    address: str | None = typer.Option(
+        None, "--address", help="Scheduler or cluster address (dask, ray)."
+    ),
+    check: bool = typer.Option(False, "--check", help="Only validate the experiment file."),
+    plot: bool = typer.Option(True, help="Draw the figures into DIR/figures afterwards."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    plugins: list[str] = PluginsOption,
+):
+    """Run conditions × trials in parallel; resumes the trials a results folder lacks.
+
+    Example: tddp experiment tasks/pouring/experiments/fig7.yaml --workers 2
+    """
+    from tddp.experiments import load_experiment, plot_results, run_experiment
+    from tddp.experiments.schema import folder_name
+
+    try:
+        load_plugins(plugins)
+        spec = load_experiment(path)
+        if check:
+            print(
+                f"{path}: valid {spec.spec.kind} experiment {spec.name!r} — "
+                f"{len(spec.conditions)} conditions × {spec.spec.trials} trials"
+            )
+            return
+        directory = out or Path("runs") / folder_name(spec.name, "experiment")
+        report = run_experiment(
+            spec,
+            directory,
+            _executor_block(executor, workers, address, spec),
+            plugins=plugins,
+            progress=False if quiet else None,
+        )
+        written = plot_results(directory) if plot and not report.failed else []
+    except (TddpError, OSError) as error:
+        fail(error)
+    print(
+        f"{directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
+        f"complete, {len(report.failed)} failed ({report.seconds:.1f} s)"
+    )
+    for condition, trial, error in report.failed:
+        last = error.strip().splitlines()[-1] if error.strip() else "?"
+        print(f"  {condition} #{trial}: {last}", file=sys.stderr)
+    if report.results:
+        _condition_table(spec, report.results)
+    for figure in written:
+        print(figure)
+    if report.failed:
+        raise typer.Exit(1)
+
+
+def _condition_table(spec, results) -> None:
+    """Per condition: the trial scores' mean ± SE and the paired difference from the first.
+
+    The rows are comparison.csv's (tddp.experiments.comparison), which also holds the
+    failure rates with their Wilson intervals.
+    """
+    from tddp.experiments.comparison import comparison_rows
+    from tddp.experiments.summary import best_reward
+
+    baseline = spec.conditions[0].name
+    order = {c.name: n for n, c in enumerate(spec.conditions)}
+    rows = sorted(
+        comparison_rows(results, baseline),
+        key=lambda r: (order.get(r["condition"], 0), r["model_set"]),
+    )
+    offline = spec.spec.kind == "offline"
+    table = Table(
+        "condition",
+        *(["model set"] if offline else []),
+        "trials",
+        "mean score ± SE",
+        f"difference from {baseline} [95 % CI]",
+        "wins/losses",
+        title=f"experiment {spec.name}: score per condition",
+        caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
+        "SE = sample SD / √trials; differences paired by trial, bootstrap interval; "
+        "comparison.csv adds failure rates",
+    )
+    for row in rows:
+        se = row["se_score"]
+        spread = f" ± {number(se)}" if math.isfinite(se) else ""
+        difference = wins = ""
+        if row.get("baseline"):
+            difference = (
+                f"{number(row['difference'])} [{number(row['difference_low'])}, "
+                f"{number(row['difference_high'])}]"
+            )
+            wins = f"{row['wins']}/{row['losses']}"
+        table.add_row(
+            row["condition"],
+            *([row["model_set"]] if offline else []),
+            str(row["trials"]),
+            number(row["mean_score"]) + spread,
+            difference,
+            wins,
+        )
+    console().print(table)
+    fewest = min((r["trials"] for r in rows), default=0)
+    if fewest < 3:
+        print(
+            f"warning: {fewest} trial(s) per condition; with fewer than 3 the conditions "
+            "cannot be compared (set trials: 3 or more in the experiment file)",
+            file=sys.stderr,
+        )
+
+
+def plot_command(
+    directory: Path = typer.Argument(..., help="Results folder of `tddp experiment`."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Figure folder (DIR/figures)."),
+    stage: str | None = typer.Option(None, help="Surface: the stage J is estimated at."),
+    x: str | None = typer.Option(None, "--x", help="Surface: first dimension of the stage."),
+    y: str | None = typer.Option(None, "--y", help="Surface: second dimension."),
+    plugins: list[str] = PluginsOption,
+):
+    """Figures from a results folder: bars (off-line), learning curves, J surfaces.
+
+    Example: tddp plot runs/fig7 --stage x1 --x rcv_x --y pour_x
+    """
+    from tddp.experiments import plot_results
+
+    try:
+        load_plugins(plugins)
+        surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
+        written = plot_results(directory, out, surface=surface or None)
+    except (TddpError, OSError) as error:
+        fail(error)
+    for figure in written:
+        print(figure)

@@ -1,0 +1,183 @@
+"""Commands on one task file: ``validate``, ``plan`` and ``learn``."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from tddp.cli.common import (
+    PluginsOption,
+    console,
+    episode_rewards,
+    fail,
+    json_arg,
+    load,
+    observed_arg,
+    state_arg,
+)
+from tddp.core.errors import TddpError, ValidationError
+from tddp.reporting import RewardSummary, number, reward_scale
+
+
+def validate(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    plugins: list[str] = PluginsOption,
+    environment: bool = typer.Option(True, help="Also build the environment."),
+):
+    """Check a task file; exit 0 when valid, 1 with located errors.
+
+    Example: tddp validate examples/tutorial-1/slide.yaml
+    """
+    try:
+        task = load(path, plugins)
+        if environment and task.spec.environment is not None:
+            try:
+                task.environment().close()
+            except (ValueError, TypeError, TddpError) as error:
+                raise ValidationError(
+                    task.lines.message(
+                        ("environment",),
+                        f"environment {task.spec.environment['plugin']!r}: {error}",
+                    )
+                ) from None
+    except (TddpError, OSError) as error:
+        fail(error)
+    console().print(
+        f"{path}: valid task {task.name!r} — {len(task.graph.stages)} stages, "
+        f"{len(task.graph.processes)} processes",
+        markup=False,
+        highlight=False,
+    )
+
+
+def plan(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    stage: str = typer.Option(..., "--stage", "-s", help="Stage to plan from."),
+    state: str = typer.Option(
+        ..., "--state", help="The stage's state as JSON, e.g. '{\"p\": 0.2}'."
+    ),
+    observed: str = typer.Option("{}", help="Other known stages' states as JSON."),
+    db: Path | None = typer.Option(
+        None, "--db", help="Episode database to plan with (models learned from it)."
+    ),
+    seed: int = typer.Option(0, min=0, help="Random seed of the planner."),
+    reuse_db: bool = typer.Option(
+        False, "--reuse-db", help="Use a database written by another task definition."
+    ),
+    plugins: list[str] = PluginsOption,
+):
+    """Plan the actions of a stage and every later stage; print the plan as JSON.
+
+    Example: tddp plan slide.yaml --stage start --state '{"x": 0.6}' --db runs/slide.sqlite
+    """
+    try:
+        given = state_arg(json_arg(state, "--state"), "--state")
+        others = observed_arg(json_arg(observed, "--observed"))
+        task = load(path, plugins)
+        database = None
+        if db is not None:
+            from tddp.core.learning import open_database, warm_start
+
+            database = open_database(task, db, reuse=reuse_db, must_exist=True)
+            warm_start(task, database)
+        outside = task.outside_bounds(stage, given)
+        if outside:
+            print(
+                f"warning: --state of stage {stage!r} lies outside the task's bounds "
+                f"({'; '.join(outside)}); the models extrapolate there",
+                file=sys.stderr,
+            )
+        result = task.plan(stage, given, database=database, observed=others, seed=seed)
+    except (TddpError, OSError) as error:
+        fail(error)
+    print(
+        json.dumps(
+            {
+                "stage": stage,
+                "actions": result.actions,
+                "selections": result.selections,
+                "value": result.value if math.isfinite(result.value) else None,
+                "seconds": result.seconds,
+                "iterations": result.iterations,
+                # The task's planner; "random_fallback" says whether it was bypassed.
+                "planner": result.planner,
+                "random_fallback": result.random,
+                "fallback_reason": result.fallback or None,
+            },
+            indent=2,
+        )
+    )
+
+
+def learn(
+    path: Path = typer.Argument(..., help="Task file (YAML)."),
+    episodes: int = typer.Option(..., "--episodes", "-n", min=0, help="Episodes in the run."),
+    db: Path = typer.Option(..., "--db", help="Episode database; resumed when it exists."),
+    seed: int = typer.Option(0, min=0, help="Root seed of the run."),
+    reuse_db: bool = typer.Option(
+        False, "--reuse-db", help="Use a database written by another task definition."
+    ),
+    warm_start: list[Path] = typer.Option(
+        None,
+        "--warm-start",
+        help="Train the models first on this database's samples (may be repeated).",
+    ),
+    max_failures: int = typer.Option(
+        10,
+        "--max-failures",
+        min=0,
+        help="Stop after this many failed episodes in a row (0: never).",
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
+    plugins: list[str] = PluginsOption,
+):
+    """On-line learning: plan, act, observe, learn; resumes a database it finds.
+
+    Example: tddp learn slide.yaml --episodes 30 --db runs/slide.sqlite
+    """
+    from tddp.core.learning import learn as run
+
+    try:
+        task = load(path, plugins)
+        result = run(
+            task,
+            episodes,
+            db,
+            seed,
+            reuse=reuse_db,
+            warm=warm_start or None,
+            progress=False if quiet else None,
+            max_failures=max_failures or None,
+        )
+    except (TddpError, OSError) as error:
+        fail(error)
+    failed = sum(e.status == "failed" for e in result.episodes)
+    summary = f"{db}: {len(result.episodes)} episodes run, {result.skipped} already done"
+    if failed:
+        summary += f", {failed} failed"
+    print(summary)
+    rewards, _ = episode_rewards(db)
+    if rewards and not quiet:
+        table = Table(
+            "episodes",
+            "mean reward",
+            "min",
+            "max",
+            title="learning curve",
+            caption=reward_scale(task.spec.best_reward),
+        )
+        for start in range(0, len(rewards), 10):
+            block = rewards[start : start + 10]
+            summary = RewardSummary.of(block)
+            table.add_row(
+                f"{start + 1}-{start + len(block)}",
+                number(summary.mean),
+                number(summary.min),
+                number(summary.max),
+            )
+        console().print(table)
