@@ -191,6 +191,18 @@ def cli_reference() -> str:
         "",
         f"`tddp` — {root.help}",
         "",
+        "```",
+        "tddp [OPTIONS] COMMAND [ARGS]...",
+        "```",
+        "",
+        "| option | help |",
+        "|---|---|",
+    ]
+    for param in root.params:
+        lines.append(f"| `{', '.join(param.opts)}` | {_cell(param.help or '')} |")
+    lines += [
+        "| `--help` | Show the help of `tddp` or of any command, e.g. `tddp plan --help`. |",
+        "",
     ]
     for path, command in _commands(root, "tddp"):
         lines += [f"## `{path}`", ""]

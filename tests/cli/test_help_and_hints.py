@@ -43,6 +43,18 @@ def test_version():
     assert shown.exit_code == 0 and shown.stdout.strip() == f"tddp {tddp.__version__}"
 
 
+@pytest.mark.parametrize("module", ["tddp", "tddp.cli"])
+def test_python_m_runs_the_command(module):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", module, "--version"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == f"tddp {tddp.__version__}"
+
+
 def _problems(tmp_path, old, new):
     path = tmp_path / "task.yaml"
     path.write_text(LEARN.read_text().replace(old, new))

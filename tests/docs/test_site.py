@@ -72,6 +72,9 @@ def test_cli_reference_has_every_command_and_option():
             shown = param.name.upper() if param.param_type_name == "argument" else param.opts[0]
             assert f"`{shown}" in page, (name, shown)
     assert "## `tddp new-task`" in page
+    for param in root.params:  # the options of tddp itself, e.g. --version
+        assert f"| `{param.opts[0]}` |" in page, param.opts
+    assert "| `--version` |" in page
 
 
 def test_performance_tables_follow_the_results(tmp_path):
