@@ -73,6 +73,12 @@ def plan(
 ):
     """Plan the actions of a stage and every later stage; print the plan as JSON.
 
+    The JSON holds "actions" ({stage: {action: value}}), "selections", "value" (the
+    predicted J; null when nothing predicts it), "seconds", "iterations", "produced_by"
+    (the planner whose actions these are: the task's planner, "random" when it fell
+    back, null when no stage from --stage on has an action) and "fallback" (null, or
+    {"from": the task's planner, "reason": why it was not used}).
+
     Example: tddp plan slide.yaml --stage start --state '{"x": 0.6}' --db runs/slide.sqlite
     """
     try:
@@ -95,23 +101,28 @@ def plan(
         result = task.plan(stage, given, database=database, observed=others, seed=seed)
     except (TddpError, OSError) as error:
         fail(error)
-    print(
-        json.dumps(
-            {
-                "stage": stage,
-                "actions": result.actions,
-                "selections": result.selections,
-                "value": result.value if math.isfinite(result.value) else None,
-                "seconds": result.seconds,
-                "iterations": result.iterations,
-                # The task's planner; "random_fallback" says whether it was bypassed.
-                "planner": result.planner,
-                "random_fallback": result.random,
-                "fallback_reason": result.fallback or None,
-            },
-            indent=2,
-        )
-    )
+    print(json.dumps(plan_document(stage, result), indent=2))
+
+
+def plan_document(stage: str, result) -> dict:
+    """What `tddp plan` prints: the plan, which planner produced it, and any fallback."""
+    if not result.actions:
+        produced_by, fallback = None, None
+    elif result.random:
+        produced_by = "random"
+        fallback = {"from": result.planner, "reason": result.fallback or "not given"}
+    else:
+        produced_by, fallback = result.planner, None
+    return {
+        "stage": stage,
+        "actions": result.actions,
+        "selections": result.selections,
+        "value": result.value if math.isfinite(result.value) else None,
+        "seconds": result.seconds,
+        "iterations": result.iterations,
+        "produced_by": produced_by,
+        "fallback": fallback,
+    }
 
 
 def learn(

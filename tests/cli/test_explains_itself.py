@@ -49,10 +49,29 @@ def test_learn_table_states_the_reward_scale(tmp_path):
 def test_plan_json_says_why_it_fell_back_to_random():
     cold = runner.invoke(app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}'])
     plan = json.loads(cold.stdout)
-    assert plan["planner"] == "random" and plan["random_fallback"] is True
-    assert (
-        "start->middle" in plan["fallback_reason"] and "cannot predict" in plan["fallback_reason"]
+    assert plan["produced_by"] == "random" and plan["fallback"]["from"] == "random"
+    reason = plan["fallback"]["reason"]
+    assert "start->middle" in reason and "cannot predict" in reason
+    assert "planner" not in plan and "random_fallback" not in plan  # one way to say it
+
+
+def test_plan_json_names_the_planner_it_fell_back_from(tmp_path):
+    gd = tmp_path / "gd.yaml"
+    gd.write_text(
+        LEARN.read_text().replace("planner: {plugin: random, samples: 64}", "planner: {plugin: gd}")
     )
+    cold = json.loads(
+        runner.invoke(app, ["plan", str(gd), "-s", "start", "--state", '{"p": 0.1}']).stdout
+    )
+    assert cold["produced_by"] == "random" and cold["fallback"]["from"] == "gd"
+    assert cold["value"] is None
+
+
+def test_plan_json_of_an_empty_plan_names_no_planner():
+    # No stage from `end` on has an action: nothing was planned, nothing fell back.
+    done = runner.invoke(app, ["plan", str(LEARN), "-s", "end", "--state", '{"r": 0.1}'])
+    plan = json.loads(done.stdout)
+    assert plan["actions"] == {} and plan["produced_by"] is None and plan["fallback"] is None
 
 
 def test_a_state_outside_the_bounds_is_warned_about():

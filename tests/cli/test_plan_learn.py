@@ -22,7 +22,8 @@ def test_plan_prints_json_with_actions_within_bounds():
     plan = json.loads(result.output)
     assert set(plan["actions"]) == {"start"}
     assert -0.5 <= plan["actions"]["start"]["u"] <= 0.5
-    assert plan["value"] <= 0.0 and plan["planner"] == "random"
+    assert plan["value"] <= 0.0 and plan["produced_by"] == "random"
+    assert plan["fallback"] is None  # the task's own planner is random
 
 
 def test_plan_errors_are_one_line_and_located():
@@ -42,8 +43,9 @@ def test_learn_then_plan_with_models_from_the_database(tmp_path):
         runner.invoke(app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}']).output
     )
     assert (
-        cold["random_fallback"] is True
-        and "cannot predict yet" in cold["fallback_reason"]
+        cold["produced_by"] == "random"
+        and cold["fallback"]["from"] == "random"
+        and "cannot predict yet" in cold["fallback"]["reason"]
         and cold["value"] is None
     )
     warm = runner.invoke(
@@ -52,8 +54,8 @@ def test_learn_then_plan_with_models_from_the_database(tmp_path):
     assert warm.exit_code == 0, warm.output
     plan = json.loads(warm.output)
     assert (
-        plan["random_fallback"] is False
-        and plan["fallback_reason"] is None
+        plan["produced_by"] == "random"  # the task's planner: the best of 64 samples
+        and plan["fallback"] is None
         and plan["value"] > -0.2
     )
     again = runner.invoke(app, ["learn", str(LEARN), "-n", "12", "--db", str(db), "--seed", "2"])

@@ -118,8 +118,8 @@ def test_tutorial_1_yaml_task(tmp_path):
     )
     assert shown in done.stdout, f"the tutorial shows:\n{shown}\ntoday's output:\n{done.stdout}"
     before, after = plans(done.stdout)
-    assert before["random_fallback"] is True
-    assert after["random_fallback"] is False
+    assert before["produced_by"] == "random" and before["fallback"]["from"] == "gd"
+    assert after["produced_by"] == "gd" and after["fallback"] is None
     assert abs(after["actions"]["start"]["push"] - 1.5) < 0.1  # 0.6 + 0.6·1.5 = 1.5
     assert (tmp_path / "work/runs/slide-csv/episodes.csv").exists()
 
@@ -142,7 +142,7 @@ def test_tutorial_3_model_plugin_package(tmp_path):
     assert "(tddp-friction)" in done.stdout
     assert "valid task 'slide-friction'" in done.stdout
     (plan,) = plans(done.stdout)
-    assert plan["random_fallback"] is False
+    assert plan["fallback"] is None and plan["produced_by"] == "gd"
     assert abs(plan["actions"]["start"]["push"] - 2.30) < 0.02
     assert list((tmp_path / "site-packages").glob("tddp_friction-*.dist-info/entry_points.txt"))
 
