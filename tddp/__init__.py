@@ -44,8 +44,22 @@ from tddp.plugins.rewards.function import function_reward
 
 __version__ = "0.1.0"
 
+
+def command_app(**options):
+    """A typer app whose help reads as the `tddp` command's, for a plugin's own command.
+
+    Option values show as INTEGER, FLOAT, PATH, TEXT or [CHOICE|...] (not Python types),
+    arguments as NAME or [NAME]; shell completion is off. ``options`` go to
+    ``typer.Typer`` (e.g. ``help=``). The pouring plugin's ``tddp-pouring-render`` is one.
+    """
+    from tddp.cli.common import command_app as make
+
+    return make(**options)
+
+
 __all__ = [
     "Bifurcation",
+    "command_app",
     "Database",
     "DatabaseError",
     "Environment",

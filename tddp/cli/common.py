@@ -7,6 +7,7 @@ arguments as ``{name}``; importing this module replaces both with CLI-style name
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import re
@@ -23,16 +24,21 @@ from tddp.core.errors import TddpError, ValidationError
 
 
 def metavar(param) -> str | None:
-    """How help shows an option's value: INTEGER, FLOAT, PATH or TEXT; nothing for a flag.
+    """How help shows an option's value: INTEGER, FLOAT, PATH, TEXT or [CHOICE|...].
 
-    Shared with the generated CLI page (docs/scripts/gen_pages.py), so both read alike.
+    Nothing for a flag; an option's own ``metavar`` when it declares one. Shared with the
+    generated CLI page (docs/scripts/gen_pages.py), so both read alike.
     """
     if getattr(param, "is_flag", False):
         return None
+    if getattr(param, "metavar", None):
+        return param.metavar
     annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
     for arg in typing.get_args(annotation) or (annotation,):
         if typing.get_origin(arg) is list:
             arg = typing.get_args(arg)[0]
+        if isinstance(arg, type) and issubclass(arg, enum.Enum):
+            return "[" + "|".join(str(member.value) for member in arg) + "]"
         if arg is not type(None) and isinstance(arg, type):
             return {"int": "INTEGER", "float": "FLOAT", "Path": "PATH"}.get(arg.__name__, "TEXT")
     return "TEXT"
@@ -51,6 +57,15 @@ def _usage_name(self) -> str:
 
 
 typer.core.TyperArgument._usage_display_name = _usage_name
+
+
+def command_app(**options) -> typer.Typer:
+    """A typer app whose help reads as ``tddp``'s: CLI-style value names, no completion.
+
+    ``options`` go to ``typer.Typer`` (e.g. ``help=``); ``no_args_is_help`` is off unless
+    given, so that a command with only options runs with none.
+    """
+    return typer.Typer(**{"add_completion": False, **options})
 
 
 errors = Console(stderr=True)

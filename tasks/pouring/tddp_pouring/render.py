@@ -1,241 +1,87 @@
 """``tddp-pouring-render``: pictures of one pouring episode.
 
 The episode is given by its seed and actions, or taken from an episode database
-(``--db``: its best episode, or ``--episode N``) and re-simulated.
+(``--db``: its best episode, or ``--episode N``) and re-simulated with the material and
+receiver of the task that wrote the database (the bundled variant whose task hash the
+database holds, or ``--task FILE``).
 
-Always writes ``paths.png``, a matplotlib top and side view of every sphere's path
-(coloured by its final class). Where an off-screen GL works (``MUJOCO_GL=egl`` or
-``osmesa``), also writes PNG frames from the side camera and ``episode.gif``. When
-``MUJOCO_GL`` is not set, EGL and then OSMesa are tried in a subprocess.
+Always writes ``paths.png`` (`tddp_pouring.pictures.paths_figure`). Where an off-screen
+GL works (``MUJOCO_GL=egl`` or ``osmesa``), also writes PNG frames from the side camera
+and ``episode.gif``. When ``MUJOCO_GL`` is not set, EGL and then OSMesa are tried in a
+subprocess.
 """
 
 from __future__ import annotations
 
-import argparse
+import enum
 import os
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import tddp
+import typer
 
 import tddp_pouring
 from tddp_pouring import scene
-from tddp_pouring.physics import CLASS_NAMES
-from tddp_pouring.state_machine import EpisodeResult, PouringEpisode, run_episode
+from tddp_pouring.environment import PouringEnvironment
+from tddp_pouring.pictures import paths_figure, plot_paths, receiver_positions, write_frames
+from tddp_pouring.state_machine import PouringEpisode, run_episode
 
-COLOURS = {1: "tab:blue", 2: "tab:green", 3: "tab:orange", 4: "tab:red", 5: "tab:purple"}
+#: The environment options that decide what a seed and actions do.
+SCENE_KEYS = ("material", "receiver", "receiver_x_range", "receiver_y_range")
 
+__all__ = ["Recorded", "app", "from_database", "main", "paths_figure", "plot_paths"]
 
-def _box(ax, x0, x1, y0, y1, **style):
-    ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], **style)
-
-
-def plot_paths(result: EpisodeResult, path: Path, receiver: str = "default") -> None:
-    """Top (x-y) and side (x-z) views of the sphere paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rcv = scene.RECEIVERS[receiver]
-    start_x, start_y = result.observations["x1"][:2]
-    # Where the receiver was once the pour began (x2's displacement), which is where the
-    # balls landed; its start is drawn dashed.
-    rcv_x = start_x + result.raw.get("d_rcv_x", 0.0)
-    rcv_y = start_y + result.raw.get("d_rcv_y", 0.0)
-    final = result.classes[-1]
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5.6), layout="constrained")
-    for ball in range(result.positions.shape[1]):
-        colour = COLOURS[int(final[ball])]
-        p = result.positions[:, ball]
-        top.plot(p[:, 0], p[:, 1], color=colour, lw=0.5, alpha=0.6)
-        side.plot(p[:, 0], p[:, 2], color=colour, lw=0.5, alpha=0.6)
-    moved = abs(rcv_x - start_x) + abs(rcv_y - start_y) > 1e-3
-    if moved:
-        _box(
-            top,
-            start_x - rcv.width / 2,
-            start_x + rcv.width / 2,
-            start_y - rcv.depth / 2,
-            start_y + rcv.depth / 2,
-            color="k", lw=0.8, ls=":", label="receiver at the start",
-        )  # fmt: skip
-    style = dict(color="k", lw=1.5, label="receiver during the pour")
-    _box(
-        top,
-        rcv_x - rcv.width / 2,
-        rcv_x + rcv.width / 2,
-        rcv_y - rcv.depth / 2,
-        rcv_y + rcv.depth / 2,
-        **style,
-    )
-    _box(side, rcv_x - rcv.width / 2, rcv_x + rcv.width / 2, 0, scene.WALL + rcv.height, **style)
-    # Axes from the bulk of the paths, not stretched by one sphere flying off.
-    every = result.positions.reshape(-1, 3)
-    every = every[np.all(np.isfinite(every), axis=1)]
-    if len(every):
-        low, high = np.percentile(every, [1, 99], axis=0)
-        pad = 0.1
-        top.set_xlim(min(low[0], rcv_x - rcv.width) - pad, max(high[0], rcv_x + rcv.width) + pad)
-        top.set_ylim(min(low[1], rcv_y - rcv.depth) - pad, max(high[1], rcv_y + rcv.depth) + pad)
-        side.set_xlim(*top.get_xlim())
-        side.set_ylim(-0.02, high[2] + pad)
-    x0 = scene.PIVOT_START[0] - scene.WALL - scene.SOURCE_WIDTH
-    _box(
-        top,
-        x0,
-        scene.PIVOT_START[0] - scene.WALL,
-        -scene.SOURCE_DEPTH / 2,
-        scene.SOURCE_DEPTH / 2,
-        color="gray",
-        lw=1,
-        ls="--",
-        label="source at the start",
-    )
-    for code, name in CLASS_NAMES.items():
-        top.plot([], [], color=COLOURS[code], label=f"{name}: {int(np.sum(final == code))}")
-    # Below the views, clear of the source and the receiver.
-    fig.legend(*top.get_legend_handles_labels(), loc="outside lower center", ncol=4, fontsize=8)
-    top.set(
-        title="top view",
-        xlabel="x (m)",
-        ylabel="y (m)",
-        aspect="equal",
-    )
-    side.set(title="side view", xlabel="x (m)", ylabel="z (m)", aspect="equal")
-    h_g, (px, pz) = result.actions["a0"][0], result.actions["a1"]
-    a_rcv, neg_spill = result.observations["x4"][:2]
-    fig.suptitle(
-        f"seed {result.seed}: h_g={h_g:.2f} m, pour_x={px:.2f} m, pour_z={pz:.2f} m; "
-        f"end: {result.end_reason}\n"
-        f"x4: a_rcv={a_rcv:.4f}, -a_spill={neg_spill:.4f} (0.0055 per ball; "
-        f"reward {a_rcv + neg_spill:.4f} of at best 0.55)"
-    )
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+Material = enum.Enum("Material", {name: name for name in sorted(scene.MATERIALS)}, type=str)
+Receiver = enum.Enum("Receiver", {name: name for name in sorted(scene.RECEIVERS)}, type=str)
 
 
-def write_frames(
-    result: EpisodeResult,
-    out: Path,
-    every: int,
-    size=(480, 640),
-    receiver: str = "default",
-    material: str = "bouncy",
-) -> int:
-    """Replay the episode's qpos and render the side camera; PNG frames plus a GIF."""
-    from PIL import Image
+@dataclass(frozen=True)
+class Recorded:
+    """An episode of a database: its seed and actions, and the task's scene."""
 
-    episode = PouringEpisode(material=material, receiver=receiver, record=False)
-    physics = episode.physics
-    physics.set_grasp_height(float(result.actions["a0"][0]))
-    frames = []
-    for qpos in result.qpos[::every]:
-        physics.data.qpos[:] = qpos
-        physics.forward()
-        frames.append(Image.fromarray(physics.render(*size, camera_id="side")))
-    folder = out / "frames"
-    folder.mkdir(parents=True, exist_ok=True)
-    for i, frame in enumerate(frames):
-        frame.save(folder / f"frame_{i:04d}.png")
-    duration = int(1000 * scene.CONTROL_TIMESTEP * every)
-    frames[0].save(
-        out / "episode.gif", save_all=True, append_images=frames[1:], duration=duration, loop=0
-    )
-    return len(frames)
+    seed: int
+    h_g: float
+    pour_x: float
+    pour_z: float
+    which: str  # "the best episode, 12 (total reward 0.41)"
+    scene: dict  # material, receiver and the receiver's start ranges; {} when not known
+    task: str  # where the scene came from
 
 
-EXAMPLES = """\
-examples:
-  tddp-pouring-render --seed 0 --pour-x 0.72 --out runs/frames
-  tddp-pouring-render --db runs/pouring-st5.sqlite --out runs/best      # its best episode
-  tddp-pouring-render --db runs/pouring-st5.sqlite --episode 12 --out runs/ep12
-"""
+def scene_of_task(task) -> dict:
+    """The scene of a pouring task's environment: material, receiver, receiver ranges."""
+    block = dict(task.spec.environment or {})
+    if block.pop("plugin", None) != "pouring":
+        raise tddp.TddpError(
+            f"task {task.name!r} has no pouring environment; pass the task file of a "
+            "pouring task (--task)"
+        )
+    config = PouringEnvironment.Config(**block)
+    return {key: getattr(config, key) for key in SCENE_KEYS}
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="tddp-pouring-render",
-        description=__doc__.split("\n\n")[0].replace("``", ""),
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument(
-        "--seed",
-        type=int,
-        default=0,
-        metavar="INTEGER",
-        help="episode seed: the receiver's start position (default 0)",
-    )
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("pouring-pictures"),
-        metavar="PATH",
-        help="folder for paths.png, frames/ and episode.gif",
-    )
-    parser.add_argument(
-        "--h-g", type=float, default=0.3, metavar="FLOAT", help="grasp height h_g (m, default 0.3)"
-    )
-    parser.add_argument(
-        "--pour-x",
-        type=float,
-        default=0.55,
-        metavar="FLOAT",
-        help="pour_x, world x (m, default 0.55); seed 0's receiver is at 0.72",
-    )
-    parser.add_argument(
-        "--pour-z",
-        type=float,
-        default=0.35,
-        metavar="FLOAT",
-        help="pour_z, world z (m, default 0.35)",
-    )
-    parser.add_argument(
-        "--db",
-        type=Path,
-        default=None,
-        metavar="PATH",
-        help="take seed and actions from an episode database (tddp learn's)",
-    )
-    parser.add_argument(
-        "--episode",
-        type=int,
-        default=None,
-        metavar="INTEGER",
-        help="with --db: the episode number (1-based; default the best one)",
-    )
-    parser.add_argument(
-        "--material",
-        default="bouncy",
-        choices=sorted(scene.MATERIALS),
-        help="sphere material (default bouncy)",
-    )
-    parser.add_argument(
-        "--receiver",
-        default="default",
-        choices=sorted(scene.RECEIVERS),
-        help="receiver size (default default)",
-    )
-    parser.add_argument(
-        "--every",
-        type=int,
-        default=4,
-        metavar="INTEGER",
-        help="render every N-th control tick into the frames (default 4)",
-    )
-    parser.add_argument("--frames-only", action="store_true", help=argparse.SUPPRESS)
-    return parser  # fmt: skip
+def _bundled_task(name: str | None, digest: str | None):
+    """The bundled pouring variant with this task hash (or, without a hash, this name)."""
+    from tddp_pouring.suite import pouring_suite
+
+    for source in pouring_suite().values():
+        task = tddp.load_task(source)
+        if (digest is not None and task.hash == digest) or (digest is None and task.name == name):
+            return task
+    return None
 
 
-def from_database(path: Path, episode: int | None) -> tuple[int, float, float, float, str]:
-    """(seed, h_g, pour_x, pour_z, which) of an episode of ``path``: number ``episode``
-    (1-based) or, by default, the finished one with the highest total reward."""
+def from_database(path: Path, episode: int | None, task_file: Path | None = None) -> Recorded:
+    """Episode number ``episode`` (1-based) of ``path`` or, by default, the finished one
+    with the highest total reward; with the scene of ``task_file`` or of the bundled
+    variant that wrote the database."""
     if not path.exists():
         raise tddp.TddpError(f"{path}: no such database")
     with tddp.Database(path, readonly=True) as database:
+        name, digest = database.created_task_name, database.created_task_hash
         rows = database.episodes("done")
         if episode is None:
             scored = [r for r in rows if r.total_reward is not None]
@@ -266,64 +112,166 @@ def from_database(path: Path, episode: int | None) -> tuple[int, float, float, f
             f"{path}: episode {row.index + 1} has no pouring actions at x0 (h_g) and x1 "
             "(pour_x, pour_z); is it a pouring database?"
         ) from None
-    return row.seed, h_g, pour_x, pour_z, which
+    if task_file is not None:
+        found = scene_of_task(tddp.load_task(task_file))
+        source = f"task file {task_file}"
+    else:
+        task = _bundled_task(name, digest) if (name or digest) else None
+        found = scene_of_task(task) if task is not None else {}
+        source = f"the bundled task {task.name!r}" if task is not None else (
+            f"unknown: the database was written by task {name!r}, not a bundled variant"
+            if name else "unknown: the database names no task"
+        )  # fmt: skip
+    return Recorded(row.seed, h_g, pour_x, pour_z, which, found, source)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    if args.db is not None:
+app = tddp.command_app(help="Pictures of one pouring episode.")
+
+_EXAMPLES = """Examples:
+
+tddp-pouring-render --seed 0 --pour-x 0.72 --out runs/frames
+
+tddp-pouring-render --db runs/pouring-st5.sqlite --out runs/best (its best episode)
+
+tddp-pouring-render --db runs/st5-wide.sqlite --episode 12 --task wide.yaml --out runs/ep12
+"""
+
+
+@app.command(epilog=_EXAMPLES)
+def render(
+    db: Path | None = typer.Option(
+        None, "--db", help="Episode database (tddp learn's) to take the episode from."
+    ),
+    episode: int | None = typer.Option(
+        None, "--episode", min=1, help="With --db: the episode number (1-based; default the best)."
+    ),
+    task: Path | None = typer.Option(
+        None,
+        "--task",
+        help="Task file whose environment gives material and receiver (default: with --db, "
+        "the bundled variant that wrote the database).",
+    ),
+    seed: int | None = typer.Option(
+        None, "--seed", min=0, help="Episode seed: the receiver's start position (default 0)."
+    ),
+    h_g: float | None = typer.Option(None, "--h-g", help="Grasp height h_g, m (default 0.3)."),
+    pour_x: float | None = typer.Option(
+        None, "--pour-x", help="pour_x, world x in m (default 0.55; seed 0's receiver is at 0.72)."
+    ),
+    pour_z: float | None = typer.Option(
+        None, "--pour-z", help="pour_z, world z in m (default 0.35)."
+    ),
+    material: Material | None = typer.Option(
+        None, "--material", help="Ball material (default: the task's, else bouncy)."
+    ),
+    receiver: Receiver | None = typer.Option(
+        None, "--receiver", help="Receiver size (default: the task's, else default)."
+    ),
+    out: Path = typer.Option(
+        Path("pouring-pictures"), "--out", help="Folder for paths.png, frames/ and episode.gif."
+    ),
+    every: int = typer.Option(
+        4, "--every", min=1, help="Render every N-th control tick into the frames."
+    ),
+    frames_only: bool = typer.Option(False, "--frames-only", hidden=True),
+):
+    """Re-simulate one pouring episode and draw its sphere paths (and frames, with GL).
+
+    The episode is --seed with --h-g, --pour-x and --pour-z, or one of an episode
+    database (--db); its scene (material, receiver and the receiver's start ranges) is
+    the task's (--task, or the bundled variant that wrote the database); --material
+    and --receiver override it.
+    """
+    scene_from = "the defaults"
+    found: dict = {}
+    if db is not None:
+        given = [f for f, v in (("--seed", seed), ("--h-g", h_g), ("--pour-x", pour_x),
+                                ("--pour-z", pour_z)) if v is not None]  # fmt: skip
+        if given:
+            _fail(f"{', '.join(given)}: the episode comes from --db; give one or the other")
         try:
-            args.seed, args.h_g, args.pour_x, args.pour_z, which = from_database(
-                args.db, args.episode
-            )
+            recorded = from_database(db, episode, task)
         except tddp.TddpError as error:
-            print(f"error: {error}", file=sys.stderr)
-            return 1
-        if not args.frames_only:
-            print(f"{args.db}: {which}; re-simulated with seed {args.seed}")
-        # The frame subprocess re-reads the same episode from the database.
-    args.out.mkdir(parents=True, exist_ok=True)
-    result = run_episode(
-        args.seed,
-        args.h_g,
-        args.pour_x,
-        args.pour_z,
-        material=args.material,
-        receiver=args.receiver,
-    )
-    gl = os.environ.get("MUJOCO_GL", "disable")
-    if args.frames_only:
-        n = write_frames(
-            result, args.out, args.every, receiver=args.receiver, material=args.material
+            _fail(str(error))
+        seed, h_g, pour_x, pour_z = recorded.seed, recorded.h_g, recorded.pour_x, recorded.pour_z
+        found, scene_from = recorded.scene, recorded.task
+        if not frames_only:
+            print(f"{db}: {recorded.which}; re-simulated with seed {seed}")
+    else:
+        if episode is not None:
+            _fail("--episode needs --db")
+        if task is not None:
+            try:
+                found = scene_of_task(tddp.load_task(task))
+            except tddp.TddpError as error:
+                _fail(str(error))
+            scene_from = f"task file {task}"
+        seed = 0 if seed is None else seed
+        h_g, pour_x, pour_z = (0.3 if h_g is None else h_g, 0.55 if pour_x is None else pour_x,
+                               0.35 if pour_z is None else pour_z)  # fmt: skip
+    options = {key: getattr(PouringEnvironment.Config(), key) for key in SCENE_KEYS}
+    options.update(found)
+    chosen = {"material": material, "receiver": receiver}
+    options.update({key: value.value for key, value in chosen.items() if value is not None})
+    if not frames_only:
+        note = ", ".join(
+            f"{key} {options[key]} ({'--' + key if chosen[key] else scene_from})" for key in chosen
         )
-        print(f"{n} frames ({gl}) in {args.out / 'frames'}, {args.out / 'episode.gif'}")
-        return 0
-    plot_paths(result, args.out / "paths.png", receiver=args.receiver)
+        print(f"scene: {note}")
+    out.mkdir(parents=True, exist_ok=True)
+    result = run_episode(seed, h_g, pour_x, pour_z, episode=PouringEpisode(**options))
+    kind = {"receiver": options["receiver"], "material": options["material"]}
+    if frames_only:
+        n = write_frames(result, out, every, **kind)
+        gl = os.environ.get("MUJOCO_GL", "disable")
+        print(f"{n} frames ({gl}) in {out / 'frames'}, {out / 'episode.gif'}")
+        return
+    plot_paths(result, out / "paths.png", **kind)
+    end = receiver_positions(result)["end"]
     print(
-        f"sphere paths: {args.out / 'paths.png'} (end: {result.end_reason}, counts {result.counts})"
+        f"sphere paths: {out / 'paths.png'} (end: {result.end_reason}, counts {result.counts}, "
+        f"receiver ended at ({end[0]:.3f}, {end[1]:.3f}) m)"
     )
-    backends = [gl] if tddp_pouring.USER_GL else ["egl", "osmesa"]
+    _frames()
+
+
+def _frames() -> None:
+    """Frames and a GIF: the same command in a subprocess per GL backend, the first that works."""
+    backends = (
+        [os.environ.get("MUJOCO_GL", "disable")] if tddp_pouring.USER_GL else ["egl", "osmesa"]
+    )
     for backend in backends:
         if backend == "disable":
             break
-        command = [
-            sys.executable,
-            "-m",
-            "tddp_pouring.render",
-            "--frames-only",
-            *(argv if argv is not None else sys.argv[1:]),
-        ]
+        command = [sys.executable, "-m", "tddp_pouring.render", "--frames-only", *_ARGS]
         run = subprocess.run(
             command, env={**os.environ, "MUJOCO_GL": backend}, capture_output=True, text=True
         )
         if run.returncode == 0:
             print(run.stdout.strip())
-            return 0
+            return
         last = (run.stderr.strip().splitlines() or ["?"])[-1]
         print(f"no frames with MUJOCO_GL={backend}: {last}", file=sys.stderr)
     print(
         "frames skipped: no off-screen GL (see the README for EGL/OSMesa packages)", file=sys.stderr
     )
+
+
+_ARGS: list[str] = []  # the command's arguments, for the frames' subprocess
+
+
+def _fail(message: str):
+    print(f"error: {message}", file=sys.stderr)
+    raise typer.Exit(1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point; returns the exit status."""
+    _ARGS[:] = list(argv if argv is not None else sys.argv[1:])
+    try:
+        app(args=_ARGS, prog_name="tddp-pouring-render")
+    except SystemExit as done:  # typer ends every run so, usage errors with status 2
+        return done.code if isinstance(done.code, int) else int(done.code is not None)
     return 0
 
 
