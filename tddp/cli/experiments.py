@@ -149,19 +149,41 @@ def plot_command(
     stage: str | None = typer.Option(None, help="Surface: the stage J is estimated at."),
     x: str | None = typer.Option(None, "--x", help="Surface: first dimension of the stage."),
     y: str | None = typer.Option(None, "--y", help="Surface: second dimension."),
+    trials: str | None = typer.Option(
+        None,
+        "--trials",
+        help="Surface: the trials drawn, one row each: numbers separated by commas, or all.",
+    ),
     plugins: list[str] = PluginsOption,
 ):
     """Figures from a results folder: bars (off-line), learning curves, J surfaces.
 
-    Example: tddp plot runs/fig7 --stage x1 --x rcv_x --y pour_x
+    Example: tddp plot runs/fig8 --stage x1 --x rcv_x --y pour_x --trials 0,1,2
     """
     from tddp.experiments import plot_results
 
     try:
         load_plugins(plugins)
         surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
+        if trials is not None:
+            surface["trials"] = _trials_arg(trials)
         written = plot_results(directory, out, surface=surface or None)
     except (TddpError, OSError) as error:
         fail(error)
     for figure in written:
         print(figure)
+
+
+def _trials_arg(text: str) -> list[int] | str:
+    """--trials: ``all`` or trial numbers separated by commas."""
+    if text.strip() == "all":
+        return "all"
+    try:
+        numbers = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise TddpError(
+            f"--trials must be all or numbers separated by commas, got {text!r}"
+        ) from None
+    if not numbers or min(numbers) < 0:
+        raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text!r}")
+    return numbers

@@ -77,7 +77,8 @@ def plan(
     predicted J; null when nothing predicts it), "seconds", "iterations", "produced_by"
     (the planner whose actions these are: the task's planner, "random" when it fell
     back, null when no stage from --stage on has an action) and "fallback" (null, or
-    {"from": the task's planner, "reason": why it was not used}).
+    {"from": the task's planner, "reason": why it was not used}) and "units" (of the
+    actions, where the task declares them).
 
     Example: tddp plan slide.yaml --stage start --state '{"x": 0.6}' --db runs/slide.sqlite
     """
@@ -101,11 +102,15 @@ def plan(
         result = task.plan(stage, given, database=database, observed=others, seed=seed)
     except (TddpError, OSError) as error:
         fail(error)
-    print(json.dumps(plan_document(stage, result), indent=2))
+    print(json.dumps(plan_document(stage, result, task), indent=2))
 
 
-def plan_document(stage: str, result) -> dict:
-    """What `tddp plan` prints: the plan, which planner produced it, and any fallback."""
+def plan_document(stage: str, result, task=None) -> dict:
+    """What `tddp plan` prints: the plan, which planner produced it, and any fallback.
+
+    ``units`` holds the units the task declares for the planned actions (``units:`` of
+    its stages), ``{stage: {action: unit}}``; stages without any are left out.
+    """
     if not result.actions:
         produced_by, fallback = None, None
     elif result.random:
@@ -122,7 +127,18 @@ def plan_document(stage: str, result) -> dict:
         "iterations": result.iterations,
         "produced_by": produced_by,
         "fallback": fallback,
+        "units": _action_units(task, result.actions) if task is not None else {},
     }
+
+
+def _action_units(task, actions) -> dict:
+    out = {}
+    for name, values in actions.items():
+        spec = task.spec.stages.get(name)
+        declared = {a: spec.units[a] for a in values if spec is not None and a in spec.units}
+        if declared:
+            out[name] = declared
+    return out
 
 
 def learn(

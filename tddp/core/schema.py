@@ -15,6 +15,7 @@ same object and evaluate identically::
 
 from __future__ import annotations
 
+import difflib
 import math
 from typing import Annotated, Any, Literal
 
@@ -138,6 +139,26 @@ class Stage(pydantic.BaseModel):
         default=None, description="Alternative successors taken with modelled probabilities."
     )
     description: str = Field(default="", description="Free text for people.")
+    units: dict[str, str] = Field(
+        default_factory=dict,
+        exclude=True,  # describes the numbers for people: not part of the task hash
+        description="Units of state and action dimensions, {dimension: unit} (e.g. m, rad), "
+        "shown in figures and output; dimensions left out have none. Not part of the task hash.",
+    )
+
+    @pydantic.field_validator("units")
+    @classmethod
+    def _units(cls, value: dict[str, str], info: pydantic.ValidationInfo) -> dict[str, str]:
+        # state and action are declared first, so they are validated (or missing) here.
+        names = list(info.data.get("state") or {}) + list(info.data.get("action") or {})
+        for name, unit in value.items():
+            if names and name not in names:
+                close = difflib.get_close_matches(name, names, n=1)
+                hint = f"did you mean {close[0]!r}?" if close else f"dimensions: {', '.join(names)}"
+                raise ValueError(f"{name!r} is no state or action dimension of the stage; {hint}")
+            if not unit.strip() or len(unit) > 40:
+                raise ValueError(f"the unit of {name!r} must be 1-40 characters, got {unit!r}")
+        return value
 
     @pydantic.field_validator("select")
     @classmethod

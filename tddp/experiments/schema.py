@@ -8,10 +8,10 @@ that task as a task file would be checked.
 from __future__ import annotations
 
 import re
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import pydantic
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 Block = dict[str, Any]
 _FOLDER = re.compile(r"[^A-Za-z0-9._+-]+")
@@ -123,8 +123,22 @@ class Surface(Strict):
     conditions: list[str] | None = Field(
         default=None, description="Conditions drawn (default: all)."
     )
-    trial: int = Field(default=0, ge=0, description="The trial whose models are drawn.")
+    trial: int = Field(
+        default=0, ge=0, description="The trial whose models are drawn (when trials is not given)."
+    )
+    trials: list[Annotated[int, Field(ge=0)]] | Literal["all"] | None = Field(
+        default=None,
+        description="Several trials, one row of panels each: a list of trial numbers or all.",
+    )
     grid: int = Field(default=25, ge=3, le=200, description="Points per axis.")
+
+    @model_validator(mode="after")
+    def _one_choice(self) -> Surface:
+        if self.trials is not None and self.trial != 0:
+            raise ValueError("give trial (one) or trials (several), not both")
+        if isinstance(self.trials, list) and not self.trials:
+            raise ValueError("trials: name at least one trial, or write all")
+        return self
 
 
 class Plots(Strict):
@@ -160,6 +174,18 @@ class ExperimentSpec(Strict):
     plots: Plots = Field(default_factory=Plots)
 
     _task = field_validator("task")(_path_text)
+
+    @model_validator(mode="after")
+    def _surface_trials(self) -> ExperimentSpec:
+        surface = self.plots.surface
+        if surface is not None and isinstance(surface.trials, list):
+            missing = [n for n in surface.trials if n >= self.trials]
+            if missing:
+                raise ValueError(
+                    f"plots.surface.trials: no trial {missing[0]}; the experiment has trials "
+                    f"0..{self.trials - 1}"
+                )
+        return self
 
     @field_validator("executor")
     @classmethod

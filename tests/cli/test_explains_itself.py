@@ -143,3 +143,21 @@ def test_export_leaves_no_wal_files(tmp_path):
     done = runner.invoke(app, ["export", str(db), "--json", str(tmp_path / "out.json")])
     assert done.exit_code == 0, done.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "run.sqlite"]
+
+
+def test_plan_json_states_the_units_the_task_declares(tmp_path):
+    path = tmp_path / "units.yaml"
+    path.write_text(
+        LEARN.read_text().replace(
+            "    action: {u: [-1.0, 1.0]}\n",
+            "    action: {u: [-1.0, 1.0]}\n    units: {p: m, u: N}\n",
+        )
+    )
+    plan = json.loads(
+        runner.invoke(app, ["plan", str(path), "-s", "start", "--state", '{"p": 0.1}']).stdout
+    )
+    assert plan["units"] == {"start": {"u": "N"}}
+    bare = json.loads(
+        runner.invoke(app, ["plan", str(LEARN), "-s", "start", "--state", '{"p": 0.1}']).stdout
+    )
+    assert bare["units"] == {}

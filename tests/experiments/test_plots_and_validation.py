@@ -173,3 +173,83 @@ def test_curves_mark_the_early_windows_and_can_draw_every_trial(results):
     assert len(styles) == len(labels) - 1  # one line style per condition
     every = curves_figure(experiment, runs, window=3, per_trial=True)
     assert len(every.axes[0].get_lines()) == len(plain.axes[0].get_lines()) + len(runs)
+
+
+def test_surface_draws_one_row_per_trial_on_one_colour_scale(results):
+    kind, directory = results
+    from tddp.experiments.plots import load_results
+
+    trials = {r["trial"] for r in load_results(directory)[1]}
+    assert len(trials) >= 2
+    figure = draw(directory, surface={"trials": "all"})["surface"]
+    panels = [a for a in figure.axes if a.get_label() != "<colorbar>"]
+    titles = sorted(a.get_title() for a in panels)
+    conditions = {t.rsplit(" (trial", 1)[0] for t in titles}
+    assert {int(t.rsplit("(trial ", 1)[1][:-1]) for t in titles} == trials  # every trial
+    assert len(panels) == len(trials) * len(conditions)
+    rows = {round(a.get_position().y0, 3) for a in panels}
+    columns = {round(a.get_position().x0, 3) for a in panels}
+    assert len(rows) == len(trials) and len(columns) == len(conditions)  # a row per trial
+    limits = {tuple(np.round(a.collections[0].get_clim(), 9)) for a in panels}
+    assert len(limits) == 1  # one colour scale across every panel
+    assert len([a for a in figure.axes if a.get_label() == "<colorbar>"]) == 1
+    one = draw(directory, surface={"trials": [1]})["surface"]
+    assert all("(trial 1)" in a.get_title() for a in one.axes if a.get_label() != "<colorbar>")
+
+
+def test_surface_axes_and_held_values_carry_the_task_units(tmp_path):
+    import tddp
+    from tddp.experiments.plots.estimate import axis_label
+    from tddp.experiments.plots.surface import _held
+
+    path = tmp_path / "units.yaml"
+    path.write_text(
+        TASK.read_text().replace(
+            "    action: {u: [-1.0, 1.0]}\n",
+            "    action: {u: [-1.0, 1.0]}\n    units: {p: m, u: m/s}\n",
+        )
+    )
+    task = tddp.load_task(path)
+    assert task.hash == tddp.load_task(TASK).hash  # units describe, they do not define
+    assert axis_label(task, "start", "state", 0) == "start state p [m]"
+    assert axis_label(task, "start", "action", 0) == "start action u [m/s]"
+    assert axis_label(task, "end", "state", 0) == "end state r"  # none declared
+    assert "start.p = 0.25 m" in _held({"start.p": 0.25}, {"start.p": "m"}, 100)
+
+
+def test_units_must_name_a_dimension_of_the_stage(tmp_path):
+    import tddp
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        TASK.read_text().replace(
+            "    action: {u: [-1.0, 1.0]}\n", "    action: {u: [-1.0, 1.0]}\n    units: {pp: m}\n"
+        )
+    )
+    with pytest.raises(ValidationError) as caught:
+        tddp.load_task(path)
+    assert "bad.yaml:7" in str(caught.value) and "did you mean 'p'" in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    "surface, words",
+    [
+        (
+            "{stage: start, x: p, y: u, trials: [0, 5]}",
+            "no trial 5; the experiment has trials 0..1",
+        ),
+        ("{stage: start, x: p, y: u, trial: 1, trials: all}", "give trial (one) or trials"),
+        ("{stage: start, x: p, y: u, trials: some}", "plots.surface.trials"),
+    ],
+)
+def test_surface_trials_are_checked(tmp_path, surface, words):
+    path = write(tmp_path, GOOD + f"    plots:\n      surface: {surface}\n")
+    with pytest.raises(ValidationError) as caught:
+        load_experiment(path)
+    assert words in str(caught.value), str(caught.value)
+
+
+def test_cli_plot_refuses_malformed_trials(results, tmp_path):
+    kind, directory = results
+    outcome = CliRunner().invoke(app, ["plot", str(directory), "--trials", "0,x"])
+    assert outcome.exit_code == 1 and "--trials must be all or numbers" in outcome.output

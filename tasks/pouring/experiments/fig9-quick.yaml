@@ -11,4 +11,4 @@ conditions:
   St4/Sum/Grad: {task: ../st4.yaml}
   St3/Sum/Grad: {task: ../st3.yaml}
 plots:
-  surface: {stage: x1, x: rcv_x, y: pour_x, conditions: [St5/Sum/Grad, St3/Sum/Grad]}
+  surface: {stage: x1, x: rcv_x, y: pour_x, conditions: [St5/Sum/Grad, St3/Sum/Grad], trials: [0, 1, 2]}

@@ -153,7 +153,23 @@ def estimate_surface(
         "value": value,
         "points": sample_points,
         "fixed": fixed,  # every other input, held at the median of the samples
+        "labels": [axis_label(task, stage, kind, index) for kind, index in picked],
+        "units": {name: unit_of(task, *name.split(".", 1)) for name in fixed},
     }
+
+
+def unit_of(task, stage: str, name: str) -> str:
+    """The unit a task file declares for a dimension of a stage (``units:``), or ""."""
+    spec = task.spec.stages.get(stage)
+    return spec.units.get(name, "") if spec is not None else ""
+
+
+def axis_label(task, stage: str, kind: str, index: int) -> str:
+    """``x1 state rcv_x [m]``: a surface axis, with its unit where the task declares one."""
+    info = task.graph.stages[stage]
+    name = info.action_names[index] if kind == "action" else info.context.state_names[index]
+    unit = unit_of(task, stage, name)
+    return f"{stage} {kind} {name}" + (f" [{unit}]" if unit else "")
 
 
 def default_surface(task) -> dict[str, str] | None:

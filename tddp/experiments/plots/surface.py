@@ -21,12 +21,24 @@ from tddp.experiments.plots.results import conditions_of
 
 
 def surface_figure(directory, experiment, results, surface=None) -> plt.Figure | None:
+    """J over two dimensions of a stage: one panel per condition and trial, one colour scale.
+
+    ``surface`` (over the experiment's ``plots.surface``) chooses ``stage``, ``x``, ``y``,
+    ``conditions`` and the trials: ``trials: [0, 1, 2]`` or ``"all"`` draws one row per
+    trial and one column per condition; ``trial: N`` (default 0) one trial, its panels
+    in rows of two.
+    """
     spec = dict(experiment.get("plots", {}).get("surface") or {})
     spec.update(surface or {})
     conditions = spec.get("conditions") or conditions_of(experiment, results)
-    trial = spec.get("trial", 0)
-    chosen = [r for c in conditions for r in results if r["condition"] == c and r["trial"] == trial]
-    if not chosen:
+    present = sorted({r["trial"] for r in results})
+    wanted = spec.get("trials")
+    trials = present if wanted == "all" else list(wanted) if wanted else [spec.get("trial") or 0]
+    chosen = [
+        r for n in trials for c in conditions for r in results
+        if r["condition"] == c and r["trial"] == n
+    ]  # fmt: skip
+    if not chosen and not wanted:  # the one trial asked for is not complete: each's first
         chosen = [
             next(r for r in results if r["condition"] == c)
             for c in conditions
@@ -44,7 +56,7 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
         try:
             database = surface_database(Path(directory), result)
             data = estimate_surface(
-                result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid", 25)
+                result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid") or 25
             )
         except TddpError as error:  # e.g. too few episodes for a learned model to predict
             warnings.warn(
@@ -62,48 +74,66 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
     levels = np.linspace(low, high, 21)  # one colour scale across the panels
     # The other inputs are held at each trial's sample medians: once above the panels
     # when they agree (to 3 digits), else above each panel.
-    same = len({_held(d["fixed"], 10_000) for _, d in estimates}) == 1
-    columns = 1 if len(estimates) == 1 else 2
-    rows = -(-len(estimates) // columns)
+    same = len({_held(d["fixed"], d["units"], 10_000) for _, d in estimates}) == 1
+    rows_of_trials = len({r["trial"] for r, _ in estimates}) > 1
+    if rows_of_trials:  # one row per trial, one column per condition
+        drawn = [c for c in conditions if any(r["condition"] == c for r, _ in estimates)]
+        row_of = {n: k for k, n in enumerate(sorted({r["trial"] for r, _ in estimates}))}
+        rows, columns = len(row_of), len(drawn)
+        place = {(r["condition"], r["trial"]): row_of[r["trial"]] * columns + drawn.index(
+            r["condition"]) for r, _ in estimates}  # fmt: skip
+    else:
+        columns = 1 if len(estimates) == 1 else 2
+        rows = -(-len(estimates) // columns)
+        place = {(r["condition"], r["trial"]): k for k, (r, _) in enumerate(estimates)}
     figure, axes = plt.subplots(
         rows,
         columns,
-        figsize=(5.0 * columns + 1.2, 4.2 * rows + 1.4),
+        figsize=(4.6 * columns + 1.4, 4.0 * rows + 1.6),
         squeeze=False,
         layout="constrained",
     )
-    for axis, (result, data) in zip(axes.ravel(), estimates, strict=False):
+    used = set()
+    for result, data in estimates:
+        slot = place[(result["condition"], result["trial"])]
+        used.add(slot)
+        axis = axes.ravel()[slot]
         mesh = axis.contourf(
             data["x"], data["y"], data["value"], levels=levels, cmap="viridis", extend="neither"
         )
         axis.scatter(
             data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",
-            linewidths=0.3, label="observed samples (the trial's episodes)",
+            linewidths=0.3, label="observed samples: one per episode of the trial",
         )  # fmt: skip
-        axis.set_xlabel(spec["x"].replace(":", " "))
-        axis.set_ylabel(spec["y"].replace(":", " "))
+        axis.set_xlabel(data["labels"][0])
+        axis.set_ylabel(data["labels"][1])
         axis.set_xlim(data["x"][0], data["x"][-1])
         axis.set_ylim(data["y"][0], data["y"][-1])
         axis.set_title(f"{result['condition']} (trial {result['trial']})", fontsize="medium")
         if not same:
-            axis.set_title(_held(data["fixed"], 60), fontsize="x-small", loc="left", pad=18)
-    for axis in axes.ravel()[len(estimates) :]:
-        axis.remove()
+            axis.set_title(_held(data["fixed"], data["units"], 60), fontsize="x-small",
+                           loc="left", pad=18)  # fmt: skip
+    for slot, axis in enumerate(axes.ravel()):
+        if slot not in used:
+            axis.remove()
+    panels = [axes.ravel()[slot] for slot in sorted(used)]
     figure.legend(
-        *axes.ravel()[0].get_legend_handles_labels(), loc="outside lower left", fontsize="small"
+        *panels[0].get_legend_handles_labels(), loc="outside lower left", fontsize="small"
     )
-    panels = axes.ravel()[: len(estimates)].tolist()
-    figure.colorbar(mesh, ax=panels, label=f"estimated J at {spec['stage']}")
-    title = f"{experiment['name']}: estimated J at {spec['stage']} (axes in the task's units)"
+    figure.colorbar(mesh, ax=panels, label=f"estimated J at {spec['stage']} (one scale for all)")
+    title = (
+        f"{experiment['name']}: estimated J at {spec['stage']}, models from each trial's episodes"
+    )
     if same:
-        title += "\n" + _held(estimates[0][1]["fixed"], 110)
+        title += "\n" + _held(estimates[0][1]["fixed"], estimates[0][1]["units"], 110)
     figure.suptitle(title, fontsize="medium")
     return figure
 
 
-def _held(fixed: Mapping[str, float], width: int) -> str:
-    """The held-fixed inputs as wrapped text: ``held at the samples' medians: a = 1, ...``."""
+def _held(fixed: Mapping[str, float], units: Mapping[str, str], width: int) -> str:
+    """The held-fixed inputs as wrapped text: ``held at the samples' medians: a = 1 m, ...``."""
     if not fixed:
         return "nothing else held fixed"
-    text = "held at the samples' medians: " + ", ".join(f"{k} = {v:.3g}" for k, v in fixed.items())
+    values = [f"{k} = {v:.3g}" + (f" {units[k]}" if units.get(k) else "") for k, v in fixed.items()]
+    text = "held at the samples' medians: " + ", ".join(values)
     return "\n".join(textwrap.wrap(text, width))

@@ -8,9 +8,11 @@ stages:
   x0:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
     action: {h_g: [0.05, 0.45]}
+    units: {rcv_x: m, rcv_y: m, h_g: m}
   x1:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
     action: {pour_x: [0.2, 1.2], pour_z: [0.25, 0.8]}   # world coordinates (m)
+    units: {rcv_x: m, rcv_y: m, h_g: m, pour_x: m, pour_z: m}
   x2:
     state: {total: [-7.96, 0.55]}   # a_rcv − a_spill ∈ [−0.55, 0.55] minus 3 arctan² terms
     reward: {plugin: linear, weight: {total: 1.0}}

@@ -10,9 +10,11 @@ stages:
   x0:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
     action: {h_g: [0.05, 0.45]}
+    units: {rcv_x: m, rcv_y: m, h_g: m}
   x1:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1], h_g: [0.05, 0.45]}
     action: {pour_x: [0.2, 1.2], pour_z: [0.25, 0.8]}   # world coordinates (m)
+    units: {rcv_x: m, rcv_y: m, h_g: m, pour_x: m, pour_z: m}
   x2:
     state:   # bounds: arctan's range for the receiver's displacement (a push sends it
              # sliding, up to 2 m before x2); peak speed under the source's 0.6 m/s; the
@@ -25,6 +27,7 @@ stages:
     reward:   # −(⟨Δx⟩² + ⟨Δy⟩² + ⟨v⟩²)
       plugin: quadratic
       weight: {d_rcv_x: 1.0, d_rcv_y: 1.0, v_rcv: 1.0}
+    units: {d_rcv_x: rad, d_rcv_y: rad, v_rcv: rad, pour_x_rel: m, pour_z_rel: m}
   x3:
     state:   # flow centre minus receiver through arctan (the receiver may slide away),
              # flow variance (m^2, measured at most 0.16 over 60 episodes), pouring height
@@ -32,9 +35,11 @@ stages:
       flow_y_rel: [-0.4, 0.4]
       flow_var: [0.0, 0.2]
       pour_z_rel: [0.2, 1.0]
+    units: {flow_x_rel: rad, flow_y_rel: rad, flow_var: m², pour_z_rel: m}
   x4:
     state: {a_rcv: [0.0, 0.55], neg_a_spill: [-0.55, 0.0]}   # 0.0055 per ball, 100 balls
     reward: {plugin: linear, weight: {a_rcv: 1.0, neg_a_spill: 1.0}}   # a_rcv − a_spill
+    units: {a_rcv: 0.0055/ball, neg_a_spill: 0.0055/ball}
 processes:
   - {from: [x0], to: x1, model: {plugin: lwr}}
   - {from: [x1], to: x2, model: {plugin: lwr}}
