@@ -6,8 +6,10 @@ Used as a mkdocs hook (``hooks:`` in mkdocs.yml) and by the tests:
   with its type, default and description, then every registered plugin's options from its
   pydantic ``Config``;
 - ``cli.md``: every ``tddp`` command, argument and option, from the typer app;
+- ``reference/api.md``: the public Python API from its docstrings (``gen_api.py``); the
+  site renders the same objects with mkdocstrings instead;
 
-both committed under docs/ (so that they read on a code host too) and checked for drift
+all three committed under docs/ (so that they read on a code host too) and checked for drift
 by tests/docs/test_site.py;
 and, on request, the tables of ``performance.md``: between ``<!-- bench: NAME -->`` and
 ``<!-- /bench -->`` go the tables of ``bench/results/NAME.json``, the last run of
@@ -25,7 +27,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-GENERATED = ("reference/task-file.md", "cli.md")
+GENERATED = ("reference/task-file.md", "cli.md", "reference/api.md")
 _BENCH = re.compile(r"(<!-- bench: ([\w-]+) -->\n).*?(<!-- /bench -->)", re.S)
 
 
@@ -292,15 +294,29 @@ def bench_tables(name: str, results: Path | None = None) -> str:
 # ---------------------------------------------------------------- mkdocs hooks
 
 
+def _api():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gen_api", Path(__file__).with_name("gen_api.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def pages() -> dict[str, str]:
-    """The generated pages by their path under docs/."""
-    return {"reference/task-file.md": task_file_reference(), "cli.md": cli_reference()}
+    """The generated pages by their path under docs/, as committed."""
+    return {
+        "reference/task-file.md": task_file_reference(),
+        "cli.md": cli_reference(),
+        "reference/api.md": _api().api_reference(),
+    }
 
 
 def on_files(files, config):
     from mkdocs.structure.files import File
 
-    for uri, content in pages().items():
+    site = {**pages(), "reference/api.md": _api().api_directives()}  # mkdocstrings renders it
+    for uri, content in site.items():
         existing = files.get_file_from_path(uri)
         if existing is not None:
             files.remove(existing)

@@ -105,3 +105,16 @@ def test_generated_pages_are_committed_and_current(tmp_path):
         assert committed.read_text() == (tmp_path / uri).read_text(), (
             f"docs/{uri} differs from the code: python docs/scripts/gen_pages.py docs"
         )
+
+
+def test_api_reference_covers_the_public_surface():
+    import tddp
+    import tddp.testing
+
+    page = generator()._api().api_reference()
+    for name in tddp.__all__:
+        assert f"### tddp.{name}\n" in page, name
+    for name in ("check_model", "check_environment", "check_planner"):
+        assert f"### tddp.testing.{name}\n" in page
+    assert ":::" not in page and "][tddp." not in page  # plain Markdown, links resolved
+    assert "**Args:**" in page and "- `stage`:" in page
