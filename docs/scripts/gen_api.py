@@ -185,10 +185,10 @@ def api_reference() -> str:
             lines += [f"### {name}", ""]
             if _is_model(obj):
                 fields = ", ".join(f"`{f.alias or n}`" for n, f in obj.model_fields.items())
-                lines += [
-                    f"A pydantic model; fields: {fields}." if fields else "A pydantic model.",
-                    "",
-                ]
+                text = f"A pydantic model; fields: {fields}." if fields else "A pydantic model."
+                if obj.__module__ == "tddp.core.schema":
+                    text += " The [task-file reference](task-file.md) describes each."
+                lines += [text, ""]
             else:
                 signature = _signature(name, obj)
                 if signature:
