@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import tddp
@@ -44,6 +45,7 @@ def test_the_figure_is_readable(over):
     end = receiver_positions(over)["end"]
     box = next(line for line in top.get_lines() if line.get_label() == "receiver at the end (x4)")
     assert np.allclose([np.mean(box.get_xdata()[:4]), np.mean(box.get_ydata()[:4])], end)
+    plt.close(figure)
 
 
 def test_one_sphere_flying_off_does_not_stretch_the_axes(over):
@@ -51,8 +53,10 @@ def test_one_sphere_flying_off_does_not_stretch_the_axes(over):
     flown.positions = over.positions.copy()
     flown.positions[-50:, 0, 0] += 40.0  # one sphere leaves 40 m along x
     flown.qpos = over.qpos  # the receiver where it was
-    normal = paths_figure(over).axes[0].get_xlim()
-    stretched = paths_figure(flown).axes[0].get_xlim()
+    figures = paths_figure(over), paths_figure(flown)
+    normal, stretched = (figure.axes[0].get_xlim() for figure in figures)
+    for figure in figures:
+        plt.close(figure)
     assert normal[0] == stretched[0] and stretched[1] < normal[1] + 0.15, (normal, stretched)
 
 
