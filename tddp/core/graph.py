@@ -16,8 +16,10 @@ import networkx as nx
 import numpy as np
 import pydantic
 
-from tddp.core import layout, loops, registry
+from tddp.core import branching, layout, loops, registry
+from tddp.core.branching import BranchInfo
 from tddp.core.errors import GraphError, PluginError, TddpError
+from tddp.core.graph_checks import cycle_problems, missing_stage
 from tddp.core.loader import LineMap, Location, pydantic_problems
 from tddp.core.protocols import ProcessContext, StageContext
 from tddp.core.schema import MAX_DIMENSIONS, Stage, TaskSpec
@@ -74,29 +76,6 @@ class ProcessInfo:
     def assemble_covariance(self, covs: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
         """The block-diagonal input covariance (B, D_in, D_in) of the input stages' beliefs."""
         return layout.assemble_covariance(self.state_slices, self.action_slices, covs, batch)
-
-
-@dataclass
-class BranchInfo:
-    """Alternative successors of one stage: a bifurcation (``model`` set) or a selection.
-
-    A bifurcation takes branch b with probability p_b = clip(F_p(x, a), 0, 1), the model's
-    input laid out as a process from ``stage``; a selection takes the chosen skill with
-    probability 1 and the others with 0. ``subtrees[b]`` is branch b's stage and every
-    stage after it: the stages whose rewards p_b weights.
-    """
-
-    stage: str
-    branches: tuple[str, ...]
-    subtrees: dict[str, frozenset[str]]
-    context: ProcessContext | None = None
-    model: Any = None
-    state_slices: dict[str, slice] = field(default_factory=dict)
-    action_slices: dict[str, slice] = field(default_factory=dict)
-
-    @property
-    def selection(self) -> bool:
-        return self.context is None
 
 
 class Graph:
@@ -175,17 +154,7 @@ class Graph:
 
     def unselected(self, selections: Mapping[str, str]) -> frozenset[str]:
         """The stages of the skills ``selections`` did not choose."""
-        out: set[str] = set()
-        for name, chosen in selections.items():
-            info = self.branchings.get(name)
-            if info is None or not info.selection:
-                raise TddpError(f"stage {name!r} selects no skill (it has no 'select')")
-            if chosen not in info.branches:
-                raise TddpError(
-                    f"stage {name!r} selects one of {list(info.branches)}, got {chosen!r}"
-                )
-            out.update(s for b in info.branches if b != chosen for s in info.subtrees[b])
-        return frozenset(out)
+        return branching.unselected(self.branchings, selections)
 
     def check_stage(self, stage: str) -> StageInfo:
         if stage not in self.stages:
@@ -221,42 +190,6 @@ def _build_plugin(
         return None
 
 
-def _missing_stage(name: str, stages: dict[str, Stage]) -> str:
-    close = difflib.get_close_matches(name, list(stages), n=2, cutoff=0.5)
-    hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
-    return f"stage {name!r} does not exist{hint} (stages: {', '.join(stages)})"
-
-
-def _cycle_problems(digraph: nx.DiGraph, order: list[str], lines: LineMap) -> list[str]:
-    """One message naming the stages on cycles and the stages of one cycle; [] for a DAG.
-
-    Linear in the graph's size: strongly connected components find every stage on some
-    cycle, and one cycle is found by a depth-first search (never enumerating cycles, of
-    which a dense graph of a dozen stages has millions).
-    """
-    involved = {
-        s
-        for component in nx.strongly_connected_components(digraph)
-        if len(component) > 1 or digraph.has_edge(*(next(iter(component)),) * 2)
-        for s in component
-    }
-    if not involved:
-        return []
-    start = min(involved, key=order.index)
-    cycle = [u for u, _ in nx.find_cycle(digraph, source=start)]
-    shown = " -> ".join([*cycle, cycle[0]])
-    names = sorted(involved, key=order.index)
-    return [
-        lines.message(
-            ("processes",),
-            f"Circular dependencies exist among the following {len(names)} stage(s): "
-            f"{', '.join(names)} (for example {shown}); processes must form a DAG, "
-            "unless a loop states its bound: mark the process that leads back to an "
-            "earlier stage with visits: N",
-        )
-    ]
-
-
 def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     """Check the graph and build every model and reward; raises [`GraphError`][tddp.GraphError]."""
     lines = lines or LineMap()
@@ -283,11 +216,11 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             ok = False
         for j, name in enumerate(process.inputs):
             if name not in stage_specs:
-                problems.append(lines.message(loc + ("from", j), _missing_stage(name, stage_specs)))
+                problems.append(lines.message(loc + ("from", j), missing_stage(name, stage_specs)))
                 ok = False
         if process.output not in stage_specs:
             problems.append(
-                lines.message(loc + ("to",), _missing_stage(process.output, stage_specs))
+                lines.message(loc + ("to",), missing_stage(process.output, stage_specs))
             )
             ok = False
         elif process.output in producers:
@@ -352,10 +285,12 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             )
         )
 
-    problems.extend(_cycle_problems(digraph, list(stage_specs), lines))
+    problems.extend(cycle_problems(digraph, list(stage_specs), lines))
     branchings = {}
     if not problems:
-        branchings = _branchings(stage_specs, stage_origin, stages, digraph, lines, problems)
+        branchings = branching.build_branchings(
+            stage_specs, stage_origin, stages, digraph, lines, problems
+        )
 
     fed = {name for p in processes for name in p.inputs}
     for name, info in stages.items():
@@ -400,80 +335,3 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     if problems:
         raise GraphError(problems, lines.source)
     return Graph(stages, processes, digraph, branchings, stage_origin)
-
-
-def _branchings(
-    stage_specs: dict[str, Stage],
-    stage_origin: dict[str, str],
-    stages: dict[str, StageInfo],
-    digraph: nx.DiGraph,
-    lines: LineMap,
-    problems: list[str],
-) -> dict[str, BranchInfo]:
-    """The bifurcations and selections of the stages, checked against the processes."""
-    out: dict[str, BranchInfo] = {}
-    for name, stage in stage_specs.items():
-        where = ("stages", stage_origin[name])
-        if stage.select is not None:
-            branches, loc = stage.select, (*where, "select")
-        elif stage.bifurcation is not None:
-            branches, loc = stage.bifurcation.branches, (*where, "bifurcation", "branches")
-        else:
-            continue
-        successors = list(digraph.successors(name))
-        ok = True
-        for j, branch in enumerate(branches):
-            if branch not in successors:
-                what = (
-                    _missing_stage(branch, stage_specs)
-                    if branch not in stage_specs
-                    else f"stage {branch!r} is not produced by a process from {name!r}"
-                )
-                problems.append(
-                    lines.message(
-                        loc + (j,),
-                        f"unknown successor: {what} (successors of {name!r}: "
-                        f"{', '.join(successors) or 'none'})",
-                    )
-                )
-                ok = False
-        if not ok:
-            continue
-        subtrees = {b: frozenset({b, *nx.descendants(digraph, b)}) for b in branches}
-        for i, a in enumerate(branches):
-            for b in branches[i + 1 :]:
-                shared = subtrees[a] & subtrees[b]
-                if shared:
-                    problems.append(
-                        lines.message(
-                            loc,
-                            f"branches {a!r} and {b!r} of {name!r} both lead to "
-                            f"{', '.join(sorted(shared))}; a stage can follow one branch only",
-                        )
-                    )
-                    ok = False
-        if not ok:
-            continue
-        info = BranchInfo(name, tuple(branches), subtrees)
-        if stage.bifurcation is not None:
-            state_slices, action_slices = layout.slices(
-                [name], {name: stages[name].dim}, {name: stages[name].action_dim}
-            )
-            st = stages[name]
-            info.state_slices, info.action_slices = state_slices, action_slices
-            info.context = ProcessContext(
-                name=f"{name}->{{{','.join(branches)}}}",
-                inputs=(name,),
-                output=name,
-                input_names=tuple(f"{name}.{d}" for d in st.context.state_names)
-                + tuple(f"{name}.{a}" for a in st.action_names),
-                output_names=tuple(f"{name}.p_{b}" for b in branches),
-                input_bounds=np.concatenate([st.context.state_bounds, st.action_bounds]).reshape(
-                    -1, 2
-                ),
-                output_bounds=np.tile([0.0, 1.0], (len(branches), 1)),
-                state_dim=st.dim,
-                action_dim=st.action_dim,
-            )
-        out[name] = info
-    return out

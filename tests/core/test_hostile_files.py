@@ -246,12 +246,12 @@ def test_a_self_loop_is_a_cycle(tmp_path):
 def test_cycle_reports_agree_with_networkx(n, edges):
     import networkx as nx
 
-    from tddp.core.graph import _cycle_problems
+    from tddp.core.graph_checks import cycle_problems
 
     graph = nx.DiGraph()
     graph.add_nodes_from(f"s{i}" for i in range(n))
     graph.add_edges_from((f"s{a % n}", f"s{b % n}") for a, b in edges)
-    problems = _cycle_problems(graph, [f"s{i}" for i in range(n)], loader.LineMap("t"))
+    problems = cycle_problems(graph, [f"s{i}" for i in range(n)], loader.LineMap("t"))
     assert bool(problems) == (not nx.is_directed_acyclic_graph(graph))
     if problems:
         shown = re.search(r"for example ([^;)]+)\)", problems[0]).group(1).split(" -> ")
