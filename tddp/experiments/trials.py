@@ -21,7 +21,8 @@ import numpy as np
 from tddp.core import registry
 from tddp.core.database import Database
 from tddp.core.files import atomic_open
-from tddp.core.learning import learn, open_database, run_episodes, warm_start
+from tddp.core.learning import learn, open_database, warm_start
+from tddp.core.runner import run_episodes
 from tddp.core.task import load_task
 from tddp.experiments.items import ModelSetItem, TrialItem
 
