@@ -17,9 +17,11 @@ gives bitwise-identical arrays. Schema and guarantees: ``docs/database.md``.
 
 The package is split by concern: ``schema`` (tables and version), ``records`` (the rows
 read back and the vector encoding), ``connection`` (opening, version checks, SQLite error
-translation, transactions), ``store`` (the [`Database`][tddp.Database]: buffered writes and
-queries), ``samples`` (a process's (inputs, outputs) samples, laid out by
-`tddp.core.layout`) and ``export`` (CSV and JSON).
+translation, transactions), ``store`` (the [`Database`][tddp.Database], made of the
+per-table modules: ``writes`` for the buffered episode writes, ``reads`` for the queries
+on episodes, observations and plans, ``branches`` and ``states`` for those tables),
+``samples`` (a process's (inputs, outputs) samples, laid out by `tddp.core.layout`) and
+``export`` (CSV and JSON).
 """
 
 from tddp.core.database.records import EpisodeRow, Observation, PlanRow

@@ -8,7 +8,7 @@ import contextlib
 import sqlite3
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Self
 
@@ -272,6 +272,10 @@ class Connection:
         else:
             advice = f"SQLite failed on {path} while {action}."
         return DatabaseError(f"{advice} (SQLite: {error})")
+
+    def _query(self, sql: str, parameters: Sequence = ()) -> list[tuple]:
+        with self._translated("reading"):
+            return self._db.execute(sql, parameters).fetchall()
 
     @property
     def _db(self) -> sqlite3.Connection:
