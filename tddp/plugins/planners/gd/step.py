@@ -18,7 +18,8 @@ import numpy as np
 from tddp.core.evaluation import BatchEvaluation, Criterion, Rollout, evaluate
 from tddp.core.task import Problem
 from tddp.plugins.planners.gd.config import GradientConfig
-from tddp.plugins.planners.gd.references import OneStepReferenceCriterion, ReferenceSearch
+from tddp.plugins.planners.gd.references import ReferenceSearch
+from tddp.plugins.planners.gd.value_functions import OneStepReferenceCriterion
 
 #: The line search gives up below this step (fraction of the action range).
 MIN_STEP = 1e-6
