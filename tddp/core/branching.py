@@ -3,8 +3,9 @@
 A *bifurcation* takes each of its branches with a probability a model predicts from the
 stage's state and action; a *selection* is a discrete action that chooses one branch (a
 skill). `build_branchings` checks a task's ``select`` and ``bifurcation`` blocks against
-the graph's processes; `unselected` gives the stages a choice of skills leaves out, and
-`not_taken` and `bifurcation_outcomes` what an episode's observations say of its branches.
+the graph's processes; `unselected` gives the stages a choice of skills leaves out,
+`selection_choices` the choices a plan enumerates, and `not_taken` and
+`bifurcation_outcomes` what an episode's observations say of its branches.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from tddp.core.schema import Stage
 
 if TYPE_CHECKING:
     from tddp.core.graph import Graph, StageInfo
+
+MAX_SELECTIONS = 256
+"""Most assignments of skills a plan enumerates (each is planned in full)."""
 
 
 @dataclass
@@ -63,6 +67,32 @@ def unselected(
             raise TddpError(f"stage {name!r} selects one of {list(info.branches)}, got {chosen!r}")
         out.update(s for b in info.branches if b != chosen for s in info.subtrees[b])
     return frozenset(out)
+
+
+def selection_choices(graph: Graph, stage: str) -> list[dict[str, str]]:
+    """Every distinct assignment of skills to the selecting stages from ``stage`` on.
+
+    A selecting stage inside a skill that was not chosen does not matter and is left
+    out, so nested selections count once per reachable combination. Raises
+    [`TddpError`][tddp.TddpError] beyond `MAX_SELECTIONS` assignments.
+    """
+    choices: list[dict[str, str]] = [{}]
+    for name in graph.selections_after(stage):
+        grown = []
+        for choice in choices:
+            if name in graph.unselected(choice):
+                grown.append(choice)
+                continue
+            grown.extend({**choice, name: b} for b in graph.branchings[name].branches)
+            if len(grown) > MAX_SELECTIONS:
+                raise TddpError(
+                    f"planning from {stage!r} enumerates more than {MAX_SELECTIONS} "
+                    "assignments of skills to the selecting stages "
+                    f"{graph.selections_after(stage)}; plan from a later stage "
+                    "or merge selections"
+                )
+        choices = grown
+    return choices
 
 
 def not_taken(

@@ -1,6 +1,8 @@
 """The task: a validated definition, its graph, and evaluation/planning in dict form.
 
-``Plan`` and ``Problem`` are defined in `tddp.core.problem` and importable from here.
+``Plan`` and ``Problem`` are defined in `tddp.core.problem` and importable from here;
+`Task.plan` runs `tddp.core.planning`, which plans each choice of skills
+(`tddp.core.branching.selection_choices`, at most `MAX_SELECTIONS`) and keeps the best.
 """
 
 from __future__ import annotations
@@ -17,14 +19,15 @@ import numpy as np
 import pydantic
 
 from tddp.core import registry
+from tddp.core.branching import MAX_SELECTIONS, selection_choices
 from tddp.core.errors import PluginError, TddpError, ValidationError
 from tddp.core.evaluation import (
     Criterion,
     ExpectedReward,
 )
-from tddp.core.faults import blamed
 from tddp.core.graph import Graph, build_graph
 from tddp.core.loader import LineMap, pydantic_problems, read_yaml, require_mapping
+from tddp.core.planning import plan_selections
 from tddp.core.problem import Belief, Plan, Problem
 from tddp.core.protocols import Planner
 from tddp.core.schema import TaskSpec
@@ -32,8 +35,7 @@ from tddp.core.schema import TaskSpec
 if TYPE_CHECKING:
     from tddp.core.database import Database
 
-MAX_SELECTIONS = 256
-"""Most assignments of skills a plan enumerates (each is planned in full)."""
+__all__ = ["MAX_SELECTIONS", "Evaluation", "Plan", "Problem", "Task", "load_task"]
 
 
 @dataclass
@@ -193,23 +195,7 @@ class Task:
         out, so nested selections count once per reachable combination. Raises
         [`TddpError`][tddp.TddpError] beyond `MAX_SELECTIONS` assignments.
         """
-        choices: list[dict[str, str]] = [{}]
-        for name in self.graph.selections_after(stage):
-            grown = []
-            for choice in choices:
-                if name in self.graph.unselected(choice):
-                    grown.append(choice)
-                    continue
-                grown.extend({**choice, name: b} for b in self.graph.branchings[name].branches)
-                if len(grown) > MAX_SELECTIONS:
-                    raise TddpError(
-                        f"planning from {stage!r} enumerates more than {MAX_SELECTIONS} "
-                        "assignments of skills to the selecting stages "
-                        f"{self.graph.selections_after(stage)}; plan from a later stage "
-                        "or merge selections"
-                    )
-            choices = grown
-        return choices
+        return selection_choices(self.graph, stage)
 
     def evaluate(
         self,
@@ -313,52 +299,9 @@ class Task:
         planner = planner or self.planner()
         name = getattr(type(planner), "plugin_name", "")
         began = time.perf_counter()
-        choices = self.selection_choices(stage)
-        if (
-            len(choices) > 1
-            and not all(self.problem(stage, belief, c).ready for c in choices)
-            and not getattr(planner, "model_free", False)
-        ):
-            # A model cannot predict yet: the skills are chosen at random too.
-            choices = [choices[int(rng.integers(len(choices)))]]
-        plan = None
-        values = {}
-        for choice in choices:
-            candidate = self._plan_one(self.problem(stage, belief, choice), planner, database, rng)
-            values[",".join(f"{s}={b}" for s, b in choice.items())] = candidate.value
-            if plan is None or candidate.value > plan.value or np.isnan(plan.value):
-                plan = candidate
-        if len(choices) > 1:
-            plan.info["selection_values"] = values
+        plan = plan_selections(self, stage, belief, planner, database, rng)
         plan.seconds = time.perf_counter() - began
         plan.planner = plan.planner or name
-        return plan
-
-    def _plan_one(self, problem: Problem, planner, database, rng) -> Plan:
-        if problem.dim == 0:
-            value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
-            return problem.to_plan(np.zeros(0), value)
-        if not problem.ready and not getattr(planner, "model_free", False):
-            return problem.to_plan(
-                problem.random(rng, 1)[0],
-                np.nan,
-                random=True,
-                fallback=f"the learned model of {', '.join(problem.unready())} cannot predict "
-                "yet (too few samples); the actions are uniform random within their bounds",
-            )
-        stage = problem.stage
-        with blamed("planner", planner, f"stage {stage!r}"):
-            plan = planner.plan(problem, database, rng)
-            if not isinstance(plan, Plan):
-                raise TypeError(f"plan() returned {type(plan).__name__}, not a tddp.Plan")
-            # An action missing, of the wrong size or not finite fails here, in the
-            # planner's name, rather than later in the environment or the database.
-            if self.graph.stages[stage].action_dim and stage not in plan.actions:
-                raise TypeError(f"the plan has no action for stage {stage!r}")
-            for name, action in plan.actions.items():
-                if not np.all(np.isfinite(self.action_vector(name, action))):
-                    raise ValueError(f"the action of stage {name!r} is not finite: {action}")
-        plan.selections = dict(problem.selections)
         return plan
 
     def environment(self, block: Mapping[str, Any] | None = None):
