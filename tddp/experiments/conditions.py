@@ -1,8 +1,8 @@
 """Loading an experiment file: every condition resolved into a checked task.
 
-A condition's overrides are deep-merged into the task: mappings merge key by key; a
-plugin block naming another plugin replaces the block; anything else (lists, numbers,
-strings, null) replaces the value. An error in a merged task names the experiment file
+A condition's overrides are deep-merged into the task (`tddp.experiments.merging`:
+mappings merge key by key; a plugin block naming another plugin replaces the block;
+anything else replaces the value). An error in a merged task names the experiment file
 where the condition set the field, and the task file elsewhere.
 """
 
@@ -30,6 +30,7 @@ from tddp.core.loader import (
 )
 from tddp.core.schema import TaskSpec
 from tddp.core.task import Task
+from tddp.experiments.merging import MergedLines, apply_condition, merge
 from tddp.experiments.schema import Block, Condition, ExperimentSpec, folder_name
 
 
@@ -85,55 +86,6 @@ class Experiment:
         )
 
 
-class MergedLines(LineMap):
-    """Lines of a merged task: fields a condition set point into the experiment file."""
-
-    def __init__(self, task_lines: LineMap, experiment_lines: LineMap):
-        super().__init__(task_lines.source, task_lines.lines)
-        self.task_lines = task_lines
-        self.experiment_lines = experiment_lines
-        self.origins: dict[Location, Location] = {}  # task location -> experiment location
-
-    def _origin(self, loc: Location) -> tuple[Location, Location] | None:
-        loc = tuple(loc)
-        for cut in range(len(loc), 0, -1):
-            if loc[:cut] in self.origins:
-                return loc[:cut], self.origins[loc[:cut]]
-        # A check of a whole mapping (a stage's state) where a condition set one entry.
-        for task_loc, origin in self.origins.items() if loc else ():
-            extra = len(task_loc) - len(loc)
-            if extra > 0 and task_loc[: len(loc)] == loc and len(origin) > extra:
-                return loc, origin[:-extra]
-        return None
-
-    def line(self, loc: Location) -> int | None:
-        match = self._origin(loc)
-        if match is None:
-            return self.task_lines.line(loc)
-        prefix, origin = match
-        return self.experiment_lines.line(origin + tuple(loc)[len(prefix) :])
-
-    def message(self, loc: Location, text: str) -> str:
-        match = self._origin(loc)
-        if match is None:
-            return self.task_lines.message(loc, text)
-        prefix, origin = match
-        return self.experiment_lines.message(origin + tuple(loc)[len(prefix) :], text)
-
-
-def merge(base: Any, override: Any, task_loc: Location, origin: Location, origins: dict) -> Any:
-    """``override`` deep-merged into ``base`` (neither is changed); records what came from where."""
-    if isinstance(base, Mapping) and isinstance(override, Mapping):
-        replaced = "plugin" in override and override.get("plugin") != base.get("plugin")
-        if not replaced:
-            out = dict(base)
-            for key, value in override.items():
-                out[key] = merge(base.get(key), value, task_loc + (key,), origin + (key,), origins)
-            return out
-    origins[task_loc] = origin
-    return copy.deepcopy(override)
-
-
 def _resolve(
     spec: ExperimentSpec,
     name: str,
@@ -168,8 +120,10 @@ def _resolve(
     origins = merged_lines.origins
     merged: dict[str, Any] = copy.deepcopy(dict(data))
     if spec.defaults is not None:
-        merged = _apply(merged, spec.defaults, ("defaults",), task_file, lines, origins, problems)
-    merged = _apply(merged, condition, where, task_file, lines, origins, problems)
+        merged = apply_condition(
+            merged, spec.defaults, ("defaults",), task_file, lines, origins, problems
+        )
+    merged = apply_condition(merged, condition, where, task_file, lines, origins, problems)
     try:
         task_spec = TaskSpec.model_validate(merged)
         checked = Task(task_spec, merged_lines, str(path))
@@ -197,39 +151,6 @@ def _environment_builds(task: Task, lines: LineMap, problems: list[str]) -> bool
         problems.append(lines.message(("environment",), f"environment {plugin!r}: {error}"))
         return False
     return True
-
-
-def _apply(merged, condition, where, task_file, lines, origins, problems) -> dict[str, Any]:
-    """``condition``'s overrides merged into the task data ``merged``."""
-    for key in ("planner", "evaluation", "environment"):
-        block = getattr(condition, key)
-        if block is not None:
-            merged[key] = merge(merged.get(key), block, (key,), where + (key,), origins)
-    for plugin, options in (condition.models or {}).items():
-        used = False
-        for index, process in enumerate(merged.get("processes") or []):
-            model = process.get("model") if isinstance(process, Mapping) else None
-            if isinstance(model, Mapping) and model.get("plugin") == plugin:
-                used = True
-                process = dict(process)
-                process["model"] = merge(
-                    model,
-                    options,
-                    ("processes", index, "model"),
-                    where + ("models", plugin),
-                    origins,
-                )
-                merged["processes"][index] = process
-        if not used:
-            problems.append(
-                lines.message(
-                    where + ("models", plugin),
-                    f"no process of {task_file} uses a {plugin!r} model",
-                )
-            )
-    if condition.override:
-        merged = merge(merged, condition.override, (), where + ("override",), origins)
-    return merged
 
 
 def _check_kind(spec: ExperimentSpec, lines: LineMap, problems: list[str]) -> None:
