@@ -26,6 +26,9 @@ from tddp.core.task import Task
 
 @dataclass
 class EpisodeResult:
+    """What one episode did: its index and environment seed, ``"done"`` or ``"failed"``
+    (and why), its total reward (``None`` when it failed) and its seconds."""
+
     index: int
     seed: int
     status: str

@@ -1,4 +1,4 @@
-"""The episode runner: the one loop behind [`learn`][tddp.learn] and an experiment's tests.
+"""The episode runner: the one loop behind [`learn`][tddp.learn] and test episodes.
 
 It runs episodes one after another with one environment, records each as it ends, calls
 its callbacks (progress, results) and stops a run whose episodes keep failing.
