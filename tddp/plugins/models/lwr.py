@@ -256,14 +256,20 @@ class LWRModel(Model):
         chunk = max(1, DENSE_CHUNK_ELEMENTS // count)
         sums = np.empty((len(queries), features.shape[1]))
         sums_sq = np.empty((len(queries), features_sq.shape[1]))
+        # One weight buffer for every chunk: the same arithmetic on the same shapes as a
+        # buffer per chunk, without allocating and first-touching it again each time.
+        buffer = np.empty((min(chunk, len(queries)), count))
         for start in range(0, len(queries), chunk):
             part = slice(start, start + chunk)
-            weights = self._dense_weights(queries[part], variance[part])
+            weights = buffer[: len(queries[part])]
+            self._dense_weights(queries[part], variance[part], weights)
             np.matmul(weights, features, out=sums[part])
             np.matmul(np.square(weights, out=weights), features_sq, out=sums_sq[part])
         return sums, sums_sq
 
-    def _dense_weights(self, queries: np.ndarray, variance: np.ndarray) -> np.ndarray:
+    def _dense_weights(
+        self, queries: np.ndarray, variance: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         count = self._count
         weights = log_weights(
             queries,
@@ -272,6 +278,7 @@ class LWRModel(Model):
             self._width_sq[:count],
             self._inverse_width_sq,
             self._width_range,
+            out=out,
         )
         return np.exp(weights, out=weights)
 

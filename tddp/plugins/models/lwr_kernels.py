@@ -62,9 +62,18 @@ def log_weights(
     width_sq: np.ndarray,
     inverse_width_sq: np.ndarray,
     width_range: np.ndarray | None = None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """−½ (e_qk − min_k e_qk) (B, M): the log of the weights scaled to a largest of 1."""
-    out = np.empty((len(queries), points_t.shape[1]))
+    """−½ (e_qk − min_k e_qk) (B, M): the log of the weights scaled to a largest of 1.
+
+    ``out`` (B, M), C-contiguous float64, receives them when given (a buffer reused
+    across chunks of queries), else a new array does.
+    """
+    shape = (len(queries), points_t.shape[1])
+    if out is None:
+        out = np.empty(shape)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array {shape}, got {out.shape}")
     _log_weights(
         np.ascontiguousarray(queries, dtype=np.float64),
         np.ascontiguousarray(query_var, dtype=np.float64),
