@@ -25,7 +25,10 @@ class Item(pydantic.BaseModel):
 
 
 class ModelSetItem(Item):
-    """Learn a random-action model database: ``episodes`` episodes into ``database``."""
+    """Learn a random-action model database: ``episodes`` episodes into ``database``.
+
+    ``trial`` is the trial whose own database it is (``None``: shared by every trial).
+    """
 
     plugins: list[str]
     task: dict[str, Any]
@@ -34,6 +37,7 @@ class ModelSetItem(Item):
     seed: int
     random_planner: dict[str, Any]
     name: str = ""
+    trial: int | None = None
 
 
 class ModelSet(Item):
@@ -116,25 +120,27 @@ def plan_items(
                 sets = []
                 for name, episodes in spec.offline.model_sets.items():
                     shared = spec.offline.shared_models
-                    if shared:
-                        stem = f"{folder_name(name)}-{condition.model_key}"
-                        database = directory / "models" / f"{stem}.sqlite"
-                        models.setdefault(
-                            str(database),
-                            ModelSetItem(
-                                plugins=plugins,
-                                task=condition.task,
-                                database=str(database),
-                                episodes=episodes,
-                                seed=model_seed(spec.seed),
-                                random_planner=spec.offline.random_planner,
-                                name=name,
-                            ),
-                        )
-                        seed_of_set = model_seed(spec.seed)
-                    else:
-                        database = trial_dir / "models" / f"{folder_name(name)}.sqlite"
-                        seed_of_set = model_seed(spec.seed, trial)
+                    # Conditions that observe the same world (model_key) share a set's
+                    # database: the experiment's own, or (not shared) the trial's own.
+                    stem = f"{folder_name(name)}-{condition.model_key}"
+                    folder = directory / "models"
+                    if not shared:
+                        folder = folder / f"trial-{trial}"
+                    database = folder / f"{stem}.sqlite"
+                    seed_of_set = model_seed(spec.seed, None if shared else trial)
+                    models.setdefault(
+                        str(database),
+                        ModelSetItem(
+                            plugins=plugins,
+                            task=condition.task,
+                            database=str(database),
+                            episodes=episodes,
+                            seed=seed_of_set,
+                            random_planner=spec.offline.random_planner,
+                            name=name,
+                            trial=None if shared else trial,
+                        ),
+                    )
                     sets.append(
                         ModelSet(
                             name=name,

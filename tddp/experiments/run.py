@@ -34,9 +34,9 @@ from typing import Any
 from tddp.core import registry
 from tddp.core.errors import TddpError
 from tddp.experiments.conditions import Experiment, check_executor
-from tddp.experiments.items import TrialItem, plan_items
+from tddp.experiments.items import ModelSetItem, TrialItem, plan_items
 from tddp.experiments.summary import trial_score, write_summary
-from tddp.experiments.trials import RESULT, run_model_set, run_trial, write_json
+from tddp.experiments.trials import RESULT, model_set_complete, run_work, write_json
 from tddp.reporting import TrialProgress, mode_of
 
 
@@ -113,6 +113,44 @@ def _resolved(experiment: Experiment) -> dict[str, Any]:
     }
 
 
+def schedule(
+    model_items: list[ModelSetItem], todo: list[TrialItem]
+) -> tuple[list[ModelSetItem | TrialItem], list[list[int]]]:
+    """The work of a run in the order it starts, and what each item waits for.
+
+    Shared databases come first; then, trial by trial, the trial's own databases and its
+    conditions. A trial item waits for its incomplete databases only, so with two
+    workers the next trial's databases are learned while this trial's conditions run,
+    and the first results come after one trial's databases, not after all of them.
+    Complete databases (`model_set_complete`) are not learned again.
+    """
+    needed = {m.database for i in todo if i.offline for m in i.offline.model_sets}
+    learn = {
+        m.database: m
+        for m in model_items
+        if m.database in needed and not model_set_complete(m.database, m.episodes, m.seed)
+    }
+    work: list[ModelSetItem | TrialItem] = []
+    after: list[list[int]] = []
+    position: dict[str, int] = {}
+
+    def add_models(trial: int | None) -> None:
+        for database, model in learn.items():
+            if model.trial == trial and database not in position:
+                position[database] = len(work)
+                work.append(model)
+                after.append([])
+
+    add_models(None)
+    for trial in sorted({i.trial for i in todo}):
+        add_models(trial)
+        for item in (i for i in todo if i.trial == trial):
+            sets = item.offline.model_sets if item.offline else []
+            after.append([position[m.database] for m in sets if m.database in position])
+            work.append(item)
+    return work, after
+
+
 def run_experiment(
     experiment: Experiment,
     directory: str | Path,
@@ -147,33 +185,40 @@ def run_experiment(
     todo = [i for i in trial_items if (i.condition, i.trial) not in done]
     results = list(done.values())
     if todo:
-        needed = {m.database for i in todo if i.offline for m in i.offline.model_sets}
-        model_todo = [
-            m
-            for m in model_items
-            if m.database in needed and not Path(m.database).with_suffix(".json").is_file()
-        ]
+        work, after = schedule(model_items, todo)
+        models_todo = [w for w in work if isinstance(w, ModelSetItem)]
+        model_errors: dict[int, str] = {}
         with registry.make("executor", block, None) as pool:
             bar = TrialProgress(
                 len(trial_items), len(done), mode_of(progress), trial_score, results
             )
             with bar:
-                if model_todo:
-                    bar.note(f"learning {len(model_todo)} random-action model database(s)")
-                    for outcome in pool.map(run_model_set, model_todo):
+                if models_todo:
+                    bar.note(
+                        f"learning {len(models_todo)} random-action model database(s), "
+                        "each before the trials that use it"
+                    )
+                for outcome in pool.map_after(run_work, work, after):
+                    item = work[outcome.index]
+                    if isinstance(item, ModelSetItem):
                         if outcome.error is not None:
-                            raise TddpError(
-                                f"learning {model_todo[outcome.index].database} failed:\n"
-                                f"{outcome.error}"
-                            )
-                for outcome in pool.map(run_trial, todo):
-                    item = todo[outcome.index]
+                            model_errors[outcome.index] = outcome.error
+                            bar.note(f"learning {item.database} failed")
+                        continue
                     where = (item.condition, item.trial)
                     if outcome.error is not None:
-                        report.failed.append((*where, outcome.error))
+                        error = outcome.error
+                        failed_sets = [j for j in after[outcome.index] if j in model_errors]
+                        if failed_sets:
+                            first = failed_sets[0]
+                            error = (
+                                f"not run: learning its random-action database "
+                                f"{work[first].database} failed:\n{model_errors[first]}"
+                            )
+                        report.failed.append((*where, error))
                         Path(item.directory).mkdir(parents=True, exist_ok=True)
-                        (Path(item.directory) / "error.txt").write_text(outcome.error)
-                        bar.failed(where, outcome.error)
+                        (Path(item.directory) / "error.txt").write_text(error)
+                        bar.failed(where, error)
                         continue
                     report.ran.append(where)
                     results.append(outcome.value)

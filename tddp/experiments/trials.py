@@ -20,6 +20,7 @@ import numpy as np
 
 from tddp.core import registry
 from tddp.core.database import Database
+from tddp.core.errors import TddpError
 from tddp.core.files import atomic_open
 from tddp.core.learning import learn, open_database, warm_start
 from tddp.core.runner import run_episodes
@@ -92,8 +93,28 @@ def episode_records(database: Database) -> list[dict[str, Any]]:
     return out
 
 
+def model_set_complete(database: str | Path, episodes: int, seed: int) -> bool:
+    """Whether ``database`` is a complete random-action database of ``episodes`` episodes
+    from ``seed``: its ``.json`` marker, written after the last episode, says so."""
+    marker = Path(database).with_suffix(".json")
+    try:
+        done = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return False
+    return (
+        isinstance(done, dict)
+        and done.get("seed") == seed
+        and isinstance(done.get("episodes"), int)
+        and done["episodes"] == episodes
+    )
+
+
 def run_model_set(item: ModelSetItem) -> dict[str, Any]:
-    """Learn a random-action database: ``item.episodes`` episodes into ``item.database``."""
+    """Learn a random-action database: ``item.episodes`` episodes into ``item.database``.
+
+    An interrupted database resumes from its committed episodes (`tddp.learn`); the
+    ``.json`` marker is written, atomically, only when every episode is in.
+    """
     registry.load_modules(item.plugins)
     path = Path(item.database)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,10 +122,29 @@ def run_model_set(item: ModelSetItem) -> dict[str, Any]:
     planner = task.planner(item.random_planner)
     result = learn(task, item.episodes, path, item.seed, planner=planner, progress=False)
     with Database(path, readonly=True) as database:
-        count = len(database.done_indices())
+        finished = database.done_indices()
+    count = len([i for i in finished if 0 <= i < item.episodes])
+    if len(finished) > count:
+        raise TddpError(
+            f"{path}: holds {len(finished)} episodes, more than the {item.episodes} of model "
+            f"set {item.name!r}; write the results to another folder (--out) or delete it"
+        )
+    if count < item.episodes:
+        raise TddpError(
+            f"{path}: {count} of {item.episodes} random-action episodes finished; "
+            "the database is not complete (see its failed episodes)"
+        )
     done = {"episodes": count, "seed": item.seed, "ran": len(result.episodes)}
     write_json(path.with_suffix(".json"), done)
     return done
+
+
+def run_work(item: ModelSetItem | TrialItem) -> dict[str, Any]:
+    """A model set's database or a trial, whichever ``item`` is (the experiment's one
+    function for `Executor.map_after`)."""
+    if isinstance(item, ModelSetItem):
+        return run_model_set(item)
+    return run_trial(item)
 
 
 def run_trial(item: TrialItem) -> dict[str, Any]:
@@ -154,16 +194,11 @@ def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
     tests = offline.test_episodes
     out = {}
     for position, model_set in enumerate(offline.model_sets):
-        if not model_set.shared:
-            run_model_set(
-                ModelSetItem(
-                    plugins=item.plugins,
-                    task=item.task,
-                    database=model_set.database,
-                    episodes=model_set.episodes,
-                    seed=model_set.seed,
-                    random_planner=offline.random_planner,
-                )
+        if not model_set_complete(model_set.database, model_set.episodes, model_set.seed):
+            raise TddpError(
+                f"{model_set.database}: the random-action database of model set "
+                f"{model_set.name!r} is not complete; it is learned before the trials that "
+                "use it (run the experiment, not the trial alone)"
             )
         task = load_task(item.task)  # fresh models for every set
         with Database(model_set.database, readonly=True) as models:

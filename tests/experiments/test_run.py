@@ -72,9 +72,10 @@ def test_per_trial_model_sets(tmp_path):
     )
     out = tmp_path / "out"
     run_experiment(load_experiment(path), out, INLINE, progress=False)
-    assert not (out / "models").exists()
-    databases = sorted(out.glob("trials/Random-64/*/models/Model-1.sqlite"))
-    assert len(databases) == 3
+    assert not list(out.glob("trials/*/*/models"))
+    assert not list((out / "models").glob("*.sqlite"))  # none shared
+    databases = sorted(out.glob("models/trial-*/Model-1-*.sqlite"))
+    assert len(databases) == 3  # one per trial, for every condition
     assert model_seed(3, 0) != model_seed(3, 1)
 
 

@@ -106,6 +106,26 @@ class DaskExecutor(Executor):
             for future in futures:
                 future.cancel()
 
+    def _submit(self, function: Callable[[Any], Any], index: int, item: Any) -> Any:
+        client = self._connect()
+        key = f"tddp-{uuid.uuid4().hex[:12]}-{index}"
+        return client.submit(call, function, index, item, key=key, pure=False)
+
+    def _wait(self, handles: list[Any]) -> list[tuple[Any, Outcome]]:
+        distributed = _distributed()
+        done, _ = distributed.wait(handles, return_when="FIRST_COMPLETED")
+        out = []
+        for future in done:
+            try:
+                out.append((future, future.result()))
+            except Exception as error:  # the worker was lost, or the result could not move
+                out.append((future, Outcome(-1, error=f"{type(error).__name__}: {error}")))
+        return out
+
+    def _cancel(self, handles: list[Any]) -> None:
+        for future in handles:
+            future.cancel()
+
     def close(self) -> None:
         if self._client is not None:
             self._client.close()

@@ -34,6 +34,13 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="tddp-parent-watch").start()
 
 
+class _Done:
+    """The handle of an item run in this process (``workers: 0``)."""
+
+    def __init__(self, outcome: Outcome):
+        self.outcome = outcome
+
+
 @executor("local")
 class LocalExecutor(Executor):
     """A process pool on this machine; workers = cores unless given."""
@@ -82,6 +89,30 @@ class LocalExecutor(Executor):
         finally:
             for future in pending:
                 future.cancel()
+
+    def _submit(self, function: Callable[[Any], Any], index: int, item: Any) -> Any:
+        if self.workers == 0:  # runs here, now; the handle is its outcome
+            return _Done(call(function, index, item))
+        return self._start().submit(call, function, index, item)
+
+    def _wait(self, handles: list[Any]) -> list[tuple[Any, Outcome]]:
+        inline = [(h, h.outcome) for h in handles if isinstance(h, _Done)]
+        if inline:
+            return inline
+        done, _ = wait(handles, return_when=FIRST_COMPLETED)
+        out = []
+        for future in done:
+            try:
+                out.append((future, future.result()))
+            except BrokenProcessPool as error:
+                self._pool = None  # a broken pool takes no more work
+                out.append((future, Outcome(-1, error=f"a worker process died: {error}")))
+        return out
+
+    def _cancel(self, handles: list[Any]) -> None:
+        for handle in handles:
+            if not isinstance(handle, _Done):
+                handle.cancel()
 
     def _start(self) -> ProcessPoolExecutor:
         """The pool, started on first use with every worker (kept until `close`)."""

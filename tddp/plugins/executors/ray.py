@@ -47,6 +47,7 @@ class RayExecutor(Executor):
     def __init__(self, config: Config, context: Any = None):
         super().__init__(config, context)
         self._started = False
+        self._remote = None
 
     @property
     def workers(self) -> int:
@@ -96,7 +97,30 @@ class RayExecutor(Executor):
             for ref in pending:
                 ray.cancel(ref, force=True)
 
+    def _submit(self, function: Callable[[Any], Any], index: int, item: Any) -> Any:
+        ray = self._connect()
+        if self._remote is None:
+            self._remote = ray.remote(num_cpus=1, max_retries=0)(call)
+        return self._remote.remote(function, index, item)
+
+    def _wait(self, handles: list[Any]) -> list[tuple[Any, Outcome]]:
+        ray = _ray()
+        done, _ = ray.wait(handles, num_returns=1)
+        out = []
+        for ref in done:
+            try:
+                out.append((ref, ray.get(ref)))
+            except Exception as error:  # the worker died
+                out.append((ref, Outcome(-1, error=f"{type(error).__name__}: {error}")))
+        return out
+
+    def _cancel(self, handles: list[Any]) -> None:
+        ray = _ray()
+        for ref in handles:
+            ray.cancel(ref, force=True)
+
     def close(self) -> None:
         if self._started:
             _ray().shutdown()
             self._started = False
+            self._remote = None
