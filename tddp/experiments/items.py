@@ -56,14 +56,24 @@ class OfflinePlan(Item):
     test_episodes: int
     random_planner: dict[str, Any]
     model_sets: list[ModelSet]
+    train_references: bool = False
+    reference_rounds: int = 1
+    reference_tolerance: float = 0.0
 
     def public(self) -> dict[str, Any]:
-        """What the trial's definition is, without where the databases are."""
-        return {
+        """What the trial's definition is, without where the databases are (the training
+        settings only when the references are trained: without, results are as before)."""
+        out = {
             "test_episodes": self.test_episodes,
             "random_planner": self.random_planner,
             "model_sets": [m.model_dump(exclude={"database"}) for m in self.model_sets],
         }
+        if self.train_references:
+            out["reference_training"] = {
+                "rounds": self.reference_rounds,
+                "tolerance": self.reference_tolerance,
+            }
+        return out
 
 
 class TrialItem(Item):
@@ -154,6 +164,9 @@ def plan_items(
                     test_episodes=spec.offline.test_episodes,
                     random_planner=spec.offline.random_planner,
                     model_sets=sets,
+                    train_references=spec.offline.train_references,
+                    reference_rounds=spec.offline.reference_rounds,
+                    reference_tolerance=spec.offline.reference_tolerance,
                 )
             fields = {
                 "experiment": spec.name,

@@ -26,6 +26,10 @@ MAX_CONDITIONS = 1_000
 """Most conditions (and model sets) of an experiment."""
 MAX_NAME = 200
 """Longest experiment, condition or model set name (characters)."""
+REFERENCE_ROUNDS = 20
+"""Default cap on the off-line reference training's passes (docs/experiments.md)."""
+REFERENCE_TOLERANCE = 0.01
+"""Default movement (fraction of the box) below which the reference training stops."""
 
 
 def folder_name(name: str, fallback: str = "condition") -> str:
@@ -75,6 +79,23 @@ class Offline(Strict):
     random_planner: Block = Field(
         default_factory=lambda: {"plugin": "random", "samples": 1},
         description="Planner block of the random-action episodes.",
+    )
+    train_references: bool = Field(
+        default=True,
+        description="Before the test episodes, train a planner's reference states on the "
+        "model set's episodes as the on-line loop would (planners with references: gd).",
+    )
+    reference_rounds: int = Field(
+        default=REFERENCE_ROUNDS,
+        ge=1,
+        le=1000,
+        description="Most passes of the reference training over the model set's episodes.",
+    )
+    reference_tolerance: float = Field(
+        default=REFERENCE_TOLERANCE,
+        ge=0,
+        description="The reference training stops after a pass that moves no best "
+        "reference point by this fraction of its box.",
     )
 
     @field_validator("model_sets")

@@ -203,15 +203,22 @@ def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
         task = load_task(item.task)  # fresh models for every set
         with Database(model_set.database, readonly=True) as models:
             samples = warm_start(task, models)
+            planner = task.planner()
+            training = _train_references(item, planner, task, models, position)
             record = open_database(task, path)
             try:
                 done = record.done_indices()
                 todo = [t for t in range(tests) if position * tests + t not in done]
+                if len(todo) < tests:  # resumed: the planner as after the last test episode
+                    carried = record.latest_state("planner")  # the sets run in order
+                    if carried is not None and hasattr(planner, "restore"):
+                        planner.restore(carried)
                 run_episodes(
                     task,
                     todo,
                     item.seed,
                     record,
+                    planner=planner,
                     models=models,
                     stored_index=lambda test, position=position: position * tests + test,
                     update=False,
@@ -226,4 +233,18 @@ def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
             "database": os.path.relpath(model_set.database, directory),
             "episodes": episodes,
         }
+        if training is not None:
+            out[model_set.name]["reference_training"] = training
     return out
+
+
+def _train_references(item: TrialItem, planner, task, models: Database, position: int):
+    """Train the planner's references on the model set (when asked and it has them);
+    the report as data, or None. The replay's random stream is the trial's and the set's."""
+    offline = item.offline
+    train = getattr(planner, "train_references", None)
+    if not offline.train_references or train is None:
+        return None
+    rng = np.random.default_rng(np.random.SeedSequence(item.seed, spawn_key=(2, position)))
+    report = train(task, models, rng, offline.reference_rounds, offline.reference_tolerance)
+    return None if report is None else report.as_dict()

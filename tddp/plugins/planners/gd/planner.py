@@ -10,6 +10,7 @@ from tddp.core.task import Plan, Problem
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.references import ReferenceSearch
 from tddp.plugins.planners.gd.selection import select_actions
+from tddp.plugins.planners.gd.training import ReferenceTraining, train_references
 
 
 @planner("gd")
@@ -38,6 +39,18 @@ class GradientPlanner(Planner):
     def restore(self, state) -> None:
         if self.search is not None:
             self.search.restore(state)
+
+    def train_references(
+        self, task, database, rng: np.random.Generator, rounds: int, tolerance: float
+    ) -> ReferenceTraining | None:
+        """Train the reference points on ``database``'s episodes before planning, as the
+        on-line loop would have (`tddp.plugins.planners.gd.training`); ``None`` without
+        references."""
+        if not self.config.references:
+            return None
+        if self.search is None or self.search.graph is not task.graph:
+            self.search = self._new_search(task.graph)
+        return train_references(task, self.search, self.config, database, rng, rounds, tolerance)
 
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         if self.config.references and (
