@@ -41,6 +41,17 @@ def experiment(
         None, "--address", help="Scheduler or cluster address (dask, ray)."
     ),
     check: bool = typer.Option(False, "--check", help="Only validate the experiment file."),
+    collect: Path | None = typer.Option(
+        None,
+        "--collect",
+        help="A folder to commit: its complete trials seed the results folder, and every "
+        "complete trial's result.json is copied into it.",
+    ),
+    allow_mixed_revisions: bool = typer.Option(
+        False,
+        "--allow-mixed-revisions",
+        help="Run and compare trials run at different tddp revisions (refused otherwise).",
+    ),
     plot: bool = typer.Option(True, help="Draw the figures into DIR/figures afterwards."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     plugins: list[str] = PluginsOption,
@@ -48,6 +59,7 @@ def experiment(
     """Run conditions × trials in parallel; resumes the trials a results folder lacks.
 
     Example: tddp experiment tasks/pouring/experiments/fig7.yaml --workers 2
+    --collect results/fig7
     """
     from tddp.experiments import load_experiment, plot_results, run_experiment
     from tddp.experiments.schema import folder_name
@@ -68,6 +80,8 @@ def experiment(
             _executor_block(executor, workers, address, spec),
             plugins=plugins,
             progress=False if quiet else None,
+            collect=collect,
+            allow_mixed_revisions=allow_mixed_revisions,
         )
         written = plot_results(directory) if plot and not report.failed else []
     except (TddpError, OSError) as error:
@@ -79,15 +93,17 @@ def experiment(
     for condition, trial, error in report.failed:
         last = error.strip().splitlines()[-1] if error.strip() else "?"
         print(f"  {condition} #{trial}: {last}", file=sys.stderr)
+    if collect is not None:
+        print(f"{collect}: every complete trial's result.json collected")
     if report.results:
-        _condition_table(spec, report.results)
+        _condition_table(spec, report.results, report.revisions, allow_mixed_revisions)
     for figure in written:
         print(figure)
     if report.failed:
         raise typer.Exit(1)
 
 
-def _condition_table(spec, results) -> None:
+def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> None:
     """Per condition: the trial scores' mean ± SE and the paired difference from the first.
 
     The rows are comparison.csv's (tddp.experiments.comparison), which also holds the
@@ -99,7 +115,7 @@ def _condition_table(spec, results) -> None:
     baseline = spec.conditions[0].name
     order = {c.name: n for n, c in enumerate(spec.conditions)}
     rows = sorted(
-        comparison_rows(results, baseline),
+        comparison_rows(results, baseline, allow_mixed),
         key=lambda r: (order.get(r["condition"], 0), r["model_set"]),
     )
     offline = spec.spec.kind == "offline"
@@ -110,7 +126,12 @@ def _condition_table(spec, results) -> None:
         "mean score ± SE",
         f"difference from {baseline} [95 % CI]",
         "wins/losses",
-        title=f"experiment {spec.name}: score per condition",
+        title=f"experiment {spec.name}: score per condition, at "
+        + (
+            f"revision {revisions[0]}"
+            if len(revisions) == 1
+            else f"revisions {', '.join(revisions)} (mixed)"
+        ),
         caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
         "SE = sample SD / √trials; differences paired by trial, bootstrap interval; "
         "comparison.csv adds failure rates",

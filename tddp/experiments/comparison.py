@@ -9,6 +9,9 @@ A trial's score is the mean reward of the episodes it is judged on: off-line, it
 episodes of that model set; on-line, its last 10 episodes (the learned policy). The
 failure rate counts the same episodes; episodes that failed to run (no reward) are left
 out of both and counted in ``unfinished``.
+
+Every row names the revisions its trials were run at (``revisions``); trials of several
+revisions are refused unless ``allow_mixed`` (`tddp.experiments.revisions`).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from tddp.core.files import atomic_open
+from tddp.experiments.revisions import check_revisions, revision_of
 from tddp.experiments.statistics import mean_se, paired_difference, wilson
 from tddp.reporting import RECENT
 
@@ -43,6 +47,7 @@ COMPARISON_COLUMNS = (
     "wins",
     "losses",
     "ties",
+    "revisions",
 )
 
 
@@ -54,7 +59,7 @@ def judged_episodes(result: Mapping[str, Any]) -> dict[str, list[Mapping[str, An
 
 
 def comparison_rows(
-    results: list[Mapping[str, Any]], baseline: str | None = None
+    results: list[Mapping[str, Any]], baseline: str | None = None, allow_mixed: bool = False
 ) -> list[dict[str, Any]]:
     """The rows of comparison.csv for trial ``results`` (each a trial's result.json).
 
@@ -62,12 +67,17 @@ def comparison_rows(
         results: trial results of any conditions, in any order.
         baseline: the condition the others are paired with (default: the first
             condition in ``results``); trials are paired by their trial number.
+        allow_mixed: compare trials run at different revisions (refused otherwise,
+            with a `TddpError` naming the mix).
     """
+    check_revisions(results, allow_mixed)
+    revisions: dict[tuple[str, str], dict[str, None]] = {}
     scores: dict[tuple[str, str], dict[int, float]] = {}
     counts: dict[tuple[str, str], list[int]] = {}  # [episodes, unfinished, failures]
     for result in results:
         for model_set, episodes in judged_episodes(result).items():
             key = (result["condition"], model_set)
+            revisions.setdefault(key, {})[revision_of(result)] = None
             rewards = [e["reward"] for e in episodes if e.get("reward") is not None]
             tally = counts.setdefault(key, [0, 0, 0])
             tally[0] += len(rewards)
@@ -98,6 +108,7 @@ def comparison_rows(
             "failure_low": low,
             "failure_high": high,
             "baseline": "",
+            "revisions": " ".join(revisions[key]),
         }
         base = scores.get((baseline, model_set), {})
         common = sorted(set(base) & set(trial_scores))
@@ -118,12 +129,16 @@ def comparison_rows(
 
 
 def write_comparison(
-    directory: Path, results: list[Mapping[str, Any]], baseline: str | None = None
+    directory: Path,
+    results: list[Mapping[str, Any]],
+    baseline: str | None = None,
+    allow_mixed: bool = False,
 ) -> Path:
     """Write ``directory``/comparison.csv (see `comparison_rows`) atomically."""
     path = Path(directory) / "comparison.csv"
+    rows = comparison_rows(results, baseline, allow_mixed)
     with atomic_open(path, newline="") as handle:
         writer = csv.DictWriter(handle, COMPARISON_COLUMNS, restval="")
         writer.writeheader()
-        writer.writerows(comparison_rows(results, baseline))
+        writer.writerows(rows)
     return path

@@ -33,10 +33,12 @@ from typing import Any
 
 from tddp.core import registry
 from tddp.core.errors import TddpError
+from tddp.experiments import carry
 from tddp.experiments.conditions import Experiment, check_executor
 from tddp.experiments.items import ModelSetItem, TrialItem, plan_items
+from tddp.experiments.revisions import MIXED_FLAG, describe, revision_mix
 from tddp.experiments.summary import trial_score, write_summary
-from tddp.experiments.trials import RESULT, model_set_complete, run_work, write_json
+from tddp.experiments.trials import RESULT, model_set_complete, run_work, versions, write_json
 from tddp.reporting import TrialProgress, mode_of
 
 
@@ -75,6 +77,24 @@ class Report:
     seconds: float = 0.0
     #: Every complete trial's result (run now or before), in no particular order.
     results: list[dict[str, Any]] = field(default_factory=list)
+    #: The revisions those trials were run at (`tddp.experiments.revisions`).
+    revisions: list[str] = field(default_factory=list)
+
+
+def _check_revision(
+    directory: Path, done: list[dict[str, Any]], current: str | None, allow: bool
+) -> None:
+    """Refuse to add trials of revision ``current`` (None: none are run) to trials of
+    another, or to go on with trials of several, unless ``allow``."""
+    mix = revision_mix(done)
+    if allow or not mix or (len(mix) == 1 and current in (None, *mix)):
+        return
+    now = "" if current is None else f"; this checkout is at {current}"
+    raise TddpError(
+        f"{directory} holds complete trials run at {describe(mix)}{now}. Conditions are "
+        "compared at one revision: run at that revision, write to another folder (--out), "
+        f"or pass {MIXED_FLAG} to mix them"
+    )
 
 
 def _complete(item: TrialItem) -> dict | None:
@@ -158,6 +178,8 @@ def run_experiment(
     plugins: list[str] | None = None,
     progress: bool | None = None,
     on_result: Callable[[Mapping[str, Any]], None] | None = None,
+    collect: str | Path | None = None,
+    allow_mixed_revisions: bool = False,
 ) -> Report:
     """Run every trial not complete in ``directory``; returns what ran, was skipped, failed.
 
@@ -166,24 +188,38 @@ def run_experiment(
         plugins: plugin modules (paths or dotted names) the workers import first.
         progress: ``True`` a rich progress bar, ``False`` nothing, ``None`` the bar on a
             terminal and log lines otherwise.
+        collect: a collection folder (`tddp.experiments.carry`): its complete trials
+            seed ``directory`` first, and every complete trial is copied into it, each
+            as soon as it completes.
+        allow_mixed_revisions: run and compare even when the complete trials were run at
+            another revision than this checkout's (refused otherwise, naming the mix).
     """
     began = time.perf_counter()
     directory = Path(directory).resolve()
     block = dict(executor or experiment.spec.executor)
     check_executor(block, experiment.lines)
     plugins = [str(Path(p).resolve()) if Path(p).exists() else p for p in plugins or []]
-    model_items, trial_items = plan_items(experiment, directory, plugins, git_revision())
+    revision = git_revision()
+    model_items, trial_items = plan_items(experiment, directory, plugins, revision)
+    if collect is not None:
+        carry.seed(Path(collect), directory, trial_items)
     done = {}
     for item in trial_items:
         result = _complete(item)
         if result is not None:
             done[(item.condition, item.trial)] = result
+    todo = [i for i in trial_items if (i.condition, i.trial) not in done]
+    current = revision or f"tddp {versions().get('tddp', '?')}"
+    _check_revision(directory, list(done.values()), current if todo else None,
+                    allow_mixed_revisions)  # fmt: skip
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "experiment.yaml").write_text(experiment.text, encoding="utf-8")
     write_json(directory / "experiment.json", _resolved(experiment))
     report = Report(directory, skipped=sorted(done))
-    todo = [i for i in trial_items if (i.condition, i.trial) not in done]
     results = list(done.values())
+    if collect is not None:
+        carry.collect(directory, Path(collect), trial_items, experiment.text)
+    baseline = experiment.conditions[0].name
     if todo:
         work, after = schedule(model_items, todo)
         models_todo = [w for w in work if isinstance(w, ModelSetItem)]
@@ -222,11 +258,14 @@ def run_experiment(
                         continue
                     report.ran.append(where)
                     results.append(outcome.value)
-                    write_summary(directory, results, experiment.conditions[0].name)
+                    if collect is not None:
+                        carry.collect_one(outcome.value, Path(collect), item)
+                    write_summary(directory, results, baseline, allow_mixed_revisions)
                     bar.advance(outcome.value)
                     if on_result is not None:
                         on_result(outcome.value)
-    write_summary(directory, results, experiment.conditions[0].name)
+    write_summary(directory, results, baseline, allow_mixed_revisions)
     report.results = results
+    report.revisions = list(revision_mix(results))
     report.seconds = time.perf_counter() - began
     return report

@@ -11,6 +11,7 @@ import numpy as np
 
 from tddp.core.files import atomic_open
 from tddp.experiments.comparison import write_comparison
+from tddp.experiments.revisions import revision_of
 from tddp.reporting import RewardSummary
 
 
@@ -38,6 +39,7 @@ SUMMARY_COLUMNS = (
     "mean_plan_seconds",
     "max_plan_seconds",
     "seconds",
+    "revision",
 )
 
 
@@ -67,17 +69,22 @@ def summary_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "mean_plan_seconds": np.mean(plans) if plans else "",
                 "max_plan_seconds": max(plans) if plans else "",
                 "seconds": round(result["seconds"], 3),
+                "revision": revision_of(result),
             }
         )
     return rows
 
 
 def write_summary(
-    directory: Path, results: list[Mapping[str, Any]], baseline: str | None = None
+    directory: Path,
+    results: list[Mapping[str, Any]],
+    baseline: str | None = None,
+    allow_mixed: bool = False,
 ) -> Path:
-    """Write summary.csv (a row per trial and model set) and comparison.csv (a row per
-    condition and model set, paired with ``baseline``; see `comparison_rows`)."""
-    write_comparison(directory, results, baseline)
+    """Write summary.csv (a row per trial and model set, with the revision it ran at) and
+    comparison.csv (a row per condition and model set, paired with ``baseline``; see
+    `comparison_rows`, which refuses trials of several revisions unless ``allow_mixed``)."""
+    write_comparison(directory, results, baseline, allow_mixed)
     path = directory / "summary.csv"
     order = {}
     with atomic_open(path, newline="") as handle:
