@@ -26,8 +26,9 @@ MAX_CONDITIONS = 1_000
 """Most conditions (and model sets) of an experiment."""
 MAX_NAME = 200
 """Longest experiment, condition or model set name (characters)."""
-REFERENCE_ROUNDS = 20
-"""Default cap on the off-line reference training's passes (docs/experiments.md)."""
+REFERENCE_ROUNDS = 10
+"""Default cap on the off-line reference training's passes: the pouring St5 task's model
+sets of 30 and 90 random episodes settle in 3 (docs/planning.md)."""
 REFERENCE_TOLERANCE = 0.01
 """Default movement (fraction of the box) below which the reference training stops."""
 

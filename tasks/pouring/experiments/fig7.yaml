@@ -13,7 +13,8 @@ seed: 2015
 offline:
   model_sets: {Model-1: 90, Model-2: 30}
   test_episodes: 10
-  shared_models: false
+  shared_models: false           # each trial's own databases, learned once for all conditions
+  train_references: true         # gd's references trained on each model set (docs/planning.md)
 defaults:
   planner: {noise: false}        # planning quality: no exploration noise
 conditions:
