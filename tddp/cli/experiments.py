@@ -110,6 +110,7 @@ def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> 
     failure rates with their Wilson intervals.
     """
     from tddp.experiments.comparison import comparison_rows
+    from tddp.experiments.revisions import short
     from tddp.experiments.summary import best_reward
 
     baseline = spec.conditions[0].name
@@ -128,9 +129,9 @@ def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> 
         "wins/losses",
         title=f"experiment {spec.name}: score per condition, at "
         + (
-            f"revision {revisions[0]}"
+            f"revision {short(revisions[0])}"
             if len(revisions) == 1
-            else f"revisions {', '.join(revisions)} (mixed)"
+            else f"revisions {', '.join(map(short, revisions))} (mixed)"
         ),
         caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
         "SE = sample SD / √trials; differences paired by trial, bootstrap interval; "

@@ -26,6 +26,14 @@ def revision_of(result: Mapping[str, Any]) -> str:
     return f"tddp {version}" if version else "unknown"
 
 
+def short(revision: str) -> str:
+    """A git revision cut to 12 hex digits (``+dirty`` kept); anything else as it is."""
+    head, plus, rest = revision.partition("+")
+    if len(head) == 40 and all(c in "0123456789abcdef" for c in head):
+        return head[:12] + plus + rest
+    return revision
+
+
 def revision_mix(results: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
     """revision -> condition -> trials run at it, revisions in order of first appearance."""
     mix: dict[str, dict[str, int]] = {}

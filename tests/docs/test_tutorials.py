@@ -158,7 +158,12 @@ def test_tutorial_4_planner_plugin_in_an_experiment(tmp_path):
         if "score per condition" in c
     )
     seconds = re.compile(r"\(\d+\.\d s\)")
-    assert seconds.sub("(s)", shown) in seconds.sub("(s)", done.stdout), done.stdout
+    revision = re.compile(r"at revision [0-9a-f]{12}(\+dirty)?$", re.MULTILINE)
+
+    def steady(text: str) -> str:  # but for the seconds and the revision it ran at
+        return revision.sub("at revision R", seconds.sub("(s)", text))
+
+    assert steady(shown) in steady(done.stdout), done.stdout
     assert done.stdout.strip().endswith("cma gd zoom")
     rows = list(csv.DictReader((tmp_path / "work/runs/compare/summary.csv").open()))
     plan_seconds = {}
