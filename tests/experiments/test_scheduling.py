@@ -58,13 +58,28 @@ def test_map_after_respects_dependencies_and_failures(plugin, workers):
     check(outcomes)
 
 
-def test_map_after_with_two_workers_starts_ready_items_before_later_ones():
-    # c (waiting on m1 only) starts while m0 still runs: nothing waits for all of m0, m1.
+def handshake(item):
+    """m0 returns only once c has started; the others mark that they ran."""
+    name, folder = item
+    folder = Path(folder)
+    if name == "m0":
+        deadline = time.monotonic() + 120
+        while not (folder / "c").exists():
+            if time.monotonic() > deadline:
+                raise RuntimeError("c did not start while m0 ran")
+            time.sleep(0.01)
+    (folder / name).touch()
+    return name
+
+
+def test_map_after_with_two_workers_starts_ready_items_before_later_ones(tmp_path):
+    # c waits for m1 only: it must start while m0 still runs (m0 waits for it), so
+    # nothing is held back until every model set is done.
+    items = [(name, str(tmp_path)) for name in ("m0", "m1", "a", "b", "c")]
     with registry.make("executor", {"plugin": "local", "workers": 2}) as pool:
-        outcomes = {o.index: o for o in pool.map_after(stamped, ITEMS[:5], AFTER[:5])}
-    starts = {o.value[0]: o.value[1] for o in outcomes.values()}
-    ends = {o.value[0]: o.value[2] for o in outcomes.values()}
-    assert starts["c"] < ends["m0"]
+        outcomes = {o.index: o for o in pool.map_after(handshake, items, AFTER[:5])}
+    assert all(o.error is None for o in outcomes.values()), outcomes
+    assert {o.value for o in outcomes.values()} == {"m0", "m1", "a", "b", "c"}
 
 
 class MapOnly(Executor):
