@@ -52,6 +52,13 @@ def experiment(
         "--allow-mixed-revisions",
         help="Run and compare trials run at different tddp revisions (refused otherwise).",
     ),
+    reuse: list[Path] = typer.Option(
+        [],
+        "--reuse",
+        help="Another experiment's results folder: its complete on-line trials run at this "
+        "revision fill the trials that are the same computation (same task, seed and "
+        "episodes); may be repeated.",
+    ),
     plot: bool = typer.Option(True, help="Draw the figures into DIR/figures afterwards."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress output."),
     plugins: list[str] = PluginsOption,
@@ -82,6 +89,7 @@ def experiment(
             progress=False if quiet else None,
             collect=collect,
             allow_mixed_revisions=allow_mixed_revisions,
+            reuse=reuse,
         )
         written = plot_results(directory) if plot and not report.failed else []
     except (TddpError, OSError) as error:
@@ -90,6 +98,11 @@ def experiment(
         f"{directory}: {len(report.ran)} trials run, {len(report.skipped)} already "
         f"complete, {len(report.failed)} failed ({report.seconds:.1f} s)"
     )
+    if report.reused:
+        print(
+            f"{len(report.reused)} of the complete trials were copied from the same "
+            "computation in a --reuse folder (their result.json says which: reused_from)"
+        )
     for condition, trial, error in report.failed:
         last = error.strip().splitlines()[-1] if error.strip() else "?"
         print(f"  {condition} #{trial}: {last}", file=sys.stderr)

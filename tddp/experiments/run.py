@@ -34,6 +34,7 @@ from typing import Any
 from tddp.core import registry
 from tddp.core.errors import TddpError
 from tddp.experiments import carry
+from tddp.experiments import reuse as reusing
 from tddp.experiments.conditions import Experiment, check_executor
 from tddp.experiments.items import ModelSetItem, TrialItem, plan_items
 from tddp.experiments.revisions import MIXED_FLAG, describe, revision_mix
@@ -73,6 +74,8 @@ class Report:
     directory: Path
     ran: list[tuple[str, int]] = field(default_factory=list)
     skipped: list[tuple[str, int]] = field(default_factory=list)
+    #: Of the skipped, those filled from another experiment's identical trial (``reuse``).
+    reused: list[tuple[str, int]] = field(default_factory=list)
     failed: list[tuple[str, int, str]] = field(default_factory=list)
     seconds: float = 0.0
     #: Every complete trial's result (run now or before), in no particular order.
@@ -180,6 +183,7 @@ def run_experiment(
     on_result: Callable[[Mapping[str, Any]], None] | None = None,
     collect: str | Path | None = None,
     allow_mixed_revisions: bool = False,
+    reuse: list[str | Path] | None = None,
 ) -> Report:
     """Run every trial not complete in ``directory``; returns what ran, was skipped, failed.
 
@@ -193,6 +197,9 @@ def run_experiment(
             as soon as it completes.
         allow_mixed_revisions: run and compare even when the complete trials were run at
             another revision than this checkout's (refused otherwise, naming the mix).
+        reuse: results folders of other experiments whose complete on-line trials, run at
+            this revision, fill the trials that are the same computation
+            (`tddp.experiments.reuse`) instead of running them again.
     """
     began = time.perf_counter()
     directory = Path(directory).resolve()
@@ -203,6 +210,10 @@ def run_experiment(
     model_items, trial_items = plan_items(experiment, directory, plugins, revision)
     if collect is not None:
         carry.seed(Path(collect), directory, trial_items)
+    filled: list[TrialItem] = []
+    if reuse:
+        pending = [i for i in trial_items if _complete(i) is None]
+        filled = reusing.reuse([Path(r) for r in reuse], revision, pending)
     done = {}
     for item in trial_items:
         result = _complete(item)
@@ -216,6 +227,7 @@ def run_experiment(
     (directory / "experiment.yaml").write_text(experiment.text, encoding="utf-8")
     write_json(directory / "experiment.json", _resolved(experiment))
     report = Report(directory, skipped=sorted(done))
+    report.reused = sorted((i.condition, i.trial) for i in filled)
     results = list(done.values())
     if collect is not None:
         carry.collect(directory, Path(collect), trial_items, experiment.text)
