@@ -200,7 +200,7 @@ def test_selection_evaluates_the_chosen_skill_only():
         task.evaluate("start", {"x": 0.1}, {"a": {"u": 0.2}}, selections={"start": "c"})
 
 
-@pytest.mark.parametrize("planner", ["gd", "cma"])
+@pytest.mark.parametrize("planner", ["gd", "cma", "ilqr"])
 def test_planner_selects_the_better_skill_and_its_parameters(planner):
     """40 start states away from the tie at x = 0: the right skill in ≥ 95 % of them and,
     with it, the best continuous parameter clip(±0.5 − x, −0.3, 0.3) within 0.01."""
@@ -220,14 +220,17 @@ def test_planner_selects_the_better_skill_and_its_parameters(planner):
     assert right / len(starts) >= 0.95
 
 
-def test_ilqr_refuses_bifurcations_and_plans_selections():
-    task = bifurcating_task(VARYING)
-    with pytest.raises(tddp.TddpError, match="does not plan through bifurcations"):
-        task.plan("start", {"x": 0.1}, seed=0, planner=task.planner({"plugin": "ilqr"}))
-    skills = skills_task()
-    plan = skills.plan("start", {"x": 0.4}, seed=0, planner=skills.planner({"plugin": "ilqr"}))
-    assert plan.selections == {"start": "a"}
-    assert plan.actions["a"]["u"] == pytest.approx(0.1, abs=0.01)
+@pytest.mark.parametrize("probabilities", [CONSTANT, VARYING], ids=["constant", "varying"])
+def test_ilqr_plans_through_bifurcations(probabilities):
+    """ilqr's plan is at least as good as gd's (within 1e-6) on the nested bifurcations."""
+    task = bifurcating_task(probabilities, noise=0.01)
+    for seed, x in enumerate([-0.5, 0.1, 0.6]):
+        ilqr = task.plan("start", {"x": x}, seed=seed, planner=task.planner({"plugin": "ilqr"}))
+        gd = task.plan(
+            "start", {"x": x}, seed=seed, planner=task.planner({"plugin": "gd", "noise": False})
+        )
+        assert ilqr.planner == "ilqr" and ilqr.value >= ilqr.info["start"]
+        assert ilqr.value >= gd.value - 1e-6
 
 
 def nested_selection_task() -> dict:

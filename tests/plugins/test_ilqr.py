@@ -283,3 +283,125 @@ def test_the_learning_loop_runs_with_ilqr_and_starts_from_the_database(tmp_path)
         [(start, _)] = planner.starts(problem, database, np.random.default_rng(0))
         values = problem.evaluate(np.vstack([start, past]), gradient=False).value
         assert values[0] >= values[1:].max()
+
+
+# -- bifurcations -----------------------------------------------------------------------------
+
+
+def _linear(a, b=None, c=0.0, noise=0.0):
+    block = {"plugin": "linear", "A": [[a]], "c": [c], "noise": [[noise]]}
+    if b is not None:
+        block["B"] = [[b]]
+    return block
+
+
+def _reward(target, weight=1.0):
+    return {"plugin": "quadratic", "target": {"y": target}, "weight": {"y": weight}}
+
+
+def bifurcation_task(outer, inner, noise=1e-2, half_width=1.0):
+    """start (u) -> mid (w), which branches into s and f with p = ``outer``(m, w); s (v)
+    branches again into s2 and f2 with p = ``inner``(y, v) (nested weights). Linear-Gaussian
+    processes, quadratic rewards on s, f, s2, f2."""
+    bound = [-half_width, half_width]
+    return {
+        "name": "bifurcations",
+        "stages": {
+            "start": {"state": {"x": [-1, 1]}, "action": {"u": bound}},
+            "mid": {
+                "state": {"m": None},
+                "action": {"w": bound},
+                "bifurcation": {"branches": ["s", "f"], "model": outer},
+            },
+            "s": {
+                "state": {"y": None},
+                "action": {"v": bound},
+                "reward": _reward(0.5),
+                "bifurcation": {"branches": ["s2", "f2"], "model": inner},
+            },
+            "f": {"state": {"y": None}, "reward": _reward(-0.2, 2.0)},
+            "s2": {"state": {"y": None}, "reward": _reward(1.0)},
+            "f2": {"state": {"y": None}, "reward": _reward(0.0, 0.5)},
+        },
+        "processes": [
+            {"from": ["start"], "to": "mid", "model": _linear(1.0, 1.0, noise=noise)},
+            {"from": ["mid"], "to": "s", "model": _linear(1.0, 1.0, noise=noise)},
+            {"from": ["mid"], "to": "f", "model": _linear(1.0, -1.0, 0.3, noise=noise)},
+            {"from": ["s"], "to": "s2", "model": _linear(2.0, 0.5, 0.1, noise=noise)},
+            {"from": ["s"], "to": "f2", "model": _linear(-1.0, 1.0, noise=noise)},
+        ],
+        "planner": {"plugin": "ilqr"},
+    }
+
+
+def constant(p, q):
+    return {"plugin": "linear", "A": [[0.0], [0.0]], "B": [[0.0], [0.0]], "c": [p, q]}
+
+
+def varying(a, b, c):
+    """p = A·x + B·a + c for the stage's state x and action a (both 1-D)."""
+    return {"plugin": "linear", "A": [[a[0]], [a[1]]], "B": [[b[0]], [b[1]]], "c": list(c)}
+
+
+# Within [0, 1] wherever the tests' plans go; p_s + p_f ≠ 1 (parallel branches allowed).
+OUTER = varying((0.15, -0.1), (0.2, -0.1), (0.5, 0.45))
+INNER = varying((0.1, 0.0), (-0.2, 0.15), (0.55, 0.4))
+BIFURCATIONS = {
+    "constant": (constant(0.7, 0.5), constant(0.6, 0.3)),
+    "outer-varying": (OUTER, constant(0.6, 0.3)),
+    "both-varying": (OUTER, INNER),
+}
+
+
+@pytest.mark.parametrize("evaluation", EVALUATIONS, ids=lambda e: e["kind"])
+@pytest.mark.parametrize("probabilities", list(BIFURCATIONS))
+@pytest.mark.parametrize("seed", range(2))
+def test_the_quadratic_through_bifurcations_is_exact_with_linear_probabilities(
+    probabilities, seed, evaluation
+):
+    """Linear models and linear p: J is a polynomial whose Hessian, the cross terms of
+    p_b·J_b and of nested p's included, is the expansion's (central differences)."""
+    spec = bifurcation_task(*BIFURCATIONS[probabilities], half_width=0.4)
+    spec["evaluation"] = evaluation
+    task, problem = known_problem(spec, seed)
+    flat = problem.random(np.random.default_rng(seed), 1)[0]
+    quadratic = gauss_newton(problem, flat)
+    probabilities_at = quadratic.result.rollout.probabilities
+    assert all(np.all((p > 0) & (p < 1)) for p in probabilities_at.values())  # none clipped
+    assert np.allclose(quadratic.gradient, central_gradient(problem, flat), rtol=1e-6, atol=1e-8)
+    assert np.allclose(quadratic.hessian, central_hessian(problem, flat), rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_constant_bifurcations_reach_the_closed_form_optimum_in_two_iterations(seed):
+    spec = bifurcation_task(*BIFURCATIONS["constant"], half_width=50.0)
+    task, problem = known_problem(spec, seed)
+    optimum, unique = closed_form_optimum(problem)
+    assert np.all(np.abs(optimum) < 50.0)
+    plan = task.plan("start", problem.belief["start"][0], seed=seed)
+    assert plan.planner == "ilqr" and plan.iterations <= 2
+    assert plan.info["stop"] == "converged"
+    best = problem.evaluate(optimum[None], gradient=False).value[0]
+    assert plan.value == pytest.approx(best, abs=1e-9)
+    if unique:
+        assert np.allclose(plan.vector, optimum, atol=1e-6)
+
+
+@pytest.mark.parametrize("probabilities", ["outer-varying", "both-varying"])
+@pytest.mark.parametrize("seed", range(4))
+def test_action_dependent_bifurcations_never_end_below_the_start_and_match_gd(probabilities, seed):
+    """With p depending on the state and the action J is not concave; ilqr ends at least
+    at its start and at gd's optimum (to 1e-4 in J) and L-BFGS-B's (best of 5 starts, to
+    1e-8 in J)."""
+    spec = bifurcation_task(*BIFURCATIONS[probabilities], half_width=1.0)
+    task, problem = known_problem(spec, seed)
+    plan = task.planner().plan(problem, None, np.random.default_rng(seed))
+    assert plan.value >= plan.info["start"]
+    again = problem.evaluate(plan.vector[None], gradient=False).value[0]
+    assert plan.value == pytest.approx(again, rel=1e-12)
+    gd = task.planner({"plugin": "gd", "noise": False}).plan(
+        problem, None, np.random.default_rng(seed)
+    )
+    assert plan.value == pytest.approx(gd.value, abs=1e-4)
+    _, reference = bounded_reference(problem)
+    assert plan.value >= reference - 1e-8

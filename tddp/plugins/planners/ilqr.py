@@ -15,6 +15,10 @@ The step is *condensed*: the quadratic is assembled over all K plan actions at o
 stage-wise Riccati recursion would need joint value functions of the merged stages.
 The start is the best of past action sequences (``database_init``) and
 ``init_samples`` random ones under J.
+
+Bifurcations enter the quadratic through their probabilities' Jacobians
+(``ilqr_expansion``); selections are enumerated by ``Task.plan``, which hands this planner
+one problem per assignment of skills, as it does every planner.
 """
 
 from __future__ import annotations
@@ -24,7 +28,6 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core.errors import TddpError
 from tddp.core.protocols import Planner, PluginConfig
 from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
@@ -86,17 +89,6 @@ class GaussNewtonPlanner(Planner):
         )
 
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
-        bifurcating = [
-            s
-            for s in [problem.stage, *problem.stages]
-            if s in problem.graph.branchings and not problem.graph.branchings[s].selection
-        ]
-        if bifurcating:
-            # The Gauss-Newton expansion has no term for the branch probabilities.
-            raise TddpError(
-                f"the ilqr planner does not plan through bifurcations (at {bifurcating}); "
-                "use gd or cma"
-            )
         best = None
         for start, from_database in self.starts(problem, database, rng):
             actions, value, info = self.iterate(problem, start)
