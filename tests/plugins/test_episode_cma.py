@@ -99,3 +99,82 @@ def test_bad_options_are_refused(block):
     spec["planner"].update(block)
     with pytest.raises(tddp.ValidationError):
         tddp.load_task(spec)
+
+
+def _linear(a=1.0, b=None):
+    block = {"plugin": "linear", "A": [[a]]}
+    if b is not None:
+        block["B"] = [[b]]
+    return block
+
+
+def _stage(action=None, reward=False):
+    stage = {"state": {"y": None}}
+    if action:
+        stage["action"] = {action: [-1.0, 1.0]}
+    if reward:
+        stage["reward"] = {"plugin": "quadratic", "target": {"y": 0.3}}
+    return stage
+
+
+def test_a_task_selecting_among_skills_is_refused_by_name():
+    spec = {
+        "name": "skills",
+        "stages": {
+            "start": {"state": {"x": [-1, 1]}, "select": ["a", "b"]},
+            "a": _stage("u"),
+            "b": _stage("v"),
+            "ya": _stage(reward=True),
+            "yb": _stage(reward=True),
+        },
+        "processes": [
+            {"from": ["start"], "to": "a", "model": _linear()},
+            {"from": ["start"], "to": "b", "model": _linear()},
+            {"from": ["a"], "to": "ya", "model": _linear(1.0, 1.0)},
+            {"from": ["b"], "to": "yb", "model": _linear(1.0, 1.0)},
+        ],
+        "planner": {"plugin": "episode_cma"},
+    }
+    task = tddp.load_task(spec)
+    with pytest.raises(tddp.TddpError, match=r"selects a skill at 'start' \(one of \['a', 'b'\]\)"):
+        task.planner()
+    # One skill is no choice: the search is over its actions.
+    spec["stages"]["start"]["select"] = ["a"]
+    for name in ("b", "yb"):
+        del spec["stages"][name]
+    spec["processes"] = [p for p in spec["processes"] if p["to"] not in ("b", "yb")]
+    single = tddp.load_task(spec)
+    plan = single.plan("start", {"x": 0.2}, seed=0)
+    assert plan.selections == {"start": "a"} and set(plan.actions) == {"a"}
+
+
+def test_a_later_plan_takes_its_own_stages_of_the_candidate_where_branches_act():
+    """root feeds left (then left2) and right; in graph order right sits between left and
+    left2, so the plan from left must skip right's entry of the candidate."""
+    spec = {
+        "name": "branches",
+        "stages": {
+            "root": {"state": {"x": [-1, 1]}, "action": {"u": [-1.0, 1.0]}},
+            "left": _stage("v"),
+            "right": _stage("w"),
+            "left2": _stage("z"),
+            "end": _stage(reward=True),
+            "right_end": _stage(reward=True),
+        },
+        "processes": [
+            {"from": ["root"], "to": "left", "model": _linear(1.0, 1.0)},
+            {"from": ["root"], "to": "right", "model": _linear(1.0, 1.0)},
+            {"from": ["left"], "to": "left2", "model": _linear(1.0, 1.0)},
+            {"from": ["left2"], "to": "end", "model": _linear(1.0, 1.0)},
+            {"from": ["right"], "to": "right_end", "model": _linear(1.0, 1.0)},
+        ],
+        "planner": {"plugin": "episode_cma", "sigma": 0.3},
+    }
+    task = tddp.load_task(spec)
+    assert task.graph.order[:4] == ["root", "left", "right", "left2"]
+    whole = task.plan("root", {"x": 0.1}, seed=0)
+    later = task.plan("left", {"y": 0.2}, observed={"root": {"x": 0.1}}, seed=0)
+    assert set(later.actions) == {"left", "left2"}
+    assert later.actions["left"] == whole.actions["left"]
+    assert later.actions["left2"] == whole.actions["left2"]
+    assert whole.actions["right"] != whole.actions["left2"]

@@ -10,6 +10,10 @@ planner needs no carried state.
 ``policy: open_loop`` searches the action vector itself (the same actions whatever the
 start state); ``policy: linear`` searches a policy linear in the first action stage's
 state, a = clip(a₀ + Θ·(x − x_mid)/x_range), for tasks whose start state varies.
+
+The search is over continuous actions only: a task that selects among two or more skills
+(``select:``) is refused when the planner is built, naming the selecting stages (plan it
+with gd, cma or ilqr, or run the baseline on a one-skill variant of the task).
 """
 
 from __future__ import annotations
@@ -54,6 +58,18 @@ class EpisodeCMAPlanner(Planner):
 
     def __init__(self, config, task=None):
         super().__init__(config, task)
+        graph = getattr(task, "graph", None)
+        selecting = [
+            f"{name!r} (one of {list(info.branches)})"
+            for name, info in (graph.branchings.items() if graph is not None else ())
+            if info.selection and len(info.branches) > 1
+        ]
+        if selecting:
+            raise TddpError(
+                f"the episode_cma planner searches continuous actions only, but task "
+                f"{task.name!r} selects a skill at {', '.join(selecting)}; plan it with gd, "
+                "cma or ilqr, or run episode_cma on a variant that selects one skill"
+            )
         self._search = None
         self._told: list[tuple[int, float | None]] = []
         self._asked: list[np.ndarray] = []
@@ -113,7 +129,7 @@ class EpisodeCMAPlanner(Planner):
 
     # -- planning ----------------------------------------------------------------------------
     def plan(self, problem, database, rng):
-        graph, stage, belief = problem.graph, problem.stage, problem.belief
+        graph, belief = problem.graph, problem.belief
         first, actions, width = self._layout(problem)
         sequence = graph.action_stages(first)
         bounds = np.concatenate([graph.stages[s].action_bounds for s in sequence])
@@ -133,7 +149,10 @@ class EpisodeCMAPlanner(Planner):
             gains = theta[actions:].reshape(actions, -1)
             flat = flat + side * (gains @ z)
         flat = np.clip(flat, low, bounds[:, 1])
-        start = sum(graph.stages[s].action_dim for s in sequence[: sequence.index(stage)])
-        mine = flat[start : start + problem.dim]
+        # This plan's stages in the episode's sequence (not a contiguous run of it where
+        # parallel branches act).
+        offsets = np.cumsum([0] + [graph.stages[s].action_dim for s in sequence])
+        place = {s: slice(offsets[i], offsets[i + 1]) for i, s in enumerate(sequence)}
+        mine = np.concatenate([flat[place[s]] for s in problem.plan_stages])
         # No model predicts J here: the value is unknown (NaN, ``null`` in JSON).
         return problem.to_plan(mine, float("nan"), iterations=0, planner="episode_cma")
