@@ -1,22 +1,29 @@
 """Any task with an environment plugin as a Gymnasium environment (extra ``tddp[gymnasium]``).
 
-One Gymnasium step per action stage, in the graph's order: ``step(action)`` executes the
-action of the next action stage and returns the stages the environment newly observed.
+One Gymnasium step per decision, in the graph's order: ``step(action)`` carries out the
+next stage with an action or a skill selection and returns the stages the environment
+newly observed.
 
-* Action space: ``Dict({stage: Box(low, high, (A,))})`` over the action stages; a step
-  reads only the entry of the stage whose turn it is (``observation["next_stage"]``), so
-  ``action_space.sample()`` is always a valid action. A plain array of that stage's
-  action dimension is accepted too.
+* Action space: ``Dict`` over those stages (``TaskEnv.action_stages``): a stage with an
+  action has ``Box(low, high, (A,))``; a selecting stage (``select:``) has
+  ``Discrete(K)``, the index of the skill in its ``select`` list; a stage with both has
+  ``Dict({"action": Box, "skill": Discrete(K)})``. A step reads only the entry of the
+  stage whose turn it is (``observation["next_stage"]``), so ``action_space.sample()`` is
+  always a valid action. That entry alone is accepted too (an array, a skill's index or
+  its name). A step at a stage with both acts first, then selects, as the learning loop
+  does.
 * Observation space: ``Dict`` with one unbounded ``Box`` per stage (zeros until the stage
   is observed), ``observed`` (MultiBinary, one flag per stage in graph order) and
-  ``next_stage`` (Discrete: the index of the next action stage in
-  ``TaskEnv.action_stages``, or its length once the episode is over).
+  ``next_stage`` (Discrete: the index of the next stage in ``TaskEnv.action_stages``, or
+  its length once the episode is over).
 * Reward: the sum of the task's rewards R_n(x_n) over the stages observed by the step —
   the paper's rewards, so an episode's return is the total reward [`tddp.learn`][tddp.learn]
   records.
-* ``terminated`` once every stage is observed; a broken episode (the environment raised
-  [`tddp.EpisodeFailure`][tddp.EpisodeFailure]) terminates with ``failure_reward`` and
-  ``info["failure"]`` holding the reason.
+* ``terminated`` once every stage is observed that the episode reaches (the stages of
+  skills not chosen and of branches that did not happen are never observed); a broken
+  episode (the environment raised [`tddp.EpisodeFailure`][tddp.EpisodeFailure])
+  terminates with ``failure_reward`` and ``info["failure"]`` holding the reason.
+  ``info["skill"]`` names the skill a selecting step chose.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from tddp.core.branching import not_taken
 from tddp.core.errors import EpisodeFailure, TddpError
 from tddp.core.task import Task, load_task
 
@@ -60,19 +68,16 @@ class TaskEnv(gymnasium.Env):
         self.failure_reward = float(failure_reward)
         graph = self.task.graph
         self.stage_names: list[str] = list(graph.order)
-        self.action_stages: list[str] = [s for s in graph.order if graph.stages[s].action_dim]
+        #: Selecting stage -> its skills, in the order of ``select`` (the Discrete indices).
+        self.skills: dict[str, tuple[str, ...]] = {
+            name: info.branches for name, info in graph.branchings.items() if info.selection
+        }
+        self.action_stages: list[str] = [
+            s for s in graph.order if graph.stages[s].action_dim or s in self.skills
+        ]
         if not self.action_stages:
-            raise TddpError(f"task {self.task.name!r} has no stage with an action")
-        self.action_space = spaces.Dict(
-            {
-                name: spaces.Box(
-                    low=graph.stages[name].action_bounds[:, 0],
-                    high=graph.stages[name].action_bounds[:, 1],
-                    dtype=np.float64,
-                )
-                for name in self.action_stages
-            }
-        )
+            raise TddpError(f"task {self.task.name!r} has no stage with an action or a selection")
+        self.action_space = spaces.Dict({name: self._space(name) for name in self.action_stages})
         states = {
             name: spaces.Box(-np.inf, np.inf, shape=(graph.stages[name].dim,), dtype=np.float64)
             for name in self.stage_names
@@ -87,7 +92,20 @@ class TaskEnv(gymnasium.Env):
         self._env = None
         self._states: dict[str, np.ndarray] = {}
         self._acted: set[str] = set()
+        self._selected: dict[str, str] = {}
         self._over = True
+
+    def _space(self, stage: str) -> spaces.Space:
+        info = self.task.graph.stages[stage]
+        box = None
+        if info.action_dim:
+            box = spaces.Box(
+                low=info.action_bounds[:, 0], high=info.action_bounds[:, 1], dtype=np.float64
+            )
+        if stage not in self.skills:
+            return box
+        skill = spaces.Discrete(len(self.skills[stage]))
+        return skill if box is None else spaces.Dict({"action": box, "skill": skill})
 
     # -- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -95,7 +113,7 @@ class TaskEnv(gymnasium.Env):
         if self._env is None:
             self._env = self.task.environment(self._block)
         env_seed = int(self.np_random.integers(0, 2**32 - 1))
-        self._states, self._acted, self._over = {}, set(), False
+        self._states, self._acted, self._selected, self._over = {}, set(), {}, False
         try:
             observed = self._checked(self._env.reset(env_seed), "reset")
         except EpisodeFailure as failure:
@@ -107,11 +125,19 @@ class TaskEnv(gymnasium.Env):
         if self._over:
             raise TddpError("step() after the episode ended: call reset() first")
         stage = self._next_stage()
-        vector = self._action_of(stage, action)
+        vector, skill = self._action_of(stage, action)
         self._acted.add(stage)
         info: dict[str, Any] = {"stage": stage}
+        observed: dict[str, np.ndarray] = {}
         try:
-            observed = self._checked(self._env.step(stage, vector), f"step({stage})")
+            if vector is not None:
+                observed.update(self._checked(self._env.step(stage, vector), f"step({stage})"))
+                self._states.update(observed)
+            if skill is not None:
+                info["skill"] = skill
+                self._selected[stage] = skill
+                selected = self._checked(self._select(stage, skill), f"select({stage})")
+                observed.update(selected)
         except EpisodeFailure as failure:
             self._over = True
             info["failure"] = failure.reason
@@ -121,7 +147,8 @@ class TaskEnv(gymnasium.Env):
         info["stage_rewards"] = rewards
         if self._next_stage() is None:
             self._over = True
-            missing = [s for s in self.stage_names if s not in self._states]
+            skipped = not_taken(self.task.graph, self._states, self._selected)
+            missing = [s for s in self.stage_names if s not in self._states and s not in skipped]
             if missing:
                 info["failure"] = f"the episode ended without observing {missing}"
                 return self._observation(), self.failure_reward, True, False, info
@@ -139,15 +166,51 @@ class TaskEnv(gymnasium.Env):
                 return name
         return None
 
-    def _action_of(self, stage: str, action) -> np.ndarray:
-        if isinstance(action, Mapping):
-            if stage not in action:
-                raise TddpError(
-                    f"action: the next action stage is {stage!r}, which the action "
-                    f"(keys {sorted(action)}) does not contain"
-                )
+    def _select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
+        try:
+            return self._env.select(stage, skill)
+        except NotImplementedError as error:
+            raise TddpError(str(error)) from None
+
+    def _action_of(self, stage: str, action) -> tuple[np.ndarray | None, str | None]:
+        """The action vector and the skill of ``stage`` (each None where it has none)."""
+        if isinstance(action, Mapping) and stage in action:
             action = action[stage]
+        elif isinstance(action, Mapping) and (
+            set(action) - {"action", "skill"} or stage not in self.skills
+        ):
+            raise TddpError(
+                f"action: the next action stage is {stage!r}, which the action "
+                f"(keys {sorted(action)}) does not contain"
+            )
         space = self.action_space[stage]
+        if isinstance(space, spaces.Discrete):
+            return None, self._skill_of(stage, action)
+        if isinstance(space, spaces.Dict):
+            if not isinstance(action, Mapping) or set(action) != {"action", "skill"}:
+                raise TddpError(
+                    f"action of stage {stage!r}: expected a mapping with 'action' (its "
+                    f"{len(space['action'].low)} value(s)) and 'skill' (the index of one of "
+                    f"{list(self.skills[stage])}), got {action!r}"
+                )
+            return self._vector_of(stage, action["action"], space["action"]), self._skill_of(
+                stage, action["skill"]
+            )
+        return self._vector_of(stage, action, space), None
+
+    def _skill_of(self, stage: str, skill) -> str:
+        skills = self.skills[stage]
+        if isinstance(skill, str) and skill in skills:
+            return skill
+        index = np.asarray(skill)
+        if index.shape == () and index.dtype.kind in "iu" and 0 <= int(index) < len(skills):
+            return skills[int(index)]
+        raise TddpError(
+            f"skill of stage {stage!r}: expected the index (0 to {len(skills) - 1}) or the "
+            f"name of one of {list(skills)}, got {skill!r}"
+        )
+
+    def _vector_of(self, stage: str, action, space: spaces.Box) -> np.ndarray:
         vector = np.asarray(action, dtype=np.float64).reshape(-1)
         if vector.shape != space.shape:
             raise TddpError(

@@ -150,3 +150,133 @@ def test_a_failed_episode_terminates_with_the_failure_reward():
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step({"a": [0.0]})
     assert terminated and reward == -5.0 and info["failure"] == "the robot dropped it"
+
+
+def _linear(a=1.0, b=None):
+    block = {"plugin": "linear", "A": [[a]]}
+    if b is not None:
+        block["B"] = [[b]]
+    return block
+
+
+# The two-skill toy: start selects skill a (y = x + u, best at y = 0.5) or b (y = x + v,
+# best at y = −0.5); the environment's truth is the task's own models.
+SKILLS = {
+    "name": "two-skills",
+    "stages": {
+        "start": {"state": {"x": [-1.0, 1.0]}, "select": ["a", "b"]},
+        "a": {"state": {"xa": None}, "action": {"u": [-0.3, 0.3]}},
+        "b": {"state": {"xb": None}, "action": {"v": [-0.3, 0.3]}},
+        "ya": {
+            "state": {"y": None},
+            "reward": {"plugin": "quadratic", "target": {"y": 0.5}},
+        },
+        "yb": {
+            "state": {"y": None},
+            "reward": {"plugin": "quadratic", "target": {"y": -0.5}},
+        },
+    },
+    "processes": [
+        {"from": ["start"], "to": "a", "model": _linear()},
+        {"from": ["start"], "to": "b", "model": _linear()},
+        {"from": ["a"], "to": "ya", "model": _linear(1.0, 1.0)},
+        {"from": ["b"], "to": "yb", "model": _linear(1.0, 1.0)},
+    ],
+    "planner": {"plugin": "gd"},
+    "environment": {"plugin": "simulated"},
+}
+
+
+def acting_selection() -> dict:
+    """SKILLS with an action at the selecting stage too: x' = x + w feeds both skills."""
+    spec = copy.deepcopy(SKILLS)
+    spec["stages"]["start"]["action"] = {"w": [-0.1, 0.1]}
+    for process in spec["processes"][:2]:
+        process["model"] = _linear(1.0, 1.0)
+    return spec
+
+
+def test_a_skill_graph_passes_gymnasium_env_checker():
+    check_env(TaskEnv(SKILLS), skip_render_check=True)
+    check_env(TaskEnv(acting_selection()), skip_render_check=True)
+
+
+def test_a_selection_is_a_discrete_component_and_the_step_carries_the_skill_out():
+    env = TaskEnv(SKILLS)
+    assert env.action_stages == ["start", "a", "b"]
+    assert env.action_space["start"] == gymnasium.spaces.Discrete(2)
+    assert env.skills == {"start": ("a", "b")}
+    for skill, index, target in [("a", 0, 0.5), ("b", 1, -0.5)]:
+        obs, _ = env.reset(seed=2)
+        x = obs["start"][0]
+        obs, reward, terminated, _, info = env.step({"start": index, "a": [0.0], "b": [0.0]})
+        assert info["skill"] == skill and reward == 0.0 and not terminated
+        assert obs["next_stage"] == env.action_stages.index(skill)
+        assert obs["observed"].tolist() == [1, skill == "a", skill == "b", 0, 0]
+        obs, reward, terminated, _, info = env.step(np.array([0.2]))
+        assert terminated and "failure" not in info, info
+        assert reward == pytest.approx(-((x + 0.2 - target) ** 2))
+        assert obs["next_stage"] == len(env.action_stages)
+    # A skill by name, and a step on the entry alone.
+    env.reset(seed=2)
+    _, _, _, _, info = env.step("b")
+    assert info["skill"] == "b"
+
+
+def test_a_stage_that_acts_and_selects_has_both_components():
+    env = TaskEnv(acting_selection())
+    space = env.action_space["start"]
+    assert set(space.spaces) == {"action", "skill"}
+    obs, _ = env.reset(seed=1)
+    x = obs["start"][0]
+    obs, _, _, _, info = env.step({"start": {"action": [0.1], "skill": 1}})
+    assert info["skill"] == "b" and obs["b"][0] == pytest.approx(x + 0.1)
+    _, reward, terminated, _, _ = env.step([0.0])
+    assert terminated and reward == pytest.approx(-((x + 0.1 + 0.5) ** 2))
+    env.reset(seed=1)
+    with pytest.raises(tddp.TddpError, match=r"stage 'start': expected a mapping with 'action'"):
+        env.step({"start": 1})
+
+
+def test_bad_skills_are_refused_with_the_stage_named():
+    env = TaskEnv(SKILLS)
+    env.reset(seed=0)
+    for bad in [2, -1, "c", 0.5, [0, 1]]:
+        with pytest.raises(tddp.TddpError, match=r"skill of stage 'start': expected the index"):
+            env.step({"start": bad})
+
+
+def test_the_return_of_a_planned_skill_is_its_predicted_value():
+    """With noise-free truth equal to the task's models, the return of an episode that
+    carries out the task's plan (skill and action) through the Gymnasium API is J."""
+    task = tddp.load_task(SKILLS)
+    env = TaskEnv(task)
+    obs, _ = env.reset(seed=0)
+    plan = task.plan("start", obs["start"], seed=0)
+    skill = plan.selections["start"]
+    _, first, _, _, _ = env.step({"start": env.skills["start"].index(skill)})
+    _, second, terminated, _, _ = env.step(list(plan.actions[skill].values()))
+    assert terminated
+    evaluation = task.evaluate(
+        "start", obs["start"], plan.actions, selections=plan.selections
+    )  # the truth is the model, noise-free: J is the reward
+    assert first + second == pytest.approx(evaluation.value, abs=1e-12)
+
+
+def test_a_branch_that_did_not_happen_is_not_waited_for():
+    """A bifurcation into s (p = 1) and f (p = 0): f is never observed, and the episode
+    ends without a failure."""
+    spec = copy.deepcopy(TWO_ACTIONS)
+    spec["stages"]["f"] = {"state": {"r": None}}
+    spec["stages"]["b"]["bifurcation"] = {
+        "branches": ["c", "f"],
+        "model": {"plugin": "linear", "A": [[0.0], [0.0]], "B": [[0.0] * 2] * 2, "c": [1, 0]},
+    }
+    spec["processes"].append({"from": ["b"], "to": "f", "model": _linear(1.0, None)})
+    spec["processes"][-1]["model"]["B"] = [[0.0, 0.0]]
+    env = TaskEnv(spec)
+    env.reset(seed=0)
+    env.step([0.0])
+    obs, _, terminated, _, info = env.step([0.0, 0.0])
+    assert terminated and "failure" not in info, info
+    assert obs["observed"].tolist() == [1, 1, 1, 0]

@@ -6,6 +6,8 @@ Importing ``tddp_pouring`` registers the ids below when Gymnasium is installed, 
 imports the package for you). Each environment is ``tddp.gymnasium_env.TaskEnv`` on a
 task of the bundled suite: one step per action stage (St5: ``x0`` grasp height, then
 ``x1`` pouring position), Dict observations of the stage states, the paper's rewards.
+St5Skills adds the skill selection at ``x2`` (a ``Discrete(2)`` step: 0 tip, 1 shake),
+then the chosen skill's parameters.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ VARIANTS = {
     "St5LessBouncy": "st5-less-bouncy",
     "St5Wide": "st5-wide",
     "St5Narrow": "st5-narrow",
+    "St5Skills": "st5-skills",
 }
 NAMESPACE = "tddp_pouring"
 

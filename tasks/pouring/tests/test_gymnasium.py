@@ -24,6 +24,26 @@ def test_st5_passes_gymnasium_env_checker():
     env.close()
 
 
+def test_the_skill_graph_passes_gymnasium_env_checker_and_carries_out_the_skill():
+    env = gymnasium.make("tddp_pouring/St5Skills-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.action_stages == ["x0", "x1", "x2", "tip", "shake"]
+    assert env.action_space["x2"] == gymnasium.spaces.Discrete(2)
+    env.reset(seed=1)
+    env.step(env.action_space.sample())
+    env.step(env.action_space.sample())
+    obs, _, terminated, _, info = env.step({"x2": 1})
+    assert info.get("skill") == "shake" or "failure" in info
+    if "failure" not in info:
+        assert not terminated and obs["next_stage"] == env.unwrapped.action_stages.index("shake")
+        obs, _, terminated, _, info = env.step(env.action_space.sample())
+        assert terminated and "failure" not in info, info
+        stages = env.unwrapped.stage_names
+        seen = {s for s, flag in zip(stages, obs["observed"], strict=True) if flag}
+        assert not seen & {"tip", "tip_x3", "tip_x4"}
+    env.close()
+
+
 def test_an_episode_is_two_steps_and_returns_the_papers_reward():
     env = gymnasium.make("tddp_pouring/St3-v0")
     obs, info = env.reset(seed=4)
