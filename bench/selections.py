@@ -1,7 +1,7 @@
 """Planning cost against the number of skill selections.
 
     python bench/selections.py [--selections 1 2 3 4 5] [--skills 2] [--seeds 3]
-                               [--planners gd cma]
+                               [--planners gd cma ilqr]
 
 The start stage feeds S selecting stages d1 … dS in parallel; each chooses one of K
 skills, a skill being a stage with a 1-D action and a rewarded outcome (y = x + u,
@@ -66,7 +66,7 @@ def main() -> None:
     parser.add_argument("--selections", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     parser.add_argument("--skills", type=int, default=2)
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--planners", nargs="+", default=["gd", "cma"])
+    parser.add_argument("--planners", nargs="+", default=["gd", "cma", "ilqr"])
     args = parser.parse_args()
     rows, base = [], {}
     for count in args.selections:
