@@ -143,13 +143,27 @@ def build_branchings(
     out: dict[str, BranchInfo] = {}
     for name, stage in stage_specs.items():
         where = ("stages", stage_origin[name])
-        if stage.select is not None:
+        successors = list(digraph.successors(name))  # in the order of the processes
+        if isinstance(stage.select, int):
+            loc = (*where, "select")
+            if stage.select != len(successors):
+                problems.append(
+                    lines.message(
+                        loc,
+                        f"select: {stage.select} choices, but {name!r} has "
+                        f"{len(successors)} successors ({', '.join(successors) or 'none'}); "
+                        "a count selects among all of them, in the order of their "
+                        "processes: give their number or list the skills",
+                    )
+                )
+                continue
+            branches = successors
+        elif stage.select is not None:
             branches, loc = stage.select, (*where, "select")
         elif stage.bifurcation is not None:
             branches, loc = stage.bifurcation.branches, (*where, "bifurcation", "branches")
         else:
             continue
-        successors = list(digraph.successors(name))
         ok = True
         for j, branch in enumerate(branches):
             if branch not in successors:

@@ -113,7 +113,7 @@ def unroll(
 
 def _copy_stage(stage: Stage, rename: dict[str, str]) -> Stage:
     update = {}
-    if stage.select is not None:
+    if isinstance(stage.select, list):  # a count stays a count of the copy's successors
         update["select"] = [rename.get(s, s) for s in stage.select]
     if stage.bifurcation is not None:
         branches = [rename.get(s, s) for s in stage.bifurcation.branches]

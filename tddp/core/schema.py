@@ -131,9 +131,11 @@ class Stage(pydantic.BaseModel):
     reward: PluginBlock | None = Field(
         default=None, description="Reward plugin block on this stage's state, R_n(x_n)."
     )
-    select: list[str] | None = Field(
+    select: list[str] | int | None = Field(
         default=None,
-        description="A discrete action: the successor stages (skills) one of which is chosen.",
+        description="A discrete action: the successor stages (skills) one of which is "
+        "chosen, or their count N (the stage's N successors, in the order of the processes "
+        "that produce them).",
     )
     bifurcation: Bifurcation | None = Field(
         default=None, description="Alternative successors taken with modelled probabilities."
@@ -160,9 +162,29 @@ class Stage(pydantic.BaseModel):
                 raise ValueError(f"the unit of {name!r} must be 1-40 characters, got {unit!r}")
         return value
 
+    @pydantic.field_validator("select", mode="before")
+    @classmethod
+    def _select_kind(cls, value: Any) -> Any:
+        # One message for either form, instead of one per member of the union.
+        if value is None or isinstance(value, list | tuple):
+            return value
+        if isinstance(value, int) and not isinstance(value, bool):
+            if value < 2:
+                raise ValueError(
+                    f"a count of choices must be at least 2, got {value}; for one skill "
+                    "list it (select: [STAGE])"
+                )
+            return value
+        raise ValueError(
+            "expected a list of successor stages (select: [tip, shake]) or their count "
+            f"(select: 2), got {value!r}"
+        )
+
     @pydantic.field_validator("select")
     @classmethod
-    def _select(cls, value: list[str] | None) -> list[str] | None:
+    def _select(cls, value: list[str] | int | None) -> list[str] | int | None:
+        if isinstance(value, int):
+            return value
         if value is not None and not value:
             raise ValueError(
                 "a selection needs at least one skill: select: [STAGE, ...] naming successor stages"

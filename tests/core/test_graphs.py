@@ -405,3 +405,87 @@ def test_loop_errors(change, message):
     with pytest.raises(tddp.ValidationError) as caught:
         tddp.load_task(data)
     assert any(re.search(message, p) for p in caught.value.problems), caught.value.problems
+
+
+# -- select: N, the count form ------------------------------------------------------------------
+
+
+def counted_skills(count=2) -> dict:
+    """skills_task with ``select: N``: the skills are start's successors in process order."""
+    data = skills_task().spec.model_dump(by_alias=True, exclude_none=True)
+    data["stages"]["start"]["select"] = count
+    return data
+
+
+def test_a_count_selects_among_the_successors_in_process_order():
+    task = tddp.load_task(counted_skills())
+    assert task.graph.branchings["start"].branches == ("a", "b")
+    assert task.selection_choices("start") == [{"start": "a"}, {"start": "b"}]
+    named = skills_task()
+    for x in (-0.6, 0.4):
+        plan = task.plan("start", {"x": x}, seed=0)
+        assert plan.selections == named.plan("start", {"x": x}, seed=0).selections
+        assert plan.selections == {"start": "a" if x > 0 else "b"}
+    # The order is the processes': listing b's process first makes b choice 0.
+    data = counted_skills()
+    data["processes"][0], data["processes"][1] = data["processes"][1], data["processes"][0]
+    assert tddp.load_task(data).graph.branchings["start"].branches == ("b", "a")
+
+
+def test_the_count_form_from_python_is_the_same_task():
+    spec = skills_task().spec.model_copy(deep=True)
+    spec.stages["start"] = tddp.Stage(state={"x": (-1, 1)}, select=2)
+    task = tddp.load_task(spec)
+    assert task.graph.branchings["start"].branches == ("a", "b")
+    result = task.evaluate("start", {"x": 0.1}, {"a": {"u": 0.2}}, selections={"start": "a"})
+    assert result.value == pytest.approx(-((0.1 + 0.2 - 0.5) ** 2))
+
+
+COUNT_BASE = """\
+name: graph
+stages:
+  start:
+    state: {{x: [-1, 1]}}
+{extra}
+  s:
+    state: {{y: null}}
+  f:
+    state: {{y: null}}
+processes:
+  - {{from: [start], to: s, model: {{plugin: linear, A: [[1.0]]}}}}
+  - {{from: [start], to: f, model: {{plugin: linear, A: [[1.0]]}}}}
+"""
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (
+            "    select: 1",
+            r"task\.yaml:5: stages\.start\.select: .*a count of choices must be at least 2",
+        ),
+        ("    select: 0", r"task\.yaml:5: stages\.start\.select: .*at least 2, got 0"),
+        (
+            "    select: 3",
+            r"task\.yaml:5: stages\.start\.select: select: 3 choices, but 'start' has 2 "
+            r"successors \(s, f\)",
+        ),
+        ("    select: true", r"task\.yaml:5: stages\.start\.select: .*a list of successor stages"),
+        ("    select: 2.5", r"task\.yaml:5: stages\.start\.select: .*a list of successor stages"),
+        ("    select: two", r"task\.yaml:5: stages\.start\.select: .*got 'two'"),
+    ],
+    ids=["one", "zero", "too-many", "bool", "float", "text"],
+)
+def test_count_errors_are_located(tmp_path, extra, message):
+    with pytest.raises(tddp.ValidationError) as caught:
+        tddp.load_task(write(tmp_path, COUNT_BASE.format(extra=extra)))
+    assert any(re.search(message, p) for p in caught.value.problems), caught.value.problems
+
+
+def test_a_count_inside_a_loop_counts_each_copys_successors():
+    data = retry_task(2)
+    del data["stages"]["attempt"]["bifurcation"]
+    data["stages"]["attempt"]["select"] = 2
+    task = tddp.load_task(data)
+    assert task.graph.branchings["attempt"].branches == ("held", "dropped")
+    assert task.graph.branchings["attempt#2"].branches == ("held#2", "dropped#2")
