@@ -22,10 +22,13 @@ class PouringPhysics(dm_mujoco.Physics):
     """The pouring scene: source on x/z slides and a tip hinge, free receiver, 100 balls."""
 
     @classmethod
-    def from_scene(cls, material: str = "bouncy", receiver: str = "default") -> PouringPhysics:
-        physics = cls.from_xml_string(scene.scene_xml(material, receiver))
+    def from_scene(
+        cls, material: str = "bouncy", receiver: str = "default", source: str = "default"
+    ) -> PouringPhysics:
+        physics = cls.from_xml_string(scene.scene_xml(material, receiver, source))
         physics.legacy_step = False  # one C mj_step(nstep) per tick
         physics.receiver_size = scene.RECEIVERS[receiver]
+        physics.source_shape = scene.SOURCES[source]
         physics._index()
         return physics
 
@@ -111,7 +114,8 @@ class PouringPhysics(dm_mujoco.Physics):
             & (local[:, 0] <= -t)
             & (np.abs(local[:, 1]) <= d / 2)
             & (local[:, 2] >= -h)
-            & (local[:, 2] <= scene.LIP)  # up to the lips' top: balls under a lip are inside
+            # up to the lips' top: balls under a lip are inside
+            & (local[:, 2] <= self.source_shape.lip)
         )
 
     def inside_receiver(self, local: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@
     <geom contype="2" conaffinity="3" friction="{friction} 0.005 0.0001" rgba="0.7 0.7 0.75 1"/>
     <default class="ball">
       <geom type="sphere" size="{ball_radius}" mass="{ball_mass}" contype="1" conaffinity="3"
-            condim="1" priority="1" solref="{ball_solref}" solimp="0.9 0.95 0.001"
+            {ball_contact} priority="1" solref="{ball_solref}" solimp="0.9 0.95 0.001"
             rgba="0.9 0.3 0.1 1"/>
       <joint type="slide" damping="0" armature="0" limited="false"/>
     </default>

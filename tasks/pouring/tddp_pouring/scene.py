@@ -1,10 +1,13 @@
-"""The MJCF scene: geometry constants, materials, receiver sizes, and the XML it compiles to.
+"""The MJCF scene: geometry constants, materials, receiver sizes, source shapes, and the XML
+it compiles to.
 
 Sizes follow the original ODE simulator: source 0.3 x 0.3 x 0.5 m inside with four mouth
-lips of 0.03 m leaning 45 deg inwards, receiver 0.3 x 0.4 x 0.2 m, 100 spheres of radius
-0.025 m. Walls are 2 cm thick and placed outward, so the interiors keep the ODE sizes; thin
-walls let balls tunnel (see the README). Surfaces have the ODE friction 0.001 and the
-receiver the ODE mass ratio to a ball, so a push sends it sliding.
+lips of 0.03 m leaning 45 deg inwards (0.06 m for the ``narrow_mouth`` source shape),
+receiver 0.3 x 0.4 x 0.2 m, 100 spheres of radius 0.025 m (frictionless, or with sliding
+friction for the ``rough`` material). Walls are 2 cm thick and placed outward, so the
+interiors keep the ODE sizes; thin walls let balls tunnel (see the README). Surfaces have
+the ODE friction 0.001 and the receiver the ODE mass ratio to a ball, so a push sends it
+sliding.
 """
 
 from __future__ import annotations
@@ -33,12 +36,19 @@ SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT = 0.3, 0.3, 0.5  # inside, x / y / z
 GRIPPER_HALF = (0.0525, 0.175, 0.05)  # half sizes of each gripper block
 PIVOT_START = (0.0, SOURCE_HEIGHT + WALL + 0.01)  # pouring point (x, z) at the start
 
+ROUGH_FRICTION = 0.15  # the rough material's sliding friction
+
 # Direct solref "-stiffness -damping": restitution e = exp(-pi z / sqrt(1 - z^2)),
 # z = damping / (2 sqrt(stiffness)), independent of mass.
 MATERIALS = {
     "bouncy": (-1.0e4, -22.6),  # e = 0.70, the paper's high bounce (ODE bounce 0.7)
     "less_bouncy": (-1.0e4, -71.6),  # e = 0.30
+    "rough": (-1.0e4, -71.6),  # e = 0.30 as less_bouncy, with friction (BALL_FRICTION)
 }
+# Sliding friction of the balls (their contacts with each other and with every surface:
+# the balls' priority makes theirs the contact's); frictionless (condim 1) if absent. The
+# balls have slide joints only, so rough balls slide like grains that do not roll.
+BALL_FRICTION = {"rough": ROUGH_FRICTION}
 
 
 @dataclass(frozen=True)
@@ -65,6 +75,26 @@ RECEIVERS = {
     "narrow": ReceiverSize(0.2, 0.3, 0.2),
 }
 
+
+@dataclass(frozen=True)
+class SourceShape:
+    """The source's mouth: four 45 deg lips, each rising ``lip`` and reaching ``lip`` (m)
+    into the mouth from a wall's inner top edge, so the opening is 0.3 - 2 ``lip`` wide."""
+
+    lip: float
+
+    @property
+    def opening(self) -> float:
+        """Width of the mouth between opposite lips (m), in x and in y."""
+        return SOURCE_WIDTH - 2 * self.lip
+
+
+SOURCES = {
+    "default": SourceShape(LIP),  # the ODE scene's lips: a 0.24 m opening
+    # a funnel neck: lips of 0.06 m leave a 0.18 m opening, 3.6 ball diameters
+    "narrow_mouth": SourceShape(0.06),
+}
+
 _TEMPLATE = Path(__file__).with_name("pouring.xml")
 
 
@@ -75,20 +105,28 @@ def restitution(material: str) -> float:
     return float(np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2)))
 
 
+def _ball_contact(material: str) -> str:
+    """The ball geoms' contact dimensionality and friction for ``material``."""
+    if material not in BALL_FRICTION:
+        return 'condim="1"'
+    return f'condim="3" friction="{_vec(BALL_FRICTION[material], 0.005, 0.0001)}"'
+
+
 def _vec(*values: float) -> str:
     return " ".join(f"{v:.6g}" for v in values)
 
 
-def _lips() -> str:
+def _lips(lip: float = LIP) -> str:
     """MJCF geoms of the four mouth lips, in the source frame (pouring point at the origin).
 
     As in the ODE scene, each plate starts at a wall's inner top edge and leans 45 deg
-    inwards, rising LIP and reaching LIP into the mouth, so the opening narrows from 0.3 to
-    0.24 m; the plate's thickness lies on its upper, outer side."""
+    inwards, rising ``lip`` and reaching ``lip`` into the mouth, so the opening narrows from
+    0.3 to 0.3 - 2 ``lip`` m (0.24 m for the ODE lips); the plate's thickness lies on its
+    upper, outer side."""
     w, d, t = SOURCE_WIDTH, SOURCE_DEPTH, WALL
     x_mid = -t - w / 2
     c = np.sqrt(0.5)
-    along, across = np.sqrt(2.0) * LIP / 2, LIP_THICKNESS / 2
+    along, across = np.sqrt(2.0) * lip / 2, LIP_THICKNESS / 2
     lines = []
     # (name, inner top edge (x, y), outward unit (x, y), half length along the edge)
     for name, (ex, ey), (ox, oy), half in (
@@ -124,8 +162,8 @@ def ball_start_positions() -> np.ndarray:
     return grid[:N_BALLS]
 
 
-def scene_xml(material: str = "bouncy", receiver: str = "default") -> str:
-    """The MJCF of the scene for one material and receiver size."""
+def scene_xml(material: str = "bouncy", receiver: str = "default", source: str = "default") -> str:
+    """The MJCF of the scene for one material, receiver size and source shape."""
     rcv = RECEIVERS[receiver]
     w, d, h, t = SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT, WALL
     x_mid = -t - w / 2  # inner centre of the source, relative to the pouring point
@@ -137,9 +175,10 @@ def scene_xml(material: str = "bouncy", receiver: str = "default") -> str:
         ball_radius=BALL_RADIUS,
         ball_mass=BALL_MASS,
         ball_solref=_vec(*MATERIALS[material]),
+        ball_contact=_ball_contact(material),
         gripper_gap=GRIPPER_GAP,
         friction=FRICTION,
-        src_lips=_lips(),
+        src_lips=_lips(SOURCES[source].lip),
         pivot_x0=PIVOT_START[0],
         pivot_z0=PIVOT_START[1],
         src_com_x=x_mid,

@@ -109,6 +109,7 @@ class PouringEpisode(FlowControl):
         receiver_y_range: tuple[float, float] = stages.RECEIVER_Y_RANGE,
         skill: Skill = Skill(),
         record: bool = True,
+        source: str = "default",
     ):
         if material not in scene.MATERIALS:
             raise ValueError(
@@ -118,7 +119,11 @@ class PouringEpisode(FlowControl):
             raise ValueError(
                 f"unknown receiver size {receiver!r}; expected one of {', '.join(scene.RECEIVERS)}"
             )
-        self.physics = PouringPhysics.from_scene(material, receiver)
+        if source not in scene.SOURCES:
+            raise ValueError(
+                f"unknown source shape {source!r}; expected one of {', '.join(scene.SOURCES)}"
+            )
+        self.physics = PouringPhysics.from_scene(material, receiver, source)
         self.task = PouringTask(receiver_x_range, receiver_y_range, record=record)
         self.env = control.Environment(
             self.physics,

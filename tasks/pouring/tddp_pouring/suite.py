@@ -16,7 +16,8 @@ TASKS = Path(__file__).parent / "tasks"
 
 
 def task_file(name: str) -> Path:
-    """Path of a bundled task file: ``st5``, ``st4``, ``st3`` or ``st5-skills``."""
+    """Path of a bundled task file: ``st5``, ``st4``, ``st3``, ``st5-skills``,
+    ``st5-skills-rough``."""
     return TASKS / f"{name}.yaml"
 
 
@@ -32,7 +33,8 @@ def _variant(base: str, name: str, what: str, **environment) -> dict:
 @tddp.suite("pouring")
 def pouring_suite() -> dict[str, object]:
     """St5/St4/St3 (Sec. IV-C) with the paper's bouncy material, plus St5 with a less bouncy
-    material and with a wider and a narrower receiver, and the skill graph (tip or shake)."""
+    material and with a wider and a narrower receiver, and the skill graph (tip or shake),
+    also on rough balls in a narrow-mouthed source, where the choice of skill matters."""
     return {
         "st5": task_file("st5"),
         "st4": task_file("st4"),
@@ -43,4 +45,5 @@ def pouring_suite() -> dict[str, object]:
         "st5-wide": _variant("st5", "st5-wide", "A wider receiver.", receiver="wide"),
         "st5-narrow": _variant("st5", "st5-narrow", "A narrower receiver.", receiver="narrow"),
         "st5-skills": task_file("st5-skills"),
+        "st5-skills-rough": task_file("st5-skills-rough"),
     }

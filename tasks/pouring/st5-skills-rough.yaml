@@ -1,0 +1,1 @@
+tddp_pouring/tasks/st5-skills-rough.yaml
