@@ -58,9 +58,10 @@ def skill_parameters(state: int, draw: int) -> dict[str, np.ndarray]:
 _episode: PouringEpisode | None = None
 
 
-def _start_worker(options: dict) -> None:
+def _start_worker(settings: dict) -> None:
     global _episode
-    _episode = PouringEpisode(record=False, **options)
+    names = ("material", "receiver", "source")
+    _episode = PouringEpisode(record=False, **{k: settings[k] for k in names})
 
 
 def run_one(job: tuple[int, str, int]) -> dict:
@@ -91,7 +92,14 @@ def run_one(job: tuple[int, str, int]) -> dict:
 
 
 def _settings(args) -> dict:
-    return {"material": args.material, "receiver": args.receiver, "source": args.source}
+    """What the episodes depend on besides the seeds (a log is only continued with these)."""
+    return {
+        "material": args.material,
+        "receiver": args.receiver,
+        "source": args.source,
+        "ball_friction": scene.BALL_FRICTION.get(args.material, 0.0),
+        "lip": scene.SOURCES[args.source].lip,
+    }
 
 
 def _load(path: Path, settings: dict) -> dict[tuple[int, str, int], dict]:

@@ -56,7 +56,7 @@ class PouringEnvironment(tddp.Environment):
         material: Literal["bouncy", "less_bouncy", "rough"] = Field(
             "bouncy",
             description="Balls: restitution bouncy 0.70 (the paper's), less_bouncy 0.30 "
-            "(both frictionless), or rough: 0.30 with sliding friction 0.15.",
+            "(both frictionless), or rough: 0.30 with sliding friction 0.12.",
         )
         receiver: Literal["default", "wide", "narrow"] = Field(
             "default", description="Receiver inside size: 0.3x0.4, 0.4x0.5 or 0.2x0.3 m (x, y)."
@@ -64,7 +64,7 @@ class PouringEnvironment(tddp.Environment):
         source: Literal["default", "narrow_mouth"] = Field(
             "default",
             description="Source mouth: the ODE scene's 0.03 m lips (a 0.24 m opening) or "
-            "0.09 m lips, a funnel neck with a 0.12 m opening (narrow_mouth).",
+            "0.06 m lips, a funnel neck with a 0.18 m opening (narrow_mouth).",
         )
         receiver_x_range: tuple[float, float] = Field(
             stages.RECEIVER_X_RANGE, description="Receiver base x, uniform per episode (m)."

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tddp
+import yaml
 
 from tddp_pouring import PouringEpisode, Skill, scene, stages
 
@@ -22,10 +23,10 @@ def rough():
 
 
 def test_the_variant_is_what_it_says():
-    assert scene.SOURCES["narrow_mouth"].lip == 0.09
-    assert scene.SOURCES["narrow_mouth"].opening == pytest.approx(0.12)
+    assert scene.SOURCES["narrow_mouth"].lip == 0.06
+    assert scene.SOURCES["narrow_mouth"].opening == pytest.approx(0.18)
     assert scene.SOURCES["default"].lip == scene.LIP == 0.03
-    assert scene.BALL_FRICTION == {"rough": 0.15}
+    assert scene.BALL_FRICTION == {"rough": 0.12}
     assert scene.restitution("rough") == pytest.approx(scene.restitution("less_bouncy"))
     # the other materials stay frictionless
     for material in ("bouncy", "less_bouncy"):
@@ -35,7 +36,7 @@ def test_the_variant_is_what_it_says():
 
 def test_rough_balls_have_friction_and_the_others_none(rough):
     """A ball sliding on the floor slows at mu g (g = 1 m/s^2); a frictionless one does not."""
-    for episode, mu in ((rough, 0.15), (PouringEpisode(record=False), 0.0)):
+    for episode, mu in ((rough, 0.12), (PouringEpisode(record=False), 0.0)):
         physics = episode.physics
         episode.reset(0)
         names = [physics.model.id2name(i, "geom") or "" for i in range(physics.model.ngeom)]
@@ -56,9 +57,9 @@ def test_rough_balls_have_friction_and_the_others_none(rough):
         episode.stage = None
 
 
-def test_the_narrow_mouth_lips_reach_0_09_inwards(rough):
-    """Each lip's inner face runs from a wall's inner top edge 0.09 m up and 0.09 m inwards,
-    leaving a 0.12 m opening; balls under the lips still count as in the source."""
+def test_the_narrow_mouth_lips_reach_0_06_inwards(rough):
+    """Each lip's inner face runs from a wall's inner top edge 0.06 m up and 0.06 m inwards,
+    leaving a 0.18 m opening; balls under the lips still count as in the source."""
     rough.reset(0)
     physics, m = rough.physics, rough.physics.model
     t, w = scene.WALL, scene.SOURCE_WIDTH
@@ -71,10 +72,10 @@ def test_the_narrow_mouth_lips_reach_0_09_inwards(rough):
         ends = physics.in_source_frame(np.array([face - along, face + along]))
         low, high = sorted(ends, key=lambda p: p[2])
         assert low[2] == pytest.approx(0.0, abs=1e-6)
-        assert high[2] == pytest.approx(0.09, abs=1e-6)
+        assert high[2] == pytest.approx(0.06, abs=1e-6)
         tips.append(high[0])
-    assert abs(tips[0] - tips[1]) == pytest.approx(w - 2 * 0.09, abs=1e-6)
-    under_lip = np.array([[-t - w / 2, 0.0, 0.08]])  # centre of the mouth, below the lips' top
+    assert abs(tips[0] - tips[1]) == pytest.approx(w - 2 * 0.06, abs=1e-6)
+    under_lip = np.array([[-t - w / 2, 0.0, 0.05]])  # centre of the mouth, below the lips' top
     assert physics.inside_source(under_lip).all()
     assert not physics.inside_source(under_lip + [0.0, 0.0, 0.02]).any()
     rough.stage = None
@@ -110,3 +111,17 @@ def test_the_skill_file_runs_a_short_episode_of_each_skill():
             assert env.episode.result().tunnelled == 0
     finally:
         env.close()
+
+
+def test_the_rough_skill_file_is_the_skill_graph_on_the_variant():
+    """st5-skills-rough.yaml differs from st5-skills.yaml only in its name, description and
+    the environment's material and source."""
+    rough = yaml.safe_load((TASKS / "st5-skills-rough.yaml").read_text())
+    plain = yaml.safe_load((TASKS / "st5-skills.yaml").read_text())
+    assert rough["environment"] == plain["environment"] | {
+        "material": "rough",
+        "source": "narrow_mouth",
+    }
+    for key in ("name", "description", "environment"):
+        rough.pop(key), plain.pop(key)
+    assert rough == plain

@@ -207,3 +207,6 @@ def test_the_skill_experiment_file_is_valid():
     assert experiment.spec.trials == 10 and experiment.spec.online.episodes == 100
     offered = {n: c.task["stages"]["x2"]["select"] for n, c in names.items()}
     assert offered == {"Select": ["tip", "shake"], "Always-tip": ["tip"], "Always-shake": ["shake"]}
+    for condition in names.values():  # every condition runs the variant where the choice matters
+        environment = condition.task["environment"]
+        assert (environment["material"], environment["source"]) == ("rough", "narrow_mouth")

@@ -53,12 +53,13 @@ def test_suite_lists_every_variant_and_each_loads():
         "st5-wide",
         "st5-narrow",
         "st5-skills",
+        "st5-skills-rough",
     }
     materials = set()
     for task in variants.values():
         loaded = tddp.load_task(task)
         materials.add(loaded.spec.environment.get("material", "bouncy"))
-    assert materials == {"bouncy", "less_bouncy"}
+    assert materials == {"bouncy", "less_bouncy", "rough"}
 
 
 def test_unknown_suite_suggests_a_close_name():

@@ -1,9 +1,9 @@
-# The skill graph of st5-skills.yaml on the task variant where the choice matters: rough
-# balls (restitution 0.30, sliding friction 0.15, no rolling) in a source with a funnel
-# neck (lips of 0.09 m, a 0.12 m opening). Tipped, the rough balls tend to jam in the neck;
-# shaking keeps them moving. Which skill is better depends on the start state
-# (tasks/pouring/README.md, "A variant where the choice matters"). Stage and action
-# names: tddp_pouring/stages.py.
+# The skill graph of st5-skills.yaml on a variant of the task where the choice of skill
+# matters: rough balls (restitution 0.30, sliding friction 0.12, no rolling) in a source
+# with a funnel neck (lips of 0.06 m, a 0.18 m opening). Tipped, the rough balls tend to
+# stall in the neck; shaking keeps them moving. Measured shares of start states where each
+# skill is the better one: tasks/pouring/README.md ("A variant where the choice matters").
+# Stage and action names: tddp_pouring/stages.py.
 name: pouring-st5-skills-rough
 description: Pouring 100 rough spheres through a narrow mouth by tipping or by shaking (St5 with two skills).
 stages:
