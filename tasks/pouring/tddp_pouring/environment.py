@@ -56,7 +56,7 @@ class PouringEnvironment(tddp.Environment):
         material: Literal["bouncy", "less_bouncy", "rough"] = Field(
             "bouncy",
             description="Balls: restitution bouncy 0.70 (the paper's), less_bouncy 0.30 "
-            "(both frictionless), or rough: 0.30 with sliding friction 0.12.",
+            "(both frictionless), or rough: 0.30 with sliding friction 0.11.",
         )
         receiver: Literal["default", "wide", "narrow"] = Field(
             "default", description="Receiver inside size: 0.3x0.4, 0.4x0.5 or 0.2x0.3 m (x, y)."

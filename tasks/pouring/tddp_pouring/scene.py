@@ -36,7 +36,7 @@ SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT = 0.3, 0.3, 0.5  # inside, x / y / z
 GRIPPER_HALF = (0.0525, 0.175, 0.05)  # half sizes of each gripper block
 PIVOT_START = (0.0, SOURCE_HEIGHT + WALL + 0.01)  # pouring point (x, z) at the start
 
-ROUGH_FRICTION = 0.12  # the rough material's sliding friction
+ROUGH_FRICTION = 0.11  # the rough material's sliding friction
 
 # Direct solref "-stiffness -damping": restitution e = exp(-pi z / sqrt(1 - z^2)),
 # z = damping / (2 sqrt(stiffness)), independent of mass.

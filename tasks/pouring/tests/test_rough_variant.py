@@ -26,7 +26,7 @@ def test_the_variant_is_what_it_says():
     assert scene.SOURCES["narrow_mouth"].lip == 0.06
     assert scene.SOURCES["narrow_mouth"].opening == pytest.approx(0.18)
     assert scene.SOURCES["default"].lip == scene.LIP == 0.03
-    assert scene.BALL_FRICTION == {"rough": 0.12}
+    assert scene.BALL_FRICTION == {"rough": 0.11}
     assert scene.restitution("rough") == pytest.approx(scene.restitution("less_bouncy"))
     # the other materials stay frictionless
     for material in ("bouncy", "less_bouncy"):
@@ -36,7 +36,7 @@ def test_the_variant_is_what_it_says():
 
 def test_rough_balls_have_friction_and_the_others_none(rough):
     """A ball sliding on the floor slows at mu g (g = 1 m/s^2); a frictionless one does not."""
-    for episode, mu in ((rough, 0.12), (PouringEpisode(record=False), 0.0)):
+    for episode, mu in ((rough, 0.11), (PouringEpisode(record=False), 0.0)):
         physics = episode.physics
         episode.reset(0)
         names = [physics.model.id2name(i, "geom") or "" for i in range(physics.model.ngeom)]

@@ -1,5 +1,5 @@
 # The skill graph of st5-skills.yaml on a variant of the task where the choice of skill
-# matters: rough balls (restitution 0.30, sliding friction 0.12, no rolling) in a source
+# matters: rough balls (restitution 0.30, sliding friction 0.11, no rolling) in a source
 # with a funnel neck (lips of 0.06 m, a 0.18 m opening). Tipped, the rough balls tend to
 # stall in the neck; shaking keeps them moving. Measured shares of start states where each
 # skill is the better one: tasks/pouring/README.md ("A variant where the choice matters").
