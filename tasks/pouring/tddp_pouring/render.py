@@ -30,7 +30,7 @@ from tddp_pouring.pictures import paths_figure, plot_paths, receiver_positions, 
 from tddp_pouring.state_machine import PouringEpisode, run_episode
 
 #: The environment options that decide what a seed and actions do.
-SCENE_KEYS = ("material", "receiver", "receiver_x_range", "receiver_y_range")
+SCENE_KEYS = ("material", "receiver", "source", "receiver_x_range", "receiver_y_range")
 
 __all__ = ["Recorded", "app", "from_database", "main", "paths_figure", "plot_paths"]
 
@@ -52,7 +52,7 @@ class Recorded:
 
 
 def scene_of_task(task) -> dict:
-    """The scene of a pouring task's environment: material, receiver, receiver ranges."""
+    """The scene of a pouring task's environment: material, receiver, source, receiver ranges."""
     block = dict(task.spec.environment or {})
     if block.pop("plugin", None) != "pouring":
         raise tddp.TddpError(

@@ -121,7 +121,7 @@ def test_help_reads_as_tddp_with_examples(capsys):
     shown = capsys.readouterr().out
     assert "Examples:" in shown and "tddp-pouring-render --db runs/pouring-st5.sqlite" in shown
     assert "<int>" not in shown and "<float>" not in shown and "<bool>" not in shown
-    assert "[bouncy|less_bouncy]" in shown
+    assert "[bouncy|less_bouncy|rough]" in shown
     for option in ("--db", "--episode", "--task", "--seed", "--h-g", "--pour-x", "--out"):
         line = next(l for l in shown.splitlines() if l.strip("│ ").startswith(option))
         assert len(line.strip("│ ").split(None, 2)) == 3, line  # option, value name, help
