@@ -81,11 +81,12 @@ def run_suite(
             )
     except (TddpError, OSError) as error:
         fail(error)
+    shown = min(RECENT, episodes)  # a run shorter than the window averages all it has
     table = Table(
         "variant",
         "episodes",
-        f"first {RECENT} mean",
-        f"last {RECENT} mean",
+        f"first {shown} mean",
+        f"last {shown} mean",
         "best",
         "failed",
         "seconds",

@@ -89,3 +89,23 @@ def test_suite_list_shows_task_names_and_descriptions():
     assert "description" in header
     row = next(line for line in listed.stdout.splitlines() if "st5-wide" in line)
     assert "pouring-st5-wide" in row and "A wider receiver." in row and ".yaml" not in row
+
+
+def test_suite_run_shorter_than_the_window_labels_what_each_mean_covers(tmp_path):
+    from tddp.core import suites
+
+    @tddp.suite("tiny-window")
+    def _tiny():
+        return {"learn": LEARN}
+
+    try:
+        result = runner.invoke(
+            app,
+            ["suite", "run", "tiny-window", "-n", "3", "--out", str(tmp_path)],
+            env={"COLUMNS": "200"},
+        )
+        assert result.exit_code == 0, result.output
+        assert "first 3 mean" in result.output and "last 3 mean" in result.output
+        assert "first 10" not in result.output
+    finally:
+        suites._suites.pop("tiny-window", None)
