@@ -6,6 +6,7 @@ is complete, so that a run killed midway is resumed, never half-trusted.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 import json
 import math
@@ -240,11 +241,82 @@ def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
 
 def _train_references(item: TrialItem, planner, task, models: Database, position: int):
     """Train the planner's references on the model set (when asked and it has them);
-    the report as data, or None. The replay's random stream is the trial's and the set's."""
+    the report as data, or None. The replay's random stream is the trial's and the set's.
+
+    The trained references are a function of the task's models, the planner's training
+    options, the database and the stream, which conditions differing only in how they
+    plan share (Grad/Full, Light, Single, NoDBInit of Fig. 7). The first of them to train
+    writes the points and the report next to the model database (`_shared_training`);
+    the others restore them instead of replaying the episodes again.
+    """
     offline = item.offline
     train = getattr(planner, "train_references", None)
     if not offline.train_references or train is None:
         return None
+    path = _shared_training(item, planner, models, position)
+    if path is not None:
+        stored = _stored_training(path, planner)
+        if stored is not None:
+            return stored
     rng = np.random.default_rng(np.random.SeedSequence(item.seed, spawn_key=(2, position)))
     report = train(task, models, rng, offline.reference_rounds, offline.reference_tolerance)
-    return None if report is None else report.as_dict()
+    if report is None:
+        return None
+    if path is not None:
+        state = planner.state()
+        write_json(path, {"report": report.as_dict(), "state": state, "shapes": _shapes(state)})
+    return report.as_dict()
+
+
+def _shared_training(item: TrialItem, planner, models: Database, position: int) -> Path | None:
+    """Where the references trained for this trial, model set and training are kept, or
+    None when they are not shared: a planner that does not name its training options, or a
+    checkout whose revision is unknown or has uncommitted changes (the code may differ
+    from one trial to the next)."""
+    options = getattr(planner, "training_options", None)
+    if options is None or not hasattr(planner, "restore") or not hasattr(planner, "state"):
+        return None
+    if item.git is None or item.git.endswith("+dirty"):
+        return None
+    offline = item.offline
+    definition = {
+        "task": {k: v for k, v in item.task.items() if k != "planner"},
+        "planner": {"plugin": item.task.get("planner", {}).get("plugin"), **options()},
+        "plugins": list(item.plugins),
+        "database": os.path.basename(str(models.path)),
+        "seed": item.seed,
+        "position": position,
+        "rounds": offline.reference_rounds,
+        "tolerance": offline.reference_tolerance,
+        "git": item.git,
+        "versions": versions(),
+    }
+    text = json.dumps(definition, sort_keys=True, default=_jsonable)
+    key = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    database = Path(models.path)
+    return database.with_name(f"{database.stem}.references-{key}.json")
+
+
+def _shapes(state) -> dict[str, list[int]]:
+    return {name: list(np.shape(value)) for name, value in state.items()}
+
+
+def _stored_training(path: Path, planner) -> dict[str, Any] | None:
+    """The report of references trained before and kept at ``path``, restored into
+    ``planner``; None (train them) when the file is missing or not whole."""
+    try:
+        stored = json.loads(path.read_text(encoding="utf-8"))
+        state = {
+            name: np.array(value, dtype=float).reshape(stored["shapes"][name])
+            for name, value in stored["state"].items()
+        }
+        report = stored["report"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if not isinstance(report, dict):
+        return None
+    planner.restore(state)
+    restored = planner.state()
+    if set(restored) != set(state) or not all(np.array_equal(restored[k], state[k]) for k in state):
+        return None  # not this planner's references: trained afresh (restore replaces them)
+    return report

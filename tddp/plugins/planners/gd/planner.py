@@ -52,6 +52,14 @@ class GradientPlanner(Planner):
             self.search = self._new_search(task.graph)
         return train_references(task, self.search, self.config, database, rng, rounds, tolerance)
 
+    def training_options(self) -> dict:
+        """The options `train_references` reads: two planners equal in these (and in the
+        task's models) train the same references from the same database and seed."""
+        config = self.config
+        names = ("references", "points", "reference_weight", "reference_step", "init_samples",
+                 "database_points", "random_points", "reference_rounds")  # fmt: skip
+        return {name: getattr(config, name) for name in names}
+
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         if self.config.references and (
             self.search is None or self.search.graph is not problem.graph
