@@ -133,3 +133,84 @@ def test_the_experiment_option_switches_the_training(tmp_path):
     # Planners without references (random) are not trained, whatever the option says.
     assert "reference_training" not in results[True]["Random"]["model_sets"]["Model-1"]
     assert results[True]["Grad"]["key"] != results[False]["Grad"]["key"]
+
+
+def sharing_experiment(tmp_path: Path) -> Path:
+    text = f"""
+name: share
+task: {DATA / "learn-task.yaml"}
+kind: offline
+trials: 1
+seed: 4
+offline:
+  model_sets: {{Model-1: 10}}
+  test_episodes: 2
+  reference_rounds: 4
+defaults:
+  planner: {{plugin: gd, max_iterations: 5}}
+conditions:
+  Full:
+  Single: {{planner: {{criteria: [evaluation]}}}}
+  Step: {{planner: {{reference_step: 0.02}}}}
+"""
+    path = tmp_path / "share.yaml"
+    path.write_text(text)
+    return path
+
+
+def offline_results(tmp_path: Path, folder: str, git: str | None) -> tuple[dict, Path]:
+    from tddp.experiments.items import plan_items
+    from tddp.experiments.trials import run_work
+
+    out = tmp_path / folder
+    models, trials = plan_items(load_experiment(sharing_experiment(tmp_path)), out, [], git)
+    for item in [*models, *trials]:
+        run_work(item)
+    results = {t.condition: json.loads((Path(t.directory) / "result.json").read_text())
+               for t in trials}  # fmt: skip
+    return results, out / "models"
+
+
+def test_conditions_with_the_same_training_share_it_and_plan_as_without(tmp_path, monkeypatch):
+    from tddp.plugins.planners.gd.planner import GradientPlanner
+
+    replays = []
+    train = GradientPlanner.train_references
+
+    def counted(self, *args, **kwargs):
+        replays.append(self.config.reference_step)
+        return train(self, *args, **kwargs)
+
+    monkeypatch.setattr(GradientPlanner, "train_references", counted)
+    alone, folder = offline_results(tmp_path, "alone", None)  # unknown revision: no sharing
+    assert not list(folder.glob("*.references-*.json")) and len(replays) == 3
+    replays.clear()
+    shared, folder = offline_results(tmp_path, "shared", "0123abc")
+    assert sorted(replays) == [0.02, 0.05]  # Single restored what Full trained
+    # Full and Single train alike (criteria are not part of the training); Step does not.
+    assert len(list(folder.glob("*.references-*.json"))) == 2
+    for condition, result in alone.items():
+        again = shared[condition]["model_sets"]["Model-1"]
+        first = result["model_sets"]["Model-1"]
+        assert again["reference_training"] == first["reference_training"]
+        assert [e["reward"] for e in again["episodes"]] == [e["reward"] for e in first["episodes"]]
+    full = shared["Full"]["model_sets"]["Model-1"]["reference_training"]
+    assert full != shared["Step"]["model_sets"]["Model-1"]["reference_training"]
+
+
+def test_a_damaged_shared_training_is_trained_again(tmp_path):
+    import shutil
+
+    def outcome(results):
+        return {c: (r["model_sets"]["Model-1"]["reference_training"],
+                    [e["reward"] for e in r["model_sets"]["Model-1"]["episodes"]])
+                for c, r in results.items()}  # fmt: skip
+
+    shared, folder = offline_results(tmp_path, "shared", "0123abc")
+    files = sorted(folder.glob("*.references-*.json"))
+    for path in files:
+        path.write_text('{"report": {"rounds": 1}, "state": {"points|end|states": [')
+    shutil.rmtree(tmp_path / "shared" / "trials")
+    again, _ = offline_results(tmp_path, "shared", "0123abc")
+    assert outcome(again) == outcome(shared)
+    assert all(json.loads(path.read_text())["report"]["rounds"] >= 1 for path in files)
