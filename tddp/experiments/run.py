@@ -12,6 +12,7 @@ Results folder (docs/experiments.md)::
     DIR/experiment.yaml                      the experiment file, copied
     DIR/experiment.json                      the resolved experiment (what `tddp plot` reads)
     DIR/models/<set>-<key>.sqlite            off-line: random-action databases (+ .json when done)
+    DIR/models/<set>-<key>.references-<hash>.json  references trained on it, shared by conditions
     DIR/trials/<condition>/<trial>/db.sqlite the trial's episodes
     DIR/trials/<condition>/<trial>/result.json  written last, atomically: the trial is complete
     DIR/summary.csv                          one row per trial (and model set)
