@@ -1,7 +1,8 @@
 """Wall time and outcomes of pouring episodes (tddp-pouring), over seeds.
 
     python bench/pouring.py [--seeds 20] [--actions random|reasonable] [--material bouncy]
-                            [--receiver default] [--name pouring] [--skills]
+                            [--receiver default] [--source default] [--name pouring]
+                            [--skills]
 
 Each seed draws its actions from ``numpy.random.default_rng(1000 + seed)``:
 
@@ -13,7 +14,9 @@ and runs reset -> grasp -> pour without recording the per-tick history (as the t
 environment does). Reports, per episode and as median / min / max: the end reason, a_rcv,
 -a_spill, the receiver's displacement at x2 and at the end of the episode, simulated time,
 wall time and its split between mj_step (physics) and everything else (Python: the state
-machine, per-tick sensing, dm_control's step wrapper). Target: median <= 1.5 s per episode.
+machine, per-tick sensing, dm_control's step wrapper). Target: median <= 1.5 s per episode,
+and <= 5 s for the rough material (``--material rough --source narrow_mouth``), whose slow
+flow makes an episode about 2.5 times as long in simulated time.
 
 ``--skills`` compares the two skills instead: per seed, the same (h_g, pour_x, pour_z) and
 move to the pouring point, then once tipping and once shaking, each with parameters drawn
@@ -35,9 +38,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from _table import report  # noqa: E402
-from tddp_pouring import ACTION_BOUNDS, PouringEpisode, stages  # noqa: E402
+from tddp_pouring import ACTION_BOUNDS, PouringEpisode, scene, stages  # noqa: E402
 
 from tddp.experiments.statistics import paired_difference, wilson  # noqa: E402
+
+TARGET_WALL = {"rough": 5.0}  # s, median per episode; 1.5 s for the other materials
+
+
+def target_wall(material: str) -> float:
+    """The benchmark's target median wall time per episode for ``material``."""
+    return TARGET_WALL.get(material, 1.5)
 
 
 def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
@@ -52,7 +62,9 @@ def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
 
 def compare_skills(args) -> None:
     """Tip against shake per seed (``--skills``)."""
-    episode = PouringEpisode(material=args.material, receiver=args.receiver, record=False)
+    episode = PouringEpisode(
+        material=args.material, receiver=args.receiver, source=args.source, record=False
+    )
     rows, rewards = [], {"tip": [], "shake": []}
     for seed in range(args.seeds):
         rng = np.random.default_rng(2000 + seed)
@@ -93,6 +105,7 @@ def compare_skills(args) -> None:
         "actions": args.actions,
         "material": args.material,
         "receiver": args.receiver,
+        "source": args.source,
         "seeds": n,
         "mean_reward": {k: float(np.mean(v)) for k, v in rewards.items()},
         "paired_tip_minus_shake": [diff.mean, diff.low, diff.high],
@@ -117,6 +130,7 @@ def main() -> None:
     parser.add_argument("--actions", choices=("random", "reasonable"), default="random")
     parser.add_argument("--material", default="bouncy")
     parser.add_argument("--receiver", default="default")
+    parser.add_argument("--source", default="default", help="source shape: default, narrow_mouth")
     parser.add_argument("--name", default="pouring", help="results file bench/results/NAME.json")
     parser.add_argument("--skills", action="store_true", help="tip against shake per seed")
     args = parser.parse_args()
@@ -125,7 +139,9 @@ def main() -> None:
         return
 
     start = time.perf_counter()
-    episode = PouringEpisode(material=args.material, receiver=args.receiver, record=False)
+    episode = PouringEpisode(
+        material=args.material, receiver=args.receiver, source=args.source, record=False
+    )
     build = time.perf_counter() - start
     rows, walls, physics, sims, moved_x2, moved_end, amounts, ends = ([] for _ in range(8))
     for seed in range(args.seeds):
@@ -202,6 +218,10 @@ def main() -> None:
     poured = amounts[np.array(ends) == "poured"]
     summary = {
         "actions": args.actions,
+        "material": args.material,
+        "receiver": args.receiver,
+        "source": args.source,
+        "solver": scene.SOLVER.get(args.material, "Newton"),
         "episodes": args.seeds,
         "build_seconds": build,
         "median_wall": float(np.median(walls)),
@@ -210,7 +230,7 @@ def main() -> None:
         "median_sim": float(np.median(sims)),
         "sim_per_wall": float(sims.sum() / walls.sum()),
         "physics_fraction": float(physics.sum() / walls.sum()),
-        "target_wall": 1.5,
+        "target_wall": target_wall(args.material),
         "end_reasons": {reason: ends.count(reason) for reason in sorted(set(ends))},
         "a_rcv_poured_quantiles": (
             np.quantile(poured, [0.0, 0.1, 0.5, 0.9, 1.0]).tolist() if len(poured) else []
@@ -221,12 +241,12 @@ def main() -> None:
         "moved_end_quantiles": np.quantile(moved_end, [0.5, 0.75, 0.9, 1.0]).tolist(),
     }
     report(args.name, columns, rows, extra={"summary": summary})
-    median = summary["median_wall"]
+    median, target = summary["median_wall"], summary["target_wall"]
     print(
         f"scene build {build:.2f} s; median {median:.2f} s per episode "
         f"(min {summary['min_wall']:.2f}, max {summary['max_wall']:.2f}); sim/wall "
         f"{summary['sim_per_wall']:.1f}; physics {100 * summary['physics_fraction']:.0f} % "
-        f"of wall; target median <= 1.5 s: {'met' if median <= 1.5 else 'NOT met'}"
+        f"of wall; target median <= {target:g} s: {'met' if median <= target else 'NOT met'}"
     )
     print(
         f"ends {summary['end_reasons']}; receiver moved > 1 cm: "

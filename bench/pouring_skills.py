@@ -99,6 +99,7 @@ def _settings(args) -> dict:
         "source": args.source,
         "ball_friction": scene.BALL_FRICTION.get(args.material, 0.0),
         "lip": scene.SOURCES[args.source].lip,
+        "solver": scene.SOLVER.get(args.material, "Newton"),
     }
 
 

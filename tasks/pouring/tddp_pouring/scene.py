@@ -49,6 +49,12 @@ MATERIALS = {
 # the balls' priority makes theirs the contact's); frictionless (condim 1) if absent. The
 # balls have slide joints only, so rough balls slide like grains that do not roll.
 BALL_FRICTION = {"rough": ROUGH_FRICTION}
+# Constraint solver per material, if not the template's Newton. The rough balls' condim-3
+# contacts triple the constraint rows (about 650 at 215 contacts in a pile); MuJoCo's CG
+# solves the same problem to the same tolerance 2.5-3 times faster per step there (measured
+# from the same mid-pour states; the README's "Speed of the rough variant"), with at most a
+# few steps in a thousand at the iteration cap.
+SOLVER = {"rough": "CG"}
 
 
 @dataclass(frozen=True)
@@ -112,6 +118,11 @@ def _ball_contact(material: str) -> str:
     return f'condim="3" friction="{_vec(BALL_FRICTION[material], 0.005, 0.0001)}"'
 
 
+def _solver(material: str) -> str:
+    """The ``<option>`` attribute choosing the material's solver ("" keeps Newton)."""
+    return f' solver="{SOLVER[material]}"' if material in SOLVER else ""
+
+
 def _vec(*values: float) -> str:
     return " ".join(f"{v:.6g}" for v in values)
 
@@ -172,6 +183,7 @@ def scene_xml(material: str = "bouncy", receiver: str = "default", source: str =
     inertia = [rcv.mass * (b**2 + c**2) / 12 for b, c in ((rd, rh), (rw, rh), (rw, rd))]
     fields = dict(
         timestep=TIMESTEP,
+        solver=_solver(material),
         ball_radius=BALL_RADIUS,
         ball_mass=BALL_MASS,
         ball_solref=_vec(*MATERIALS[material]),

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import tddp
@@ -125,3 +127,46 @@ def test_the_rough_skill_file_is_the_skill_graph_on_the_variant():
     for key in ("name", "description", "environment"):
         rough.pop(key), plain.pop(key)
     assert rough == plain
+
+
+def test_only_the_rough_material_uses_the_cg_solver():
+    """The rough scenes choose CG; every other scene's XML is unchanged (no solver
+    attribute, MuJoCo's default Newton)."""
+    for material in scene.MATERIALS:
+        for receiver in scene.RECEIVERS:
+            for source in scene.SOURCES:
+                xml = scene.scene_xml(material, receiver, source)
+                if material == "rough":
+                    assert ' solver="CG"' in xml
+                else:
+                    assert "solver=" not in xml
+    assert PouringEpisode(record=False).physics.model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
+
+
+def test_cg_finds_the_contact_forces_newton_finds(rough):
+    """From the settled pile in the narrow-mouthed source (122 contacts, 366 constraint rows),
+    CG and Newton, both without warm start, give the same accelerations (to 1 % of g) and
+    contact forces (to 0.1 % of the largest); CG cut short at 3 iterations does not."""
+    rough.reset(0)
+    model, data = rough.physics.model.ptr, rough.physics.data.ptr
+    assert model.opt.solver == mujoco.mjtSolver.mjSOL_CG
+
+    def solve(solver, iterations=int(model.opt.iterations)):
+        m = copy.deepcopy(model)
+        m.opt.solver, m.opt.iterations = solver, iterations
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART
+        d = copy.deepcopy(data)
+        mujoco.mj_forward(m, d)
+        return d.qacc.copy(), d.efc_force[: d.nefc].copy()
+
+    newton = solve(mujoco.mjtSolver.mjSOL_NEWTON)
+    assert len(newton[1]) > 300
+    for iterations, agrees in ((int(model.opt.iterations), True), (3, False)):
+        qacc, force = solve(mujoco.mjtSolver.mjSOL_CG, iterations)
+        gravity = abs(model.opt.gravity[2])
+        close = (
+            np.abs(qacc - newton[0]).max() <= 0.01 * gravity
+            and np.abs(force - newton[1]).max() <= 1e-3 * np.abs(newton[1]).max()
+        )
+        assert close == agrees, iterations
+    rough.stage = None
