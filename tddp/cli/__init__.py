@@ -57,6 +57,7 @@ app.command("new-task")(project.new_task)
 app.add_typer(suite.app, name="suite")
 app.command()(experiments.experiment)
 app.command("plot")(experiments.plot_command)
+app.command("compare")(experiments.compare_command)
 
 
 def main() -> None:

@@ -109,14 +109,30 @@ def experiment(
     if collect is not None:
         print(f"{collect}: every complete trial's result.json collected")
     if report.results:
-        _condition_table(spec, report.results, report.revisions, allow_mixed_revisions)
+        _condition_table(
+            spec.name,
+            spec.spec.kind,
+            [c.name for c in spec.conditions],
+            report.results,
+            report.revisions,
+            allow_mixed_revisions,
+        )
     for figure in written:
         print(figure)
     if report.failed:
         raise typer.Exit(1)
 
 
-def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> None:
+def _condition_table(
+    name: str,
+    kind: str,
+    conditions: list[str],
+    results,
+    revisions=(),
+    allow_mixed: bool = False,
+    window: tuple[int, int] | None = None,
+    baseline: str | None = None,
+) -> None:
     """Per condition: the trial scores' mean ± SE and the paired difference from the first.
 
     The rows are comparison.csv's (tddp.experiments.comparison), which also holds the
@@ -126,13 +142,13 @@ def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> 
     from tddp.experiments.revisions import short
     from tddp.experiments.summary import best_reward
 
-    baseline = spec.conditions[0].name
-    order = {c.name: n for n, c in enumerate(spec.conditions)}
+    baseline = baseline or conditions[0]
+    order = {c: n for n, c in enumerate(conditions)}
     rows = sorted(
-        comparison_rows(results, baseline, allow_mixed),
+        comparison_rows(results, baseline, allow_mixed, window),
         key=lambda r: (order.get(r["condition"], 0), r["model_set"]),
     )
-    offline = spec.spec.kind == "offline"
+    offline = kind == "offline"
     table = Table(
         "condition",
         *(["model set"] if offline else []),
@@ -140,13 +156,18 @@ def _condition_table(spec, results, revisions=(), allow_mixed: bool = False) -> 
         "mean score ± SE",
         f"difference from {baseline} [95 % CI]",
         "wins/losses",
-        title=f"experiment {spec.name}: score per condition, at "
+        title=f"experiment {name}: score per condition, at "
         + (
             f"revision {short(revisions[0])}"
             if len(revisions) == 1
             else f"revisions {', '.join(map(short, revisions))} (mixed)"
         ),
-        caption=f"{SCORE_MEANING[spec.spec.kind]}; {reward_scale(best_reward(results))}; "
+        caption=(
+            f"score = a trial's mean total reward over its episodes {window[0]}-{window[1]}"
+            if window
+            else SCORE_MEANING[kind]
+        )
+        + f"; {reward_scale(best_reward(results))}; "
         "SE = sample SD / √trials; differences paired by trial, bootstrap interval; "
         "comparison.csv adds failure rates",
     )
@@ -207,6 +228,122 @@ def plot_command(
         fail(error)
     for figure in written:
         print(figure)
+
+
+def compare_command(
+    directory: Path = typer.Argument(
+        ..., help="Results folder of `tddp experiment`, or a collection (--collect)."
+    ),
+    episodes: str | None = typer.Option(
+        None,
+        "--episodes",
+        help="On-line: judge each trial on this window of episodes, FIRST-LAST (1-based, "
+        "inclusive), instead of its last 10.",
+    ),
+    baseline: str | None = typer.Option(
+        None, "--baseline", help="The condition the others are paired with (default: the first)."
+    ),
+    markdown: bool = typer.Option(
+        False, "--markdown", help="Print a Markdown table with every statistic."
+    ),
+    allow_mixed_revisions: bool = typer.Option(
+        False,
+        "--allow-mixed-revisions",
+        help="Compare trials run at different tddp revisions (refused otherwise).",
+    ),
+):
+    """Compare the conditions of a results folder: scores, failure rates, paired differences.
+
+    The statistics of comparison.csv (docs/experiments.md), over any window of episodes.
+
+    Example: tddp compare results/fig8 --episodes 21-30 --baseline Sum/Grad/NoNoise
+    """
+    from tddp.experiments.comparison import comparison_rows, folder_results
+
+    try:
+        window = _window_arg(episodes) if episodes is not None else None
+        order, results = folder_results(directory)
+        if baseline is not None and baseline not in order:
+            raise TddpError(
+                f"--baseline {baseline!r}: no complete trial of it in {directory} "
+                f"(conditions: {', '.join(order)})"
+            )
+        rows = comparison_rows(results, baseline or order[0], allow_mixed_revisions, window)
+    except (TddpError, OSError) as error:
+        fail(error)
+    rank = {name: n for n, name in enumerate(order)}
+    rows.sort(key=lambda r: (rank[r["condition"]], r["model_set"]))
+    judged = f"episodes {window[0]}-{window[1]}" if window else None
+    if markdown:
+        print(_markdown(rows, baseline or order[0], judged))
+        return
+    revisions = sorted({r for row in rows for r in row["revisions"].split()})
+    _condition_table(
+        directory.name,
+        results[0]["kind"],
+        order,
+        results,
+        revisions,
+        allow_mixed_revisions,
+        window,
+        baseline or order[0],
+    )
+
+
+def _markdown(rows, baseline: str, judged: str | None) -> str:
+    """comparison rows as a Markdown table (numbers to 3 decimals, rates in per cent)."""
+
+    def signed(value: float) -> str:
+        return f"{value:+.3f}" if math.isfinite(value) else "-"
+
+    offline = any(row["model_set"] for row in rows)
+    head = ["condition", *(["model set"] if offline else []), "trials"]
+    head += [
+        f"score{f' ({judged})' if judged else ''}, mean ± SE",
+        f"paired Δ from {baseline} [95 % bootstrap]",
+        "wins/losses",
+        "failure rate [Wilson 95 %]",
+        "plan s / episode",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        difference = wins = ""
+        if row.get("baseline"):
+            difference = (
+                f"{signed(row['difference'])} [{signed(row['difference_low'])}, "
+                f"{signed(row['difference_high'])}]"
+            )
+            wins = f"{row['wins']}/{row['losses']}"
+        rate = (
+            f"{row['failures']}/{row['episodes']} [{100 * row['failure_low']:.0f} %, "
+            f"{100 * row['failure_high']:.0f} %]"
+            if row["episodes"]
+            else "-"
+        )
+        cells = [row["condition"], *([row["model_set"]] if offline else []), str(row["trials"])]
+        cells += [
+            f"{signed(row['mean_score'])} ± {row['se_score']:.3f}"
+            if math.isfinite(row["se_score"])
+            else signed(row["mean_score"]),
+            difference,
+            wins,
+            rate,
+            f"{row['plan_seconds']:.3f}" if math.isfinite(row["plan_seconds"]) else "-",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _window_arg(text: str) -> tuple[int, int]:
+    """--episodes: FIRST-LAST, 1-based and inclusive."""
+    first, sep, last = text.partition("-")
+    try:
+        window = (int(first), int(last if sep else first))
+    except ValueError:
+        raise TddpError(f"--episodes must be FIRST-LAST (e.g. 21-30), got {text!r}") from None
+    if not 1 <= window[0] <= window[1]:
+        raise TddpError(f"--episodes {text!r}: need 1 <= FIRST <= LAST")
+    return window
 
 
 def _trials_arg(text: str) -> list[int] | str:

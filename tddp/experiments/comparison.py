@@ -6,9 +6,11 @@ interval, and the paired difference from the baseline condition (the first one o
 file) over the trials both have, with a bootstrap 95 % interval and win counts.
 
 A trial's score is the mean reward of the episodes it is judged on: off-line, its test
-episodes of that model set; on-line, its last 10 episodes (the learned policy). The
-failure rate counts the same episodes; episodes that failed to run (no reward) are left
-out of both and counted in ``unfinished``.
+episodes of that model set; on-line, its last 10 episodes (the learned policy) or, with
+``episodes=(first, last)``, the episodes of that window (1-based, inclusive: e.g. the
+early phase of a learning curve). The failure rate and the mean planning time per
+episode count the same episodes; episodes that failed to run (no reward) are left out
+of all three and counted in ``unfinished``.
 
 Every row names the revisions its trials were run at (``revisions``); trials of several
 revisions are refused unless ``allow_mixed`` (`tddp.experiments.revisions`).
@@ -22,6 +24,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from tddp.core.errors import TddpError
 from tddp.core.files import atomic_open
 from tddp.experiments.revisions import check_revisions, revision_of
 from tddp.experiments.statistics import mean_se, paired_difference, wilson
@@ -48,18 +51,49 @@ COMPARISON_COLUMNS = (
     "losses",
     "ties",
     "revisions",
+    "plan_seconds",
 )
 
 
-def judged_episodes(result: Mapping[str, Any]) -> dict[str, list[Mapping[str, Any]]]:
-    """The episodes a trial is judged on, per model set (``""`` for an on-line trial)."""
-    if result["kind"] == "online":
-        return {"": list(result["episodes"])[-RECENT:]}
-    return {name: list(s["episodes"]) for name, s in result["model_sets"].items()}
+def judged_episodes(
+    result: Mapping[str, Any], episodes: tuple[int, int] | None = None
+) -> dict[str, list[Mapping[str, Any]]]:
+    """The episodes a trial is judged on, per model set (``""`` for an on-line trial).
+
+    Args:
+        result: a trial's result.json.
+        episodes: on-line only, the window ``(first, last)`` of episode numbers (1-based,
+            inclusive) instead of the last 10; it must lie within the trial's episodes.
+
+    Raises:
+        TddpError: a window for an off-line trial, or one the trial's episodes do not cover.
+    """
+    where = f"{result.get('condition')!r} trial {result.get('trial')}"
+    if result["kind"] != "online":
+        if episodes is not None:
+            raise TddpError(
+                f"{where}: an episode window compares on-line trials; an off-line trial is "
+                "judged on all its test episodes"
+            )
+        return {name: list(s["episodes"]) for name, s in result["model_sets"].items()}
+    recorded = list(result["episodes"])
+    if episodes is None:
+        return {"": recorded[-RECENT:]}
+    first, last = episodes
+    if not 1 <= first <= last:
+        raise TddpError(f"episode window {first}-{last}: need 1 <= first <= last")
+    if last > len(recorded):
+        raise TddpError(
+            f"{where}: has {len(recorded)} episodes, the window {first}-{last} needs {last}"
+        )
+    return {"": recorded[first - 1 : last]}
 
 
 def comparison_rows(
-    results: list[Mapping[str, Any]], baseline: str | None = None, allow_mixed: bool = False
+    results: list[Mapping[str, Any]],
+    baseline: str | None = None,
+    allow_mixed: bool = False,
+    episodes: tuple[int, int] | None = None,
 ) -> list[dict[str, Any]]:
     """The rows of comparison.csv for trial ``results`` (each a trial's result.json).
 
@@ -69,19 +103,27 @@ def comparison_rows(
             condition in ``results``); trials are paired by their trial number.
         allow_mixed: compare trials run at different revisions (refused otherwise,
             with a `TddpError` naming the mix).
+        episodes: on-line, judge every trial on this window of episodes (1-based,
+            inclusive) instead of its last 10 (`judged_episodes`).
     """
     check_revisions(results, allow_mixed)
     revisions: dict[tuple[str, str], dict[str, None]] = {}
     scores: dict[tuple[str, str], dict[int, float]] = {}
     counts: dict[tuple[str, str], list[int]] = {}  # [episodes, unfinished, failures]
+    planning: dict[tuple[str, str], list[float]] = {}
     for result in results:
-        for model_set, episodes in judged_episodes(result).items():
+        for model_set, judged in judged_episodes(result, episodes).items():
             key = (result["condition"], model_set)
             revisions.setdefault(key, {})[revision_of(result)] = None
-            rewards = [e["reward"] for e in episodes if e.get("reward") is not None]
+            rewards = [e["reward"] for e in judged if e.get("reward") is not None]
+            planning.setdefault(key, []).extend(
+                float(e["plan_seconds"])
+                for e in judged
+                if e.get("reward") is not None and e.get("plan_seconds") is not None
+            )
             tally = counts.setdefault(key, [0, 0, 0])
             tally[0] += len(rewards)
-            tally[1] += len(episodes) - len(rewards)
+            tally[1] += len(judged) - len(rewards)
             tally[2] += sum(r < 0 for r in rewards)
             if rewards:
                 scores.setdefault(key, {})[int(result["trial"])] = sum(rewards) / len(rewards)
@@ -90,25 +132,28 @@ def comparison_rows(
     conditions = list(dict.fromkeys(c for c, _ in counts))
     baseline = conditions[0] if baseline is None else baseline
     rows = []
-    for key, (episodes, unfinished, failures) in counts.items():
+    for key, (judged_count, unfinished, failures) in counts.items():
         condition, model_set = key
         trial_scores = scores.get(key, {})
         mean, se = mean_se(list(trial_scores.values())) if trial_scores else (math.nan,) * 2
-        low, high = wilson(failures, episodes) if episodes else (math.nan, math.nan)
+        low, high = wilson(failures, judged_count) if judged_count else (math.nan, math.nan)
         row = {
             "condition": condition,
             "model_set": model_set,
             "trials": len(trial_scores),
             "mean_score": mean,
             "se_score": se,
-            "episodes": episodes,
+            "episodes": judged_count,
             "unfinished": unfinished,
             "failures": failures,
-            "failure_rate": failures / episodes if episodes else math.nan,
+            "failure_rate": failures / judged_count if judged_count else math.nan,
             "failure_low": low,
             "failure_high": high,
             "baseline": "",
             "revisions": " ".join(revisions[key]),
+            "plan_seconds": (
+                sum(planning[key]) / len(planning[key]) if planning.get(key) else math.nan
+            ),
         }
         base = scores.get((baseline, model_set), {})
         common = sorted(set(base) & set(trial_scores))
@@ -142,3 +187,47 @@ def write_comparison(
         writer.writeheader()
         writer.writerows(rows)
     return path
+
+
+def folder_results(directory: str | Path) -> tuple[list[str], list[dict[str, Any]]]:
+    """The conditions (in the experiment's order) and complete trial results of a folder.
+
+    ``directory`` is a results folder of `tddp experiment` (its experiment.json gives the
+    order) or a collection (`tddp.experiments.carry`: experiment.yaml and the trials'
+    result.json files only; the order of its ``conditions`` mapping).
+
+    Raises:
+        TddpError: no experiment file, or no complete trial.
+    """
+    import json
+
+    import yaml
+
+    directory = Path(directory)
+    meta, source = directory / "experiment.json", directory / "experiment.yaml"
+    try:
+        if meta.is_file():
+            order = [c["name"] for c in json.loads(meta.read_text(encoding="utf-8"))["conditions"]]
+        elif source.is_file():
+            order = [str(name) for name in (yaml.safe_load(source.read_text()) or {})["conditions"]]
+        else:
+            raise TddpError(
+                f"{directory}: not a results folder or collection of `tddp experiment` "
+                "(no experiment.json or experiment.yaml)"
+            )
+    except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as error:
+        raise TddpError(f"{directory}: its experiment file is not readable: {error}") from None
+    results = []
+    for path in sorted(directory.glob("trials/*/*/result.json")):
+        if not path.parent.name.isdigit():
+            continue
+        try:
+            results.append(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as error:
+            raise TddpError(f"{path}: not readable as a trial's result: {error}") from None
+    if not results:
+        raise TddpError(f"{directory}: no complete trial (no trials/*/*/result.json)")
+    rank = {name: n for n, name in enumerate(order)}
+    results.sort(key=lambda r: (rank.get(r["condition"], len(rank)), int(r["trial"])))
+    present = list(dict.fromkeys(r["condition"] for r in results))
+    return [c for c in order if c in present] + [c for c in present if c not in rank], results

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import pytest
 
-from tddp.experiments.comparison import comparison_rows, write_comparison
+from tddp.core.errors import TddpError
+from tddp.experiments.comparison import comparison_rows, folder_results, write_comparison
 from tddp.experiments.statistics import mean_se, paired_difference, wilson
 
 
@@ -74,3 +76,67 @@ def test_unpaired_trials_are_left_out_of_the_difference():
     assert rows["B"]["paired_trials"] == 2 and rows["B"]["trials"] == 3
     assert rows["B"]["difference"] == pytest.approx((0.2 - 0.1 + 0.6 - 0.3) / 2)
     assert comparison_rows([]) == []
+
+
+def _timed(condition, trial, rewards, plan):
+    result = _online(condition, trial, rewards)
+    for episode, seconds in zip(result["episodes"], plan, strict=True):
+        episode["plan_seconds"] = seconds
+    return result
+
+
+def test_an_episode_window_judges_the_trials_on_those_episodes():
+    # trial t: episodes 1-10 at -1, 11-20 at t (A) or t + 0.5 (B), 21-30 at 1
+    rewards = {t: [-1.0] * 10 + [float(t)] * 10 + [1.0] * 10 for t in range(3)}
+    results = [_online("A", t, r) for t, r in rewards.items()]
+    results += [
+        _online("B", t, r[:10] + [x + 0.5 for x in r[10:20]] + r[20:]) for t, r in rewards.items()
+    ]
+    rows = {r["condition"]: r for r in comparison_rows(results, episodes=(11, 20))}
+    assert rows["A"]["mean_score"] == pytest.approx(1.0)  # mean of 0, 1, 2
+    assert rows["A"]["episodes"] == 30 and rows["A"]["failures"] == 0
+    assert rows["B"]["difference"] == pytest.approx(0.5) and rows["B"]["wins"] == 3
+    early = {r["condition"]: r for r in comparison_rows(results, episodes=(1, 10))}
+    assert early["A"]["failures"] == 30 and early["B"]["difference"] == pytest.approx(0.0)
+    late = {r["condition"]: r for r in comparison_rows(results)}
+    assert late["A"]["mean_score"] == pytest.approx(1.0) and late["B"]["ties"] == 3
+
+
+def test_a_window_outside_the_episodes_or_on_offline_trials_is_refused():
+    online = [_online("A", 0, [0.1] * 12)]
+    with pytest.raises(TddpError, match="has 12 episodes, the window 5-20 needs 20"):
+        comparison_rows(online, episodes=(5, 20))
+    with pytest.raises(TddpError, match="1 <= first <= last"):
+        comparison_rows(online, episodes=(3, 2))
+    with pytest.raises(TddpError, match="off-line trial is judged on all its test episodes"):
+        comparison_rows([_offline("A", 0, [0.1])], episodes=(1, 1))
+
+
+def test_plan_seconds_is_the_mean_over_the_judged_episodes_with_a_reward():
+    results = [_timed("A", 0, [0.1] * 10 + [0.2, None], [9.0] * 10 + [0.5, 100.0])]
+    rows = comparison_rows(results, episodes=(11, 12))
+    assert rows[0]["plan_seconds"] == pytest.approx(0.5)  # the failed episode left out
+    assert rows[0]["unfinished"] == 1
+
+
+def test_folder_results_reads_a_collection_in_its_experiment_order(tmp_path):
+    (tmp_path / "experiment.yaml").write_text("conditions:\n  Z/first:\n  A/second: {}\n")
+    for condition, folder in (("A/second", "A-second"), ("Z/first", "Z-first")):
+        for trial in (1, 0):
+            path = tmp_path / "trials" / folder / str(trial) / "result.json"
+            path.parent.mkdir(parents=True)
+            path.write_text(json.dumps(_online(condition, trial, [0.1 * trial])))
+    order, results = folder_results(tmp_path)
+    assert order == ["Z/first", "A/second"]
+    assert [(r["condition"], r["trial"]) for r in results] == [
+        ("Z/first", 0),
+        ("Z/first", 1),
+        ("A/second", 0),
+        ("A/second", 1),
+    ]
+    with pytest.raises(TddpError, match="no experiment.json or experiment.yaml"):
+        folder_results(tmp_path / "trials")
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "experiment.yaml").write_text("conditions: {A: }\n")
+    with pytest.raises(TddpError, match="no complete trial"):
+        folder_results(tmp_path / "empty")

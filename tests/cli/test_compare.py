@@ -1,0 +1,63 @@
+"""``tddp compare``: a results folder's or collection's statistics over an episode window."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from tddp.cli import app
+
+runner = CliRunner()
+
+
+def _collection(root, scores):
+    """A collection with trials 0-3 of two on-line conditions, 20 episodes each."""
+    (root / "experiment.yaml").write_text("conditions:\n  Base:\n  Other:\n")
+    for condition, (early, late) in scores.items():
+        for trial in range(4):
+            episodes = [
+                {
+                    "index": i,
+                    "status": "done",
+                    "reward": early if i < 10 else late + trial,
+                    "plan_seconds": 0.25,
+                }
+                for i in range(20)
+            ]
+            path = root / "trials" / condition / str(trial) / "result.json"
+            path.parent.mkdir(parents=True)
+            result = {
+                "kind": "online",
+                "condition": condition,
+                "trial": trial,
+                "episodes": episodes,
+                "git": "abc1234",
+            }
+            path.write_text(json.dumps(result))
+    return root
+
+
+def test_compare_prints_a_markdown_table_over_the_window(tmp_path):
+    folder = _collection(tmp_path, {"Base": (-0.5, 0.1), "Other": (0.2, 0.1)})
+    out = runner.invoke(app, ["compare", str(folder), "--episodes", "1-10", "--markdown"])
+    assert out.exit_code == 0, out.output
+    lines = out.output.splitlines()
+    assert lines[0].startswith("| condition | trials | score (episodes 1-10), mean ± SE")
+    assert lines[2].startswith("| Base | 4 | -0.500 ± 0.000 |  |  | 40/40 [91 %, 100 %] | 0.250")
+    assert lines[3].startswith("| Other | 4 | +0.200 ± 0.000 | +0.700 [+0.700, +0.700] | 4/0 |")
+    late = runner.invoke(app, ["compare", str(folder), "--markdown"])
+    assert "| Other | 4 | +1.600 ± 0.645 | +0.000 [+0.000, +0.000] | 0/0 |" in late.output
+
+
+def test_compare_names_what_is_wrong(tmp_path):
+    folder = _collection(tmp_path, {"Base": (0.0, 0.0), "Other": (0.0, 0.0)})
+    for args, message in (
+        (["--episodes", "11-30"], "has 20 episodes, the window 11-30 needs 30"),
+        (["--episodes", "ten"], "--episodes must be FIRST-LAST"),
+        (["--baseline", "Nope"], "--baseline 'Nope': no complete trial of it"),
+    ):
+        out = runner.invoke(app, ["compare", str(folder), *args])
+        assert out.exit_code != 0 and message in out.output, out.output
+    out = runner.invoke(app, ["compare", str(tmp_path / "trials")])
+    assert out.exit_code != 0 and "no experiment.json or experiment.yaml" in out.output
