@@ -46,7 +46,8 @@ TASK = ROOT / "tasks" / "pouring" / "st5.yaml"
 RCV_X = np.linspace(0.5, 0.9, 7)  # the start range of the receiver's x
 POUR_X = np.linspace(0.2, 1.2, 15)  # pour_x's action bounds
 RCV_Y = (-0.05, 0.05)  # the two halves of the start range [-0.1, 0.1]
-FINE_STEP, FINE_HALF = 0.02, 0.16  # the fine pass: 17 pour_x around the coarse optimum
+# the fine pass: 20 pour_x from 0.16 m below the coarse optimum to 0.22 m above it
+FINE_STEP, FINE_BELOW, FINE_ABOVE = 0.02, 0.16, 0.22
 SEED = 0
 
 
@@ -156,6 +157,8 @@ def summarise(cells: list[dict], rcv_grid, pour_grid) -> dict:
             intervals = measures.window(pour_grid, mean, level)
             entry[f"window_{name}"] = intervals
             entry[f"width_{name}"] = measures.width(intervals)
+            # the longest single interval
+            entry[f"main_width_{name}"] = max((b - a for a, b in intervals), default=0.0)
         per_rcv.append(entry)
     out = {"per_rcv_x": per_rcv}
     if len(per_rcv) >= 3:
@@ -164,9 +167,65 @@ def summarise(cells: list[dict], rcv_grid, pour_grid) -> dict:
     return out
 
 
-def save(path: Path, data: dict) -> None:
+def figure(data: dict, path: Path) -> None:
+    """The mean reward over (rcv_x, pour_x), and the fine pass's reward over pour_x."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    per = data["summary"]["per_rcv_x"]
+    rcv = np.array([e["rcv_x"] for e in per])
+    pour = np.array(data["grid"]["pour_x"])
+    table = np.array([e["mean"] for e in per])
+    fine = data.get("fine") or []
+    fig, axes = plt.subplots(
+        1, 2 if fine else 1, figsize=(12 if fine else 6.5, 4.8), squeeze=False,
+        layout="constrained",
+    )  # fmt: skip
+    axis = axes[0, 0]
+    edges = lambda v: np.concatenate([[v[0] - (v[1] - v[0]) / 2], (v[1:] + v[:-1]) / 2,  # noqa: E731
+                                      [v[-1] + (v[-1] - v[-2]) / 2]])  # fmt: skip
+    mesh = axis.pcolormesh(edges(rcv), edges(pour), table.T, cmap="viridis", vmin=-0.2, vmax=0.4)
+    axis.contour(rcv, pour, table.T, levels=[0.0, 0.3], colors=["black", "red"], linewidths=1)
+    axis.plot(rcv, [e["best_pour_x"] for e in per], "w^", ms=6, label="best pour_x on the grid")
+    if "best_line" in data["summary"]:
+        line = data["summary"]["best_line"]
+        label = f"line fit: slope {line['slope']:.2f} ± {line['slope_se']:.2f}"
+        axis.plot(rcv, line["intercept"] + line["slope"] * rcv, "w--", lw=1, label=label)
+    axis.set_xlabel("receiver x, rcv_x [m]")
+    axis.set_ylabel("pouring x, pour_x [m]")
+    axis.set_title("mean reward over rcv_y = ±0.05 m (contours: 0 black, 0.3 red)",
+                   fontsize="medium")  # fmt: skip
+    axis.legend(loc="upper left", fontsize="x-small")
+    fig.colorbar(mesh, ax=axis, label="St5 reward (clipped to [-0.2, 0.4])")
+    if fine:
+        axis = axes[0, 1]
+        for y, marker in zip(data["grid"]["rcv_y"], "ov", strict=False):
+            rows = sorted((c for c in fine if c["grid_rcv_y"] == y), key=lambda c: c["pour_x"])
+            axis.plot([c["pour_x"] for c in rows], [c["reward"] for c in rows], marker,
+                      ms=4, label=f"rcv_y {y:+.2f} m")  # fmt: skip
+        summary = data["fine_summary"]["per_rcv_x"][0]
+        axis.plot(summary["pour_x"], summary["mean"], "k-", lw=1, label="mean")
+        for level in (0.0, 0.3):
+            axis.axhline(level, color="grey", lw=0.6, ls=":")
+        axis.set_xlabel("pouring x, pour_x [m]")
+        axis.set_ylabel("St5 reward")
+        axis.set_title(f"fine pass at rcv_x {data['fine_grid']['rcv_x']:.3f} m (0.02 m steps)",
+                       fontsize="medium")  # fmt: skip
+        axis.legend(fontsize="x-small")
+    fixed = data["fixed"]
+    fig.suptitle(f"True St5 reward landscape: h_g {fixed['h_g']} m, pour_z {fixed['pour_z']} m",
+                 fontsize="medium")  # fmt: skip
+    for suffix in (".png", ".svg"):
+        fig.savefig(path.with_suffix(suffix), dpi=120)
+    plt.close(fig)
+
+
+def save(path: Path, data: dict, indent: int | None = 1) -> None:
+    """Write ``data`` as JSON through a temporary file, so a killed run leaves the old file."""
     temporary = path.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(data, indent=1))
+    temporary.write_text(json.dumps(data, indent=indent))
     os.replace(temporary, path)
 
 
@@ -188,8 +247,9 @@ def main(argv=None) -> int:
     data = json.loads(out.read_text()) if out.exists() else {}
     if data.get("fixed") != fixed or data.get("grid", {}).get("rcv_x") != list(rcv_grid):
         data = {}  # another grid or other fixed actions: start again
+    data.setdefault("revision", revision())  # where the episodes were run
     data.update(
-        revision=revision(),
+        summarised_at=revision(),
         command=" ".join([Path(sys.executable).name, *sys.argv]),
         fixed=fixed,
         grid={
@@ -259,19 +319,21 @@ def main(argv=None) -> int:
         middle = float(rcv_grid[len(rcv_grid) // 2])
         centre = next(e for e in data["summary"]["per_rcv_x"] if e["rcv_x"] == middle)
         centre = centre["best_pour_x"]
-        fine = np.round(centre + np.arange(-FINE_HALF, FINE_HALF + 1e-9, FINE_STEP), 4)
+        fine = np.round(centre + np.arange(-FINE_BELOW, FINE_ABOVE + 1e-9, FINE_STEP), 4)
         fine = [float(p) for p in fine if 0.2 <= p <= 1.2]
         data["fine_grid"] = {"rcv_x": middle, "pour_x": fine}
         sweep("fine", [(middle, p, y) for p in fine for y in rcv_y])
         data["fine_summary"] = summarise(data["fine"], [middle], fine)
     data["wall_seconds"] = previous_wall + time.perf_counter() - began
     save(out, data)
+    figure(data, out.with_suffix(""))
     print(json.dumps(data["summary"].get("best_line", {}), indent=1))
     for e in data["summary"]["per_rcv_x"]:
         print(
             f"rcv_x {e['rcv_x']:.3f}: best pour_x {e['best_pour_x']:.3f} "
             f"({e['best_reward']:+.3f}); "
-            f"width > 0: {e['width_positive']:.3f} m, > 0.3: {e['width_above_0.3']:.3f} m"
+            f"width > 0: {e['width_positive']:.3f} m (longest {e['main_width_positive']:.3f}),"
+            f" > 0.3: {e['width_above_0.3']:.3f} m ({e['main_width_above_0.3']:.3f})"
         )
     print(f"wrote {out} ({data['wall_seconds']:.0f} s)")
     return 0

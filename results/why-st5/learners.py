@@ -187,7 +187,7 @@ def main() -> int:
         "episodes": rows,
         "wall_seconds": time.perf_counter() - began,
     }
-    save(HERE / "learners.json", data)
+    save(HERE / "learners.json", data, indent=None)
     print(json.dumps(results, indent=1))
     return 0
 

@@ -32,16 +32,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import matplotlib
+import measures
+import model_figures
+import numpy as np
+from landscape import FIG9, HERE, TASK, revision, save
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import measures  # noqa: E402
-import numpy as np  # noqa: E402
-from landscape import FIG9, HERE, TASK, revision, save  # noqa: E402
-
-import tddp  # noqa: E402
-from tddp.experiments.statistics import paired_difference  # noqa: E402
+import tddp
+from tddp.experiments.statistics import paired_difference
 
 KS = (10, 30, 60, 90)
 
@@ -49,6 +46,12 @@ KS = (10, 30, 60, 90)
 def interval(values) -> dict:
     d = paired_difference(values, np.zeros(len(values)))
     return {"mean": d.mean, "low": d.low, "high": d.high, "n": d.count}
+
+
+def paired(a, b) -> dict:
+    """The mean paired difference a − b over trials, bootstrap 95 %, wins/losses."""
+    d = paired_difference(a, b)
+    return {"mean": d.mean, "low": d.low, "high": d.high, "wins": d.wins, "losses": d.losses}
 
 
 def process_samples(task, db) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -86,19 +89,12 @@ def trained(samples, count: int | None = None, clean: bool = False):
     return task
 
 
-def j_at_x1(task, rcv_x, rcv_y, h_g, pour_x, pour_z) -> float:
-    return task.evaluate(
-        "x1",
-        {"rcv_x": rcv_x, "rcv_y": rcv_y, "h_g": h_g},
-        {"x1": {"pour_x": pour_x, "pour_z": pour_z}},
-    ).value
-
-
 def held_out(samples, episodes) -> dict:
     """Per k: per-process normalised errors of LWR and of the constant; J vs reward."""
     out = {}
     for k in KS:
         task = trained(samples, k)
+        clean = trained(samples, k, clean=True)
         row = {}
         for process, (name, x, y) in zip(task.graph.processes, samples, strict=True):
             spread = y.std(axis=0)
@@ -112,23 +108,44 @@ def held_out(samples, episodes) -> dict:
         # held-out episodes, in metres: the task's model and one that left out pushes
         _, x, y = samples[1]
         ok = unpushed(y[k:])
-        for label, source in (
-            ("pour_x_rel_error", task),
-            ("pour_x_rel_error_clean", trained(samples, k, clean=True)),
-        ):
+        for label, source in (("pour_x_rel_error", task), ("pour_x_rel_error_clean", clean)):
             predicted = source.graph.processes[1].model.predict(x[k:][ok])[0]
             error = np.abs(predicted[:, 3] - y[k:][ok, 3])
             row[label] = {"median": float(np.median(error)), "p90": float(np.percentile(error, 90))}
         row["pushed_in_training"] = int(np.sum(~unpushed(y[:k])))
         test = episodes[k:]
-        j = np.array([j_at_x1(task, *e["x1"], *e["a1"]) for e in test])
         reward = np.array([e["reward"] for e in test])
-        row["J"] = {
-            "nrmse": float(
-                np.sqrt(np.mean((j - reward) ** 2)) / np.std([e["reward"] for e in episodes])
-            ),
-            "pearson": float(np.corrcoef(j, reward)[0, 1]),
+        spread = np.std([e["reward"] for e in episodes])
+
+        # J from x1 through F1, F2, F3; from the observed x2 through F2, F3 (plus x2's own
+        # observed reward); from the observed x3 through F3 alone (plus x2's reward)
+        def from_x1(source, e):
+            return source.evaluate(
+                "x1",
+                dict(zip(("rcv_x", "rcv_y", "h_g"), e["x1"], strict=True)),
+                {"x1": dict(zip(("pour_x", "pour_z"), e["a1"], strict=True))},
+            )
+
+        evaluations = {
+            "from_x1": [from_x1(task, e) for e in test],
+            # x1→x2 learned without the pushed episodes (the controlled variation)
+            "from_x1_clean": [from_x1(clean, e) for e in test],
+            "from_x2": [task.evaluate("x2", e["x2"], {}) for e in test],
+            "from_x3": [task.evaluate("x3", e["x3"], {}) for e in test],
         }
+        r4 = reward - np.array([e["r2"] for e in test])
+        row["J"] = {}
+        for name, results in evaluations.items():
+            j = np.array([r.value for r in results])
+            if not name.startswith("from_x1"):
+                j = j + np.array([e["r2"] for e in test])  # x2's reward, observed
+            e4 = np.array([r.expected["x4"] for r in results])
+            row["J"][name] = {
+                "nrmse": float(np.sqrt(np.mean((j - reward) ** 2)) / spread),
+                "pearson": float(np.corrcoef(j, reward)[0, 1]),
+                # E[R4] alone against a_rcv − a_spill: the pour's outcome without the penalty
+                "pearson_r4": float(np.corrcoef(e4, r4)[0, 1]),
+            }
         out[str(k)] = row
     return out
 
@@ -138,37 +155,62 @@ def actions_of(cell: dict, stage: str) -> list[float]:
     return {"x0": [cell["h_g"]], "x1": [cell["pour_x"], cell["pour_z"]]}.get(stage, [])
 
 
-def on_landscape(task, cells) -> dict:
+def on_landscape(task, cells, samples) -> dict:
     """One-step errors of the trained models on the landscape's episodes (their own
-    observed inputs), normalised by the landscape outputs' spread."""
+    observed inputs), normalised by the output's spread over the trial's 100 episodes."""
     out = {}
-    for process in task.graph.processes:
+    for process, (_, _, trial_y) in zip(task.graph.processes, samples, strict=True):
         (source,) = process.inputs
         x = np.array([c["states"][source] + actions_of(c, source) for c in cells])
         y = np.array([c["states"][process.output] for c in cells])
         predicted = process.model.predict(x)[0]
-        out[process.context.name] = nrmse(predicted, y, y.std(axis=0)).tolist()
+        out[process.context.name] = nrmse(predicted, y, trial_y.std(axis=0)).tolist()
     return out
 
 
-def surface(task, landscape) -> np.ndarray:
+def surface(task, landscape) -> tuple[np.ndarray, dict]:
+    """J at x1 on the landscape's grid (mean over its receiver y), and what x1→x2 predicts
+    there: the median over the grid of |predicted x2.pour_x_rel − (pour_x − rcv_x)| (m;
+    the true one is below 1 mm where the receiver is not pushed) and of E[R2], the
+    predicted receiver penalty (the landscape's own median is in ``true_x2_reward``)."""
     grid, fixed = landscape["grid"], landscape["fixed"]
     rcv = [e["rcv_x"] for e in landscape["summary"]["per_rcv_x"]]
     values = np.zeros((len(rcv), len(grid["pour_x"])))
+    offsets, penalties = [], []
     for i, x in enumerate(rcv):
         for j, p in enumerate(grid["pour_x"]):
-            values[i, j] = np.mean(
-                [j_at_x1(task, x, y, fixed["h_g"], p, fixed["pour_z"]) for y in grid["rcv_y"]]
-            )
-    return values
+            js = []
+            for y in grid["rcv_y"]:
+                result = task.evaluate(
+                    "x1",
+                    {"rcv_x": x, "rcv_y": y, "h_g": fixed["h_g"]},
+                    {"x1": {"pour_x": p, "pour_z": fixed["pour_z"]}},
+                )
+                js.append(result.value)
+                offsets.append(abs(result.beliefs["x2"][0][3] - (p - x)))
+                penalties.append(result.expected["x2"])
+            values[i, j] = np.mean(js)
+    return values, {
+        "pour_x_rel_error_median": float(np.median(offsets)),
+        "x2_reward_median": float(np.median(penalties)),
+    }
 
 
 def compare(estimate: np.ndarray, truth: np.ndarray, rcv, pour) -> dict:
     best = [measures.best_x(pour, row) for row in estimate]
+    line = measures.line_fit(rcv, best)
+    step = float(np.diff(pour).max())
+    below = np.asarray(pour)[None, :] <= np.asarray(rcv)[:, None]
     return {
+        # a diagonal ridge: J's best pour_x rises with rcv_x (slope 0.5 … 1.5) and stays
+        # within about one grid step of a line
+        "diagonal": bool(0.5 <= line["slope"] <= 1.5 and line["residual_sd"] <= step),
         "pearson": float(np.corrcoef(estimate.ravel(), truth.ravel())[0, 1]),
+        # the same over the cells with pour_x <= rcv_x: the side of the window away from
+        # the cliff where the source lands on the receiver
+        "pearson_below": float(np.corrcoef(estimate[below], truth[below])[0, 1]),
         "best_pour_x": best,
-        "best_line": measures.line_fit(rcv, best),
+        "best_line": line,
         "true_reward_at_best": [
             float(truth[i, list(pour).index(b)]) for i, b in enumerate(best)
         ],  # what the landscape gives at J's best pour_x
@@ -183,8 +225,11 @@ def summary_of(per_trial: list[dict]) -> dict:
         for name in names:
             if name == "J":
                 out["held_out"][k]["J"] = {
-                    m: interval([t["held_out"][k]["J"][m] for t in per_trial])
-                    for m in ("nrmse", "pearson")
+                    start: {
+                        m: interval([t["held_out"][k]["J"][start][m] for t in per_trial])
+                        for m in ("nrmse", "pearson", "pearson_r4")
+                    }
+                    for start in per_trial[0]["held_out"][k]["J"]
                 }
                 continue
             if name.startswith("pour_x_rel"):
@@ -211,77 +256,34 @@ def summary_of(per_trial: list[dict]) -> dict:
             "mean": interval(np.nanmean(per_dim, axis=1)),
             "per_dim": [interval(col) if np.all(np.isfinite(col)) else None for col in per_dim.T],
         }
+    out["clean_minus_task"] = {}  # paired over trials: x1→x2 without pushes − the task's
+    for k in map(str, KS):
+        a = [t["held_out"][k]["J"]["from_x1_clean"]["pearson"] for t in per_trial]
+        b = [t["held_out"][k]["J"]["from_x1"]["pearson"] for t in per_trial]
+        out["clean_minus_task"][f"J_pearson_k{k}"] = paired(a, b)
+    for metric in ("slope", "true_reward_at_best"):
+        pick = {
+            "slope": lambda t, key: t[key]["best_line"]["slope"],
+            "true_reward_at_best": lambda t, key: float(np.mean(t[key]["true_reward_at_best"])),
+        }[metric]
+        out["clean_minus_task"][f"surface_{metric}"] = paired(
+            [pick(t, "surface_clean") for t in per_trial], [pick(t, "surface") for t in per_trial]
+        )
     for key in ("surface", "surface_clean"):
         out[key] = {
+            "diagonal_trials": sum(t[key]["diagonal"] for t in per_trial),
+            "pour_x_rel_error_median": interval(
+                [t[key]["pour_x_rel_error_median"] for t in per_trial]
+            ),
+            "x2_reward_median": interval([t[key]["x2_reward_median"] for t in per_trial]),
             "pearson": interval([t[key]["pearson"] for t in per_trial]),
+            "pearson_below": interval([t[key]["pearson_below"] for t in per_trial]),
             "slope": interval([t[key]["best_line"]["slope"] for t in per_trial]),
             "true_reward_at_best": interval(
                 [np.mean(t[key]["true_reward_at_best"]) for t in per_trial]
             ),
         }
     return out
-
-
-def figures(data: dict, landscape: dict) -> None:
-    summary = data["summary"]
-    names = [n for n in summary["held_out"]["10"] if "->" in n]
-    fig, axes = plt.subplots(1, len(names) + 1, figsize=(4 * (len(names) + 1), 3.8),
-                             sharey=True, layout="constrained")  # fmt: skip
-    for axis, name in zip(axes, [*names, "J"], strict=True):
-        for model, colour in (("lwr", "C0"), ("constant", "C7")):
-            if name == "J" and model == "constant":
-                continue
-            rows = [summary["held_out"][str(k)][name] for k in KS]
-            rows = [r["nrmse"] if name == "J" else r[model] for r in rows]
-            mean = np.array([r["mean"] for r in rows])
-            err = np.array([[r["mean"] - r["low"], r["high"] - r["mean"]] for r in rows]).T
-            label = "LWR" if model == "lwr" else "constant (training mean)"
-            axis.errorbar(KS, mean, yerr=err, marker="o", color=colour, capsize=3,
-                          label=label if name != "J" else "J at x1 vs total reward")  # fmt: skip
-        axis.axhline(1.0, color="k", lw=0.6, ls=":")
-        axis.set_title(name if name != "J" else "J at x1 (the chain)", fontsize="medium")
-        axis.set_xlabel("training episodes k (tested on k+1…100)")
-        axis.legend(fontsize="x-small")
-    axes[0].set_ylabel("RMSE / output's SD over the trial (mean over dims)")
-    fig.suptitle("St5 LWR held-out error per process, mean over 10 trials, bootstrap 95 %",
-                 fontsize="medium")  # fmt: skip
-    for suffix in (".png", ".svg"):
-        fig.savefig(HERE / f"models-errors{suffix}", dpi=120)
-    plt.close(fig)
-
-    rcv = np.array([e["rcv_x"] for e in landscape["summary"]["per_rcv_x"]])
-    pour = np.array(landscape["grid"]["pour_x"])
-    truth = np.array([e["mean"] for e in landscape["summary"]["per_rcv_x"]])
-    panels = [("true mean reward (landscape.json)", truth, landscape["summary"]["best_line"])]
-    mean_j = np.mean([np.array(t["surface_values"]) for t in data["trials"]], axis=0)
-    panels.append(("J at x1, mean over the 10 trials", mean_j, None))
-    first = data["trials"][0]
-    panels.append((f"J at x1, trial {first['trial']}", np.array(first["surface_values"]), None))
-    clean_j = np.mean([np.array(t["surface_clean_values"]) for t in data["trials"]], axis=0)
-    panels.append(("J, x1→x2 without pushed episodes,\nmean over the 10 trials", clean_j, None))
-    low = min(float(p[1].min()) for p in panels)
-    high = max(float(p[1].max()) for p in panels)
-    levels = np.linspace(low, high, 21)
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.3 * len(panels), 4.2), sharey=True,
-                             layout="constrained")  # fmt: skip
-    for axis, (title, values, _) in zip(axes, panels, strict=True):
-        mesh = axis.contourf(rcv, pour, values.T, levels=levels, cmap="viridis")
-        best = [measures.best_x(pour, row) for row in values]
-        axis.plot(rcv, best, "w^", ms=5, label="best pour_x per rcv_x")
-        axis.plot(rcv, landscape["summary"]["best_line"]["intercept"]
-                  + landscape["summary"]["best_line"]["slope"] * rcv, "r--", lw=0.9,
-                  label="true best (line fit)")  # fmt: skip
-        axis.set_title(title, fontsize="medium")
-        axis.set_xlabel("receiver x at x1, rcv_x [m]")
-    axes[0].set_ylabel("pouring x, pour_x [m]")
-    axes[0].legend(fontsize="x-small", loc="upper left")
-    fixed = landscape["fixed"]
-    fig.colorbar(mesh, ax=axes, label="reward / J (one scale)")
-    fig.suptitle(f"True St5 landscape and learned J at x1 (h_g {fixed['h_g']} m, pour_z "
-                 f"{fixed['pour_z']} m, rcv_y ±0.05 m averaged)", fontsize="medium")  # fmt: skip
-    for suffix in (".png", ".svg"):
-        fig.savefig(HERE / f"models-surface{suffix}", dpi=120)
-    plt.close(fig)
 
 
 def main() -> int:
@@ -301,21 +303,25 @@ def main() -> int:
                 episodes = []
                 for row in db.episodes():
                     obs = db.observations(row.id)
+                    r2 = task.graph.stages["x2"].reward.value(obs["x2"].state[None])
                     episodes.append({"x1": obs["x1"].state.tolist(),
                                      "a1": obs["x1"].action.tolist(),
+                                     "x2": obs["x2"].state, "x3": obs["x3"].state,
+                                     "r2": float(np.asarray(r2).reshape(-1)[0]),
                                      "reward": row.total_reward})  # fmt: skip
             full = trained(samples)
-            values = surface(full, landscape)
-            clean = surface(trained(samples, clean=True), landscape)
+            values, diagnosis = surface(full, landscape)
+            clean, clean_diagnosis = surface(trained(samples, clean=True), landscape)
             per_trial.append(
                 {
                     "trial": int(trial.name),
                     "held_out": held_out(samples, episodes),
-                    "on_landscape": on_landscape(full, cells),
+                    "on_landscape": on_landscape(full, cells, samples),
                     "surface_values": values.tolist(),
-                    "surface": compare(values, truth, rcv, landscape["grid"]["pour_x"]),
+                    "surface": compare(values, truth, rcv, landscape["grid"]["pour_x"]) | diagnosis,
                     "surface_clean_values": clean.tolist(),
-                    "surface_clean": compare(clean, truth, rcv, landscape["grid"]["pour_x"]),
+                    "surface_clean": compare(clean, truth, rcv, landscape["grid"]["pour_x"])
+                    | clean_diagnosis,
                 }
             )
             print(f"trial {trial.name}: {time.perf_counter() - began:.0f} s", flush=True)
@@ -327,8 +333,11 @@ def main() -> int:
         "trials": per_trial,
         "summary": summary_of(per_trial),
     }
+    data["summary"]["true_x2_reward_median"] = float(
+        np.median([c["stage_rewards"]["x2"] for c in landscape["cells"]])
+    )
     data["wall_seconds"] = time.perf_counter() - began
-    figures(data, landscape)
+    model_figures.draw(data, landscape)
     save(HERE / "models.json", data)
     print(json.dumps(data["summary"], indent=1))
     return 0
