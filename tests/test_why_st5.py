@@ -4,15 +4,26 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-PATH = Path(__file__).parents[1] / "results" / "why-st5" / "measures.py"
-spec = importlib.util.spec_from_file_location("why_st5_measures", PATH)
-measures = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(measures)
+FOLDER = Path(__file__).parents[1] / "results" / "why-st5"
+
+
+def load(name: str):
+    """A module of results/why-st5 (which imports its neighbours by their bare names)."""
+    if str(FOLDER) not in sys.path:
+        sys.path.insert(0, str(FOLDER))
+    spec = importlib.util.spec_from_file_location(f"why_st5_{name}", FOLDER / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+measures = load("measures")
 
 BALL = measures.AMOUNT_PER_BALL
 
@@ -97,3 +108,49 @@ def test_displacement_and_stream_side():
     assert measures.stream_side([math.atan(0.1), 0.0, 0.0, 0.4]) == "inside"
     assert measures.stream_side([math.atan(0.16), 0.0, 0.0, 0.4]) == "past"
     assert measures.balls(-5 * BALL) == 5
+
+
+def cell(rcv_x, pour_x, reward, x2=None, x3=None, rcv_y=-0.05):
+    return {
+        "grid_rcv_x": rcv_x,
+        "grid_rcv_y": rcv_y,
+        "pour_x": pour_x,
+        "reward": reward,
+        "states": {"x2": list(x2 if x2 is not None else x2_moved(0.0)), "x3": x3 or [0.0] * 4},
+        "stage_rewards": {"x2": -0.5 if x2 is not None else 0.0},
+    }
+
+
+def test_landscape_summary_averages_repetitions_and_finds_windows():
+    landscape = load("landscape")
+    pour = [0.2, 0.4, 0.6, 0.8]
+    rewards = {0.2: (-0.1, -0.1), 0.4: (0.3, 0.5), 0.6: (0.1, 0.1), 0.8: (-0.1, -0.3)}
+    cells = [
+        cell(x, p, r + (x - 0.5), rcv_y=y)
+        for x in (0.5, 0.6, 0.7)
+        for p in pour
+        for r, y in zip(rewards[p], (-0.05, 0.05), strict=True)
+    ]
+    summary = landscape.summarise(cells, [0.5, 0.6, 0.7], pour)
+    first = summary["per_rcv_x"][0]
+    assert first["mean"] == pytest.approx([-0.1, 0.4, 0.1, -0.2])
+    assert first["best_pour_x"] == 0.4
+    # crossings at 0.2 + 0.2 * 0.1 / 0.5 and 0.6 + 0.2 * 0.1 / 0.3
+    assert first["window_positive"] == [pytest.approx((0.24, 0.6 + 0.2 / 3))]
+    assert first["width_positive"] == pytest.approx(0.6 + 0.2 / 3 - 0.24)
+    assert summary["best_line"]["slope"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_landscape_sides_count_pushes_and_short_pours():
+    landscape = load("landscape")
+    cells = [
+        cell(0.7, 0.2, -0.1, x3=[math.atan(-0.3), 0.0, 0.0, 0.4]),  # short, flow short
+        cell(0.7, 0.3, -0.1, x3=[math.atan(0.0), 0.0, 0.0, 0.4]),  # short, flow inside
+        cell(0.7, 0.9, -0.6, x2=x2_moved(0.5)),  # past, pushed
+        cell(0.7, 0.85, -0.1),  # past, not pushed
+        cell(0.7, 0.5, 0.3),  # in between: counted on neither side
+    ]
+    got = landscape.sides(cells)
+    assert (got["cells_short"], got["flow_short"]) == (2, 1)
+    assert (got["cells_past"], got["pushed_past"]) == (2, 1)
+    assert got["median_x2_reward_past"] == pytest.approx(-0.25)

@@ -167,6 +167,28 @@ def summarise(cells: list[dict], rcv_grid, pour_grid) -> dict:
     return out
 
 
+def sides(cells: list[dict], short: float = -0.35, past: float = 0.1) -> dict:
+    """What happens on either side of the window: of the cells with pour_x − rcv_x below
+    ``short``, how many had the flow centre short of the receiver at x3; of those above
+    ``past``, how many had pushed the receiver more than 1 cm by x2, and their median x2
+    reward."""
+    low = [c for c in cells if c["pour_x"] - c["grid_rcv_x"] < short]
+    high = [c for c in cells if c["pour_x"] - c["grid_rcv_x"] > past]
+    return {
+        "short_of": short,
+        "cells_short": len(low),
+        "flow_short": sum(measures.stream_side(c["states"]["x3"]) == "short" for c in low),
+        "past": past,
+        "cells_past": len(high),
+        "pushed_past": sum(
+            measures.displacement(c["states"]["x2"]) > measures.PUSH_LIMIT for c in high
+        ),
+        "median_x2_reward_past": float(np.median([c["stage_rewards"]["x2"] for c in high]))
+        if high
+        else None,
+    }
+
+
 def figure(data: dict, path: Path) -> None:
     """The mean reward over (rcv_x, pour_x), and the fine pass's reward over pour_x."""
     import matplotlib
@@ -315,6 +337,7 @@ def main(argv=None) -> int:
 
     sweep("cells", [(float(x), float(p), y) for x in rcv_grid for p in pour_grid for y in rcv_y])
     data["summary"] = summarise(data["cells"], rcv_grid, pour_grid)
+    data["summary"]["sides"] = sides(data["cells"])
     if not args.quick:
         middle = float(rcv_grid[len(rcv_grid) // 2])
         centre = next(e for e in data["summary"]["per_rcv_x"] if e["rcv_x"] == middle)
