@@ -11,11 +11,11 @@ The receiver's position is the only randomness of an episode's physics (the seed
 from the start range; a fixed range fixes it), so each cell is repeated at two receiver
 y positions rather than two seeds. A coarse pass covers pour_x's whole bounds; a fine pass
 (0.02 m steps) around the coarse optimum at the middle receiver x measures the window's
-width more exactly. Two checks run first: a recorded St5 episode re-run from its seed and
-actions must give its recorded reward bit for bit, and one cell run with two seeds must
-give the same outcome.
+width more exactly. Two checks run first, recorded under ``checks`` in the JSON: a
+recorded St5 episode re-run from its seed and actions (its states and reward should come
+back bit for bit), and one cell run with two seeds (the outcome should be the same).
 
-    python results/why-st5/landscape.py            # ~250 episodes, writes landscape.json
+    python results/why-st5/landscape.py            # 253 episodes, writes landscape.json
     python results/why-st5/landscape.py --quick    # a 9-episode smoke run (landscape-quick.json)
 
 The JSON is rewritten after every episode, and a run started again skips the episodes it
