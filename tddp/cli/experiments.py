@@ -174,13 +174,7 @@ def _condition_table(
     for row in rows:
         se = row["se_score"]
         spread = f" ± {number(se)}" if math.isfinite(se) else ""
-        difference = wins = ""
-        if row.get("baseline"):
-            difference = (
-                f"{number(row['difference'])} [{number(row['difference_low'])}, "
-                f"{number(row['difference_high'])}]"
-            )
-            wins = f"{row['wins']}/{row['losses']}"
+        difference, wins = _paired_cells(row, number)
         table.add_row(
             row["condition"],
             *([row["model_set"]] if offline else []),
@@ -307,13 +301,7 @@ def _markdown(rows, baseline: str, judged: str | None) -> str:
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
-        difference = wins = ""
-        if row.get("baseline"):
-            difference = (
-                f"{signed(row['difference'])} [{signed(row['difference_low'])}, "
-                f"{signed(row['difference_high'])}]"
-            )
-            wins = f"{row['wins']}/{row['losses']}"
+        difference, wins = _paired_cells(row, signed)
         rate = (
             f"{row['failures']}/{row['episodes']} [{100 * row['failure_low']:.0f} %, "
             f"{100 * row['failure_high']:.0f} %]"
@@ -332,6 +320,17 @@ def _markdown(rows, baseline: str, judged: str | None) -> str:
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _paired_cells(row, fmt) -> tuple[str, str]:
+    """A comparison row's paired difference "mean [low, high]" and "wins/losses" (empty
+    for the baseline's own row), its numbers written by ``fmt``."""
+    if not row.get("baseline"):
+        return "", ""
+    difference = (
+        f"{fmt(row['difference'])} [{fmt(row['difference_low'])}, {fmt(row['difference_high'])}]"
+    )
+    return difference, f"{row['wins']}/{row['losses']}"
 
 
 def _window_arg(text: str) -> tuple[int, int]:
