@@ -1,4 +1,4 @@
-"""Commands on experiment files and results folders: ``experiment`` and ``plot``."""
+"""Commands on experiment files and results folders: ``experiment``, ``plot``, ``compare``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import typer
 from rich.table import Table
 
 from tddp.cli.common import PluginsOption, console, fail, load_plugins
+from tddp.cli.compare_tables import markdown_table, paired_cells, reach_table
 from tddp.core.errors import TddpError
 from tddp.reporting import SCORE_MEANING, number, reward_scale
 
@@ -174,7 +175,7 @@ def _condition_table(
     for row in rows:
         se = row["se_score"]
         spread = f" ± {number(se)}" if math.isfinite(se) else ""
-        difference, wins = _paired_cells(row, number)
+        difference, wins = paired_cells(row, number)
         table.add_row(
             row["condition"],
             *([row["model_set"]] if offline else []),
@@ -245,10 +246,20 @@ def compare_command(
         "--allow-mixed-revisions",
         help="Compare trials run at different tddp revisions (refused otherwise).",
     ),
+    reach: float | None = typer.Option(
+        None,
+        "--reach",
+        help="On-line: instead, count the episodes each trial needs until its trailing mean "
+        "reward reaches this level (sample efficiency).",
+    ),
+    reach_window: int = typer.Option(
+        10, "--reach-window", help="Episodes in the trailing mean of --reach."
+    ),
 ):
     """Compare the conditions of a results folder: scores, failure rates, paired differences.
 
-    The statistics of comparison.csv (docs/experiments.md), over any window of episodes.
+    The statistics of comparison.csv (docs/experiments.md), over any window of episodes;
+    with --reach, the episodes each condition needs to reach a reward level.
 
     Example: tddp compare results/fig8 --episodes 21-30 --baseline Sum/Grad/NoNoise
     """
@@ -262,14 +273,26 @@ def compare_command(
                 f"--baseline {baseline!r}: no complete trial of it in {directory} "
                 f"(conditions: {', '.join(order)})"
             )
-        rows = comparison_rows(results, baseline or order[0], allow_mixed_revisions, window)
+        if reach is not None:
+            if window is not None:
+                raise TddpError("--reach counts from the first episode; drop --episodes")
+            from tddp.experiments.reach import reach_rows
+
+            rows = reach_rows(
+                results, reach, reach_window, baseline or order[0], allow_mixed_revisions
+            )
+        else:
+            rows = comparison_rows(results, baseline or order[0], allow_mixed_revisions, window)
     except (TddpError, OSError) as error:
         fail(error)
+    if reach is not None:
+        reach_table(directory.name, rows, reach, reach_window, baseline or order[0], markdown)
+        return
     rank = {name: n for n, name in enumerate(order)}
     rows.sort(key=lambda r: (rank[r["condition"]], r["model_set"]))
     judged = f"episodes {window[0]}-{window[1]}" if window else None
     if markdown:
-        print(_markdown(rows, baseline or order[0], judged))
+        print(markdown_table(rows, baseline or order[0], judged))
         return
     revisions = sorted({r for row in rows for r in row["revisions"].split()})
     _condition_table(
@@ -282,55 +305,6 @@ def compare_command(
         window,
         baseline or order[0],
     )
-
-
-def _markdown(rows, baseline: str, judged: str | None) -> str:
-    """comparison rows as a Markdown table (numbers to 3 decimals, rates in per cent)."""
-
-    def signed(value: float) -> str:
-        return f"{value:+.3f}" if math.isfinite(value) else "-"
-
-    offline = any(row["model_set"] for row in rows)
-    head = ["condition", *(["model set"] if offline else []), "trials"]
-    head += [
-        f"score{f' ({judged})' if judged else ''}, mean ± SE",
-        f"paired Δ from {baseline} [95 % bootstrap]",
-        "wins/losses",
-        "failure rate [Wilson 95 %]",
-        "plan s / episode",
-    ]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for row in rows:
-        difference, wins = _paired_cells(row, signed)
-        rate = (
-            f"{row['failures']}/{row['episodes']} [{100 * row['failure_low']:.0f} %, "
-            f"{100 * row['failure_high']:.0f} %]"
-            if row["episodes"]
-            else "-"
-        )
-        cells = [row["condition"], *([row["model_set"]] if offline else []), str(row["trials"])]
-        cells += [
-            f"{signed(row['mean_score'])} ± {row['se_score']:.3f}"
-            if math.isfinite(row["se_score"])
-            else signed(row["mean_score"]),
-            difference,
-            wins,
-            rate,
-            f"{row['plan_seconds']:.3f}" if math.isfinite(row["plan_seconds"]) else "-",
-        ]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _paired_cells(row, fmt) -> tuple[str, str]:
-    """A comparison row's paired difference "mean [low, high]" and "wins/losses" (empty
-    for the baseline's own row), its numbers written by ``fmt``."""
-    if not row.get("baseline"):
-        return "", ""
-    difference = (
-        f"{fmt(row['difference'])} [{fmt(row['difference_low'])}, {fmt(row['difference_high'])}]"
-    )
-    return difference, f"{row['wins']}/{row['losses']}"
 
 
 def _window_arg(text: str) -> tuple[int, int]:

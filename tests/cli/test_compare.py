@@ -61,3 +61,20 @@ def test_compare_names_what_is_wrong(tmp_path):
         assert out.exit_code != 0 and message in out.output, out.output
     out = runner.invoke(app, ["compare", str(tmp_path / "trials")])
     assert out.exit_code != 0 and "no experiment.json or experiment.yaml" in out.output
+
+
+def test_compare_reach_counts_the_episodes_to_a_level(tmp_path):
+    # Window 10, level 0.05: Base's trial t has -0.5 in episodes 1-10, then 0.1 + t, so it
+    # reaches at episode 20, 14, 13, 12 (median 13.5); Other's first ten are already at
+    # 0.2, so it reaches at episode 10 in every trial: 4.75 episodes earlier on average.
+    folder = _collection(tmp_path, {"Base": (-0.5, 0.1), "Other": (0.2, 0.1)})
+    out = runner.invoke(app, ["compare", str(folder), "--reach", "0.05", "--markdown"])
+    assert out.exit_code == 0, out.output
+    lines = out.output.splitlines()
+    assert lines[0].startswith("| condition | trials | reached [Wilson 95 %] | median episodes")
+    assert lines[2] == "| Base | 4 | 4/4 [51 %, 100 %] | 13.5 |  |  |"
+    assert lines[3].startswith("| Other | 4 | 4/4 [51 %, 100 %] | 10 | -4.8 [")
+    assert lines[3].endswith("] | 4/0 |")
+    assert "never does counts as 21 episodes" in out.output
+    refused = runner.invoke(app, ["compare", str(folder), "--reach", "0.1", "--episodes", "1-5"])
+    assert refused.exit_code != 0 and "--reach counts from the first episode" in refused.output
