@@ -26,7 +26,10 @@ ALL_ACTION_BOUNDS = stages.ACTION_BOUNDS | stages.SKILL_ACTION_BOUNDS
 
 
 def check_action(stage: str, action) -> np.ndarray:
-    """``action`` as a vector within the bounds of ``stage``, or a clear TddpError."""
+    """``action`` as a vector within the bounds of ``stage``, or a clear TddpError.
+
+    A value past a bound by no more than rounding (`stages.within_bounds`) is taken as
+    the bound."""
     names, bounds = ALL_ACTION_NAMES[stage], ALL_ACTION_BOUNDS[stage]
     vector = np.asarray(action, float).reshape(-1)
     if vector.shape != (len(names),):
@@ -34,13 +37,16 @@ def check_action(stage: str, action) -> np.ndarray:
             f"pouring: the action at stage {stage!r} needs {len(names)} "
             f"value(s) ({', '.join(names)}), got shape {np.shape(action)}"
         )
+    inside = []
     for name, value, (low, high) in zip(names, vector, bounds, strict=True):
-        if not (low <= value <= high):  # also rejects NaN
+        bounded = stages.within_bounds(value, low, high)
+        if bounded is None:
             raise tddp.TddpError(
                 f"pouring: action {stage}.{name} = {value:g} is outside its "
                 f"bounds [{low:g}, {high:g}]"
             )
-    return vector
+        inside.append(bounded)
+    return np.array(inside)
 
 
 @tddp.environment("pouring")

@@ -18,16 +18,18 @@ from tddp_pouring import scene, stages
 
 
 def _bounded(name: str, value: float) -> float:
-    """``value`` of the skill parameter ``name`` inside its bounds, or a clear ValueError."""
+    """``value`` of the skill parameter ``name`` inside its bounds (a value past one by
+    no more than rounding taken as the bound, `stages.within_bounds`), or a clear
+    ValueError."""
     for skill, names in stages.SKILL_ACTION_NAMES.items():
         if name in names:
             low, high = stages.SKILL_ACTION_BOUNDS[skill][names.index(name)]
-    value = float(value)
-    if not (low <= value <= high):  # also rejects NaN
+    bounded = stages.within_bounds(value, low, high)
+    if bounded is None:
         raise ValueError(
-            f"skill parameter {name} = {value:g} is outside its bounds [{low:g}, {high:g}]"
+            f"skill parameter {name} = {float(value):g} is outside its bounds [{low:g}, {high:g}]"
         )
-    return value
+    return bounded
 
 
 class FlowControl:

@@ -52,6 +52,23 @@ STAGE_DIMS: dict[str, dict[str, tuple[str, ...]]] = {
 }
 STAGES = STAGE_DIMS["st5"]
 ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x", "pour_z")}
+# Task files write bounds rounded (pi/2 as 1.5708, 4e-6 past the true bound), and a
+# planner keeps each action inside the task's bounds, at them when the optimum is there.
+# An action this close past a bound (a fraction of the range) is rounding, taken as the
+# bound; anything further out is refused.
+BOUND_TOLERANCE = 1e-4
+
+
+def within_bounds(value: float, low: float, high: float) -> float | None:
+    """``value`` clipped to [``low``, ``high``] when it lies inside or within
+    `BOUND_TOLERANCE` of the range past a bound; None when it is further out or NaN."""
+    slack = BOUND_TOLERANCE * (high - low)
+    value = float(value)
+    if not (low - slack <= value <= high + slack):  # also rejects NaN
+        return None
+    return min(max(value, low), high)
+
+
 # The skills' parameters, ranges of the authors' later script: tipping steps per tick
 # (rad; sm1's 0.7 and 0.2 dtheta_max are 0.014 and 0.004) and shake_A's speed (m/s) and
 # axis (amplitude m, direction rad from vertical: offset (A sin phi, A cos phi) in x, z).
