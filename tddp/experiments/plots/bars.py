@@ -48,9 +48,10 @@ def bars_figure(experiment, results) -> plt.Figure:
         axis.set_ylabel(label)
         axis.grid(axis="y", alpha=0.3)
         axis.legend(fontsize="small")
-    trials = max(r["trial"] for r in results) + 1
-    axes[0].set_title(f"(a) reward — mean, min and max over {trials} trials")
-    axes[1].set_title("(b) planning time — mean, min and max")
+    trials = len({r["trial"] for r in results})
+    over = f"over the test episodes of {trials} trial{'s' if trials != 1 else ''}"
+    axes[0].set_title(f"(a) reward per episode — mean, min and max {over}")
+    axes[1].set_title(f"(b) planning time per episode — mean, min and max {over}")
     figure.suptitle(experiment["name"])
     figure.tight_layout()
     return figure
