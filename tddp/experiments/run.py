@@ -41,7 +41,7 @@ from tddp.experiments.items import ModelSetItem, TrialItem, plan_items
 from tddp.experiments.revisions import MIXED_FLAG, describe, revision_mix
 from tddp.experiments.summary import trial_score, write_summary
 from tddp.experiments.trials import RESULT, model_set_complete, run_work, versions, write_json
-from tddp.reporting import TrialProgress, mode_of
+from tddp.reporting import SCORE_MEANING, TrialProgress, mode_of
 
 
 def git_revision() -> str | None:
@@ -242,6 +242,8 @@ def run_experiment(
                 len(trial_items), len(done), mode_of(progress), trial_score, results
             )
             with bar:
+                meaning = SCORE_MEANING[experiment.spec.kind]
+                bar.note(f"{meaning}; each finished trial's line shows its score")
                 if models_todo:
                     bar.note(
                         f"learning {len(models_todo)} random-action model database(s), "

@@ -136,6 +136,20 @@ def test_experiment_ends_with_mean_and_se_per_condition_and_warns_below_3_trials
     assert "fewer than 3 the conditions cannot be compared" in done.stderr
 
 
+def test_experiment_progress_defines_the_score_before_its_first_trial_line(tmp_path):
+    path = tmp_path / "exp.yaml"
+    path.write_text(EXPERIMENT.format(trials=1, task=LEARN))
+    done = runner.invoke(
+        app, ["experiment", str(path), "--out", str(tmp_path / "out"), "--no-plot"]
+    )
+    assert done.exit_code == 0, done.output
+    meaning = "score = a trial's mean total reward over its last 10 episodes"
+    first_trial = done.stderr.index("trial 1/2: ")
+    assert " score " in done.stderr[first_trial:]
+    assert 0 <= done.stderr.find(meaning) < first_trial, done.stderr
+    assert done.stderr.count(meaning) == 1
+
+
 def test_export_leaves_no_wal_files(tmp_path):
     db = tmp_path / "run.sqlite"
     tddp.learn(tddp.load_task(LEARN), 2, db, progress=False)

@@ -107,5 +107,6 @@ def test_suite_run_shorter_than_the_window_labels_what_each_mean_covers(tmp_path
         assert result.exit_code == 0, result.output
         assert "first 3 mean" in result.output and "last 3 mean" in result.output
         assert "first 10" not in result.output
+        assert "total reward per episode: higher is better" in result.output
     finally:
         suites._suites.pop("tiny-window", None)

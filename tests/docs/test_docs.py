@@ -54,3 +54,26 @@ def test_architecture_page_is_linked_and_names_every_layer():
     for layer in layers[0]["layers"]:
         for module in layer.split("|"):
             assert f"`{module.strip()}`" in page, f"docs/architecture.md misses {module}"
+
+
+def test_planning_page_shows_todays_plan_json(monkeypatch):
+    import json
+
+    from typer.testing import CliRunner
+
+    from tddp.cli import app
+
+    page = (DOCS / "planning.md").read_text()
+    command = "tddp plan examples/tutorial-1/slide.yaml --stage start --state '{\"x\": 0.6}'"
+    assert f"`{command}`" in page
+    (shown,) = (json.loads(block) for block in blocks(DOCS / "planning.md", "json"))
+    monkeypatch.chdir(ROOT)
+    done = CliRunner().invoke(
+        app, ["plan", "examples/tutorial-1/slide.yaml", "--stage", "start",
+              "--state", '{"x": 0.6}'],
+    )  # fmt: skip
+    assert done.exit_code == 0, done.output
+    today = json.loads(done.stdout)
+    assert list(today) == list(shown)
+    assert shown.pop("seconds") >= 0 and today.pop("seconds") >= 0  # varies run to run
+    assert today == shown

@@ -72,3 +72,18 @@ def test_environment_options_override_the_task():
     obs, _ = env.reset(seed=0)
     assert np.isclose(obs["x0"][0], 0.6, atol=1e-6)
     env.close()
+
+
+def test_the_module_form_of_the_id_registers_the_suite_in_a_fresh_process():
+    # Gymnasium 1.x loads no plugin entry points: the id names the module to import.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, gymnasium; assert 'tddp_pouring' not in sys.modules; "
+        "env = gymnasium.make('tddp_pouring:tddp_pouring/St5-v0'); "
+        "print(env.spec.id, env.unwrapped.action_stages)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["tddp_pouring/St5-v0", "['x0',", "'x1']"]
