@@ -63,12 +63,18 @@ def plan_problem(problem: Problem, planner, database: Database | None, rng) -> P
         value = problem.evaluate(np.zeros((1, 0)), gradient=False).value[0]
         return problem.to_plan(np.zeros(0), value)
     if not problem.ready and not getattr(planner, "model_free", False):
+        waiting = problem.unready()
+        what = (
+            f"the learned model of {waiting[0]}"
+            if len(waiting) == 1
+            else f"the learned models of {', '.join(waiting[:-1])} and {waiting[-1]}"
+        )
         return problem.to_plan(
             problem.random(rng, 1)[0],
             np.nan,
             random=True,
-            fallback=f"the learned model of {', '.join(problem.unready())} cannot predict "
-            "yet (too few samples); the actions are uniform random within their bounds",
+            fallback=f"{what} cannot predict yet (too few samples); the actions are uniform "
+            "random within their bounds",
         )
     task = problem.task
     stage = problem.stage

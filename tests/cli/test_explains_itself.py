@@ -51,7 +51,7 @@ def test_plan_json_says_why_it_fell_back_to_random():
     plan = json.loads(cold.stdout)
     assert plan["produced_by"] == "random" and plan["fallback"]["from"] == "random"
     reason = plan["fallback"]["reason"]
-    assert "start->middle" in reason and "cannot predict" in reason
+    assert reason.startswith("the learned models of start->middle and middle->end cannot predict")
     assert "planner" not in plan and "random_fallback" not in plan  # one way to say it
 
 
@@ -65,6 +65,15 @@ def test_plan_json_names_the_planner_it_fell_back_from(tmp_path):
     )
     assert cold["produced_by"] == "random" and cold["fallback"]["from"] == "gd"
     assert cold["value"] is None
+
+
+def test_plan_json_names_every_model_that_cannot_predict_yet():
+    st5 = ROOT / "tasks" / "pouring" / "st5.yaml"
+    state = '{"rcv_x": 0.7, "rcv_y": 0.0}'
+    cold = json.loads(runner.invoke(app, ["plan", str(st5), "-s", "x0", "--state", state]).stdout)
+    assert cold["fallback"]["reason"].startswith(
+        "the learned models of x0->x1, x1->x2, x2->x3 and x3->x4 cannot predict yet"
+    )
 
 
 def test_plan_json_of_an_empty_plan_names_no_planner():
