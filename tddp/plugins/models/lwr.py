@@ -181,7 +181,6 @@ class LWRModel(Model):
 
         A sample with a NaN or inf is refused with ``TddpError`` and nothing is added.
         """
-        announce_compilation("the lwr model")
         what = f"lwr update{self._where()}"
         x, y = learned.sample_batch(inputs, outputs, what)
         if self.input_dim is None:
@@ -341,6 +340,9 @@ class LWRModel(Model):
         count = self._count
         if self._derived == count:
             return
+        # The first derived quantities and predictions call the compiled kernels: the
+        # note comes just before the pause of their compilation, not at the first update.
+        announce_compilation("the lwr model")
         old = self._derived
         x = self._inputs[:count]
         if old == 0:
