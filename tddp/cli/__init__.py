@@ -21,7 +21,7 @@ import sys
 import typer
 
 from tddp.cli import database, experiments, project, suite, tasks
-from tddp.cli.common import errors, metavar
+from tddp.cli.common import command_logging, errors, metavar
 
 
 def _version(show: bool) -> None:
@@ -41,11 +41,13 @@ app = typer.Typer(
 
 @app.callback()
 def _root(
+    ctx: typer.Context,
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
 ) -> None:
     """Plan and learn through temporally decomposed dynamics."""
+    command_logging(ctx)
 
 
 app.command()(tasks.validate)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import json
+import logging
 import math
 import re
 import sys
@@ -170,3 +171,33 @@ def episode_rewards(path: Path) -> tuple[list[float], int]:
         rows = database.episodes()
     rewards = [r.total_reward for r in rows if r.status == "done" and r.total_reward is not None]
     return rewards, sum(r.status == "failed" for r in rows)
+
+
+class _WarningLines(logging.Handler):
+    """The library's log records as the command line's own ``warning: ...`` lines.
+
+    Written to the ``sys.stderr`` of the moment, so that output captured per command
+    (tests, callers redirecting stderr) gets its own lines.
+    """
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"{record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
+def command_logging(ctx: typer.Context) -> None:
+    """While a command runs, tddp's log records are plain ``warning: ...`` lines.
+
+    They do not reach the root logger: a dependency that configures it (absl, imported
+    by dm_control, does) would print them a second time as ``WARNING:tddp.learn:...``.
+    The logger is restored when the command ends.
+    """
+    logger = logging.getLogger("tddp")
+    handler, propagate = _WarningLines(logging.WARNING), logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+
+    def restore() -> None:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+    ctx.call_on_close(restore)

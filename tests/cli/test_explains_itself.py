@@ -103,6 +103,27 @@ def test_learn_on_a_full_database_says_so(tmp_path, caplog):
     assert "note" not in repr(more) and len(more.episodes) == 1
 
 
+def test_learn_on_a_full_database_warns_in_the_command_lines_words(tmp_path):
+    # A dependency may configure the root logger (absl, imported with the pouring
+    # plugin, does): the warning is still one plain line, not also WARNING:tddp.learn:...
+    import io
+
+    root, seen = logging.getLogger(), io.StringIO()
+    handler = logging.StreamHandler(seen)
+    handler.setFormatter(logging.Formatter("%(levelname)s:%(name)s:%(message)s"))
+    root.addHandler(handler)
+    try:
+        args = ["learn", str(LEARN), "-n", "2", "--db", str(tmp_path / "a.sqlite"), "-q"]
+        assert runner.invoke(app, args).exit_code == 0
+        again = runner.invoke(app, args)
+    finally:
+        root.removeHandler(handler)
+    assert again.exit_code == 0, again.output
+    assert "warning: nothing to run: " in again.stderr and "ask for more episodes" in again.stderr
+    assert "WARNING" not in again.stderr and not seen.getvalue()
+    assert logging.getLogger("tddp").propagate and not logging.getLogger("tddp").handlers
+
+
 def test_resuming_with_another_seed_is_refused_with_how_to_start_afresh(tmp_path):
     db = tmp_path / "run.sqlite"
     tddp.learn(tddp.load_task(LEARN), 2, db, seed=1, progress=False)
