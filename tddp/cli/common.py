@@ -18,6 +18,7 @@ from pathlib import Path
 
 import typer
 import typer.core
+import typer.rich_utils
 from rich.console import Console
 
 from tddp.core import registry
@@ -58,6 +59,21 @@ def _usage_name(self) -> str:
 
 
 typer.core.TyperArgument._usage_display_name = _usage_name
+
+
+def _paragraphs(paragraphs: list[str], markup_mode) -> str:
+    """A help text's paragraphs after the first, each as one line for rich to wrap.
+
+    typer >= 0.2x keeps a docstring's line breaks there, so a paragraph wrapped at the
+    source's width is broken again at the terminal's, mid-sentence. A paragraph that
+    starts with ``\b`` keeps its lines (click's mark for preformatted text).
+    """
+    return "\n\n".join(
+        text if text.startswith("\b") else " ".join(text.split()) for text in paragraphs
+    )
+
+
+typer.rich_utils._fix_linebreaks = _paragraphs
 
 
 def command_app(**options) -> typer.Typer:

@@ -38,6 +38,39 @@ def test_every_help_has_cli_types_and_an_example(words):
     assert f"Example: tddp {' '.join(words)}" in shown.output
 
 
+def _help_paragraphs(words):
+    import inspect
+
+    command = typer.main.get_command(app)
+    for word in words:
+        command = command.commands[word]
+    return [" ".join(p.split()) for p in inspect.cleandoc(command.help).split("\n\n")]
+
+
+@pytest.mark.parametrize("words", list(_commands()), ids=" ".join)
+def test_every_help_paragraph_is_wrapped_by_the_terminal_not_the_source(words):
+    shown = runner.invoke(app, [*words, "--help"], env={"COLUMNS": "2000"})
+    lines = [" ".join(line.split()) for line in shown.output.splitlines()]
+    for paragraph in _help_paragraphs(words):
+        assert any(paragraph in line for line in lines), (paragraph, shown.output)
+
+
+def test_a_help_paragraph_wrapped_in_the_source_reads_as_one():
+    demo = tddp.command_app()
+
+    @demo.command()
+    def wrapped():
+        """First line.
+
+        A paragraph the source wraps
+        at its own width, mid-sentence.
+        """
+
+    shown = runner.invoke(demo, ["--help"], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
+    assert "A paragraph the source wraps at its own width, mid-sentence." in shown.output
+
+
 def test_version():
     shown = runner.invoke(app, ["--version"])
     assert shown.exit_code == 0 and shown.stdout.strip() == f"tddp {tddp.__version__}"

@@ -146,3 +146,16 @@ def test_conflicting_options_are_refused(tmp_path, capsys):
     assert "--seed: the episode comes from --db" in capsys.readouterr().err
     assert main(["--episode", "2"]) == 1
     assert "--episode needs --db" in capsys.readouterr().err
+
+
+def test_help_paragraphs_are_wrapped_by_the_terminal(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "300")
+    assert main(["--help"]) == 0
+    lines = [" ".join(line.split()) for line in capsys.readouterr().out.splitlines()]
+    paragraph = (
+        "The episode is --seed with --h-g, --pour-x and --pour-z, or one of an episode "
+        "database (--db); its scene (material, receiver and the receiver's start ranges) is "
+        "the task's (--task, or the bundled variant that wrote the database); --material "
+        "and --receiver override it."
+    )
+    assert paragraph in lines
