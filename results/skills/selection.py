@@ -169,7 +169,18 @@ def main(argv: list[str] | None = None) -> None:
     revision = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
     ).stdout.strip()
+    per_trial = {
+        trial: {
+            "shake_share_last_50": float(np.mean([c == SKILL for c in row[-50:] if c is not None])),
+            "last_switch": max(
+                (i + 1 for i in range(1, length) if row[i] is not None and row[i] != row[i - 1]),
+                default=None,
+            ),
+        }
+        for trial, row in zip(trials, choices, strict=True)
+    }
     report = {
+        "per_trial": per_trial,
         "command": " ".join([Path(sys.argv[0]).name, *(argv or sys.argv[1:])]),
         "revision": revision,
         "folder": str(args.folder),
@@ -188,6 +199,11 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"  episodes {w['first']:3d}-{w['last']:3d}: {w['chosen']:3d}/{w['selections']:3d}"
             f" = {w['share']:.2f} [{w['low']:.2f}, {w['high']:.2f}]"
+        )
+    for trial, stats in per_trial.items():
+        print(
+            f"  trial {trial}: {SKILL} in {100 * stats['shake_share_last_50']:.0f} % of the last 50"
+            f" episodes; the selection last changed at episode {stats['last_switch']}"
         )
     for name, stats in report["reward_by_skill_last_50"].items():
         print(f"  last 50 episodes, {name}: {stats['episodes']} episodes, mean reward "
