@@ -1,0 +1,189 @@
+"""C. The synthetic chain of ``bench/plan.py`` with heavy-tailed outliers in one process.
+
+The chain, its true functions, its task (``task_spec``), its random training episodes and
+its planner conditions are ``bench/plan.py``'s own (imported from there). Each seed
+learns its own models from its own random episodes (``--separate-models`` there: seed
+s learns from the episodes of generator seed s + 1). The outliers: in a random
+``--fraction`` of the training episodes, x1→x2's training *outputs* are shifted by
+``--factor`` times the outputs' SD in every dimension, random signs
+(``measures.outliers``), as the pushed episodes put x2 far away on pouring. The other
+processes, the database's rewards and its x2 states are those of the true chain; only
+x1→x2's samples are corrupted.
+
+For every seed and model size, Grad/Full and Grad/NoLWRex plan from the chain's start
+with and without the outliers (the same episodes, the same planner seed), and each plan
+is scored on the true functions. Reported: NoLWRex − Full in true J, paired over seeds
+[bootstrap 95 %], with and without the outliers, and the difference of the two
+(the outliers' effect on the gap).
+
+    python results/why-lwrex/chain_outliers.py            # 60 seeds, 90 and 30 episodes (~5 min)
+    python results/why-lwrex/chain_outliers.py --quick    # 6 seeds: chain-outliers-quick.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import measures
+import numpy as np
+
+import tddp
+from tddp.experiments.statistics import paired_difference
+
+HERE = Path(__file__).resolve().parent
+BENCH = HERE.parents[1] / "bench"
+CONDITIONS = ("Grad/Full", "Grad/NoLWRex")
+VARIANTS = ("clean", "outliers")
+
+
+def bench_plan():
+    """``bench/plan.py`` as a module (its chain, task and conditions)."""
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    spec = importlib.util.spec_from_file_location("bench_plan", BENCH / "plan.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+plan = bench_plan()
+
+
+def revision() -> str:
+    return subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
+    ).stdout.strip()
+
+
+def learned(samples: int, expectation: bool, seed: int, fraction: float, factor: float):
+    """``bench/plan.py``'s ``learned_task`` (same draws for the same seed), with x1→x2's
+    training outputs of a ``fraction`` of the episodes made outliers. Returns (task,
+    database, rows made outliers)."""
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(0, 1, (samples, 2))
+    a0 = rng.uniform(0, 1, (samples, 1))
+    a1 = np.stack([rng.uniform(-1, 1, samples), rng.uniform(0, 1, samples)], 1)
+    xs = plan.true_rollout(x0, a0, a1)
+    xs = [xs[0]] + [x + rng.normal(0, 0.005, x.shape) for x in xs[1:]]  # sensor noise
+    task = tddp.load_task(plan.task_spec(expectation))
+    inputs = [np.hstack([xs[0], a0]), np.hstack([xs[1], a1]), xs[2], xs[3]]
+    outputs = list(xs[1:])
+    corrupt = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
+    outputs[1], rows = measures.outliers(outputs[1], fraction, factor, corrupt)
+    for process, x_in, x_out in zip(task.graph.processes, inputs, outputs, strict=True):
+        process.model.update(x_in, x_out)
+    database = plan.Episodes(xs, {"x0": a0, "x1": a1}, plan.true_reward(xs[2], xs[4]))
+    return task, database, rows
+
+
+def run(seeds: int, sizes: list[int], fraction: float, factor: float) -> dict:
+    block = {"plugin": "gd"}
+    out = {}
+    for samples in sizes:
+        raw = {f"{c} {v}": {"true_j": [], "predicted_j": []} for c in CONDITIONS for v in VARIANTS}
+        for seed in range(seeds):
+            for variant in VARIANTS:
+                share = fraction if variant == "outliers" else 0.0
+                for condition in CONDITIONS:
+                    expectation = condition == "Grad/Full"
+                    task, database, _ = learned(samples, expectation, seed + 1, share, factor)
+                    planner = task.planner(block)
+                    result = task.plan(
+                        "x0", plan.START, database=database, seed=seed, planner=planner
+                    )
+                    entry = raw[f"{condition} {variant}"]
+                    entry["true_j"].append(float(plan.true_j(plan.START, result.vector)[0]))
+                    entry["predicted_j"].append(float(result.value))
+            print(f"  {samples} episodes, seed {seed} done", file=sys.stderr, flush=True)
+        summary = {}
+        for variant in VARIANTS:
+            full = np.array(raw[f"Grad/Full {variant}"]["true_j"])
+            nolwrex = np.array(raw[f"Grad/NoLWRex {variant}"]["true_j"])
+            summary[f"NoLWRex - Full, {variant}"] = described(paired_difference(nolwrex, full))
+            for condition in CONDITIONS:
+                entry = raw[f"{condition} {variant}"]
+                bias = np.array(entry["predicted_j"]) - np.array(entry["true_j"])
+                summary[f"{condition} {variant}"] = {
+                    "true_j": float(np.mean(entry["true_j"])),
+                    "predicted_minus_true": described(paired_difference(bias, np.zeros(seeds))),
+                }
+        gap = {
+            v: np.array(raw[f"Grad/NoLWRex {v}"]["true_j"])
+            - np.array(raw[f"Grad/Full {v}"]["true_j"])
+            for v in VARIANTS
+        }
+        summary["(NoLWRex - Full) with outliers - without"] = described(
+            paired_difference(gap["outliers"], gap["clean"])
+        )
+        out[str(samples)] = {"runs": raw, "summary": summary}
+    return out
+
+
+def described(d) -> dict:
+    return {
+        "mean": d.mean,
+        "low": d.low,
+        "high": d.high,
+        "wins": d.wins,
+        "losses": d.losses,
+        "ties": d.ties,
+        "n": d.count,
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="6 seeds")
+    parser.add_argument("--seeds", type=int, default=60)
+    parser.add_argument("--samples", type=int, nargs="+", default=[90, 30])
+    parser.add_argument("--fraction", type=float, default=0.07)
+    parser.add_argument("--factor", type=float, default=20.0)
+    args = parser.parse_args(argv)
+    began = time.perf_counter()
+    seeds = 6 if args.quick else args.seeds
+    results = run(seeds, args.samples, args.fraction, args.factor)
+    out = {
+        "revision": revision(),
+        "command": " ".join(["python", *sys.argv]),
+        "seeds": seeds,
+        "fraction": args.fraction,
+        "factor": args.factor,
+        "results": results,
+        "seconds": time.perf_counter() - began,
+    }
+    suffix = "-quick" if args.quick else ""
+    tag = (
+        ""
+        if (args.fraction, args.factor) == (0.07, 20.0)
+        else f"-f{args.fraction:g}-x{args.factor:g}"
+    )
+    path = HERE / f"chain-outliers{tag}{suffix}.json"
+    path.write_text(json.dumps(out, indent=1))
+    for samples, block in results.items():
+        print(
+            f"{samples} episodes, {seeds} seeds, outliers {args.fraction:g} × {args.factor:g} SD:"
+        )
+        for name, value in block["summary"].items():
+            if "mean" in value:
+                print(
+                    f"  {name}: {value['mean']:+.4f} [{value['low']:+.4f}, "
+                    f"{value['high']:+.4f}] {value['wins']}/{value['losses']}"
+                )
+            else:
+                p = value["predicted_minus_true"]
+                print(
+                    f"  {name}: true J {value['true_j']:.4f}, predicted − true "
+                    f"{p['mean']:+.4f} [{p['low']:+.4f}, {p['high']:+.4f}]"
+                )
+    print(f"wrote {path} ({out['seconds']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

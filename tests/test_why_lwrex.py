@@ -1,0 +1,127 @@
+"""The pure functions behind results/why-lwrex: pushes, kernel weights, outliers."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).parents[1] / "results"
+
+
+def load(folder: str, name: str, neighbours: bool = True):
+    """A module of results/<folder>; with ``neighbours`` the folder goes on sys.path, as
+    its modules import each other by their bare names (why-lwrex's ``measures`` must
+    then be the one found, so why-st5's is loaded without it)."""
+    where = ROOT / folder
+    if neighbours and str(where) not in sys.path:
+        sys.path.insert(0, str(where))
+    spec = importlib.util.spec_from_file_location(f"{folder}_{name}", where / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+measures = load("why-lwrex", "measures")
+
+
+def test_pushed_is_why_st5s_definition():
+    st5 = load("why-st5", "measures", neighbours=False)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        moved = rng.uniform(0, 0.03)
+        angle = rng.uniform(0, 2 * math.pi)
+        x2 = [
+            math.atan(moved * math.cos(angle)),
+            math.atan(moved * math.sin(angle)),
+            0.0,
+            -0.2,
+            0.3,
+        ]
+        assert measures.displacement(x2) == pytest.approx(moved)
+        assert measures.pushed(x2) == (st5.displacement(x2) > st5.PUSH_LIMIT)
+    assert not measures.pushed([math.atan(0.009), 0.0, 0, 0, 0])
+    assert measures.pushed([math.atan(0.011), 0.0, 0, 0, 0])
+    with pytest.raises(ValueError, match="state vector"):
+        measures.displacement([0.1])
+
+
+def test_kernel_weights_follow_the_widened_gaussian():
+    samples = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+    width_sq = np.array([0.5, 0.5, 2.0])
+    query = np.array([0.0, 0.0])
+    off = measures.kernel_weights(query, np.zeros(2), samples, width_sq)
+    assert off == pytest.approx([1.0, math.exp(-0.5 * 1 / 0.5), math.exp(-0.5 * 4 / 2.0)])
+    # the expectation improvement: c_k² + σ_d² per dimension
+    on = measures.kernel_weights(query, np.array([0.5, 1.0]), samples, width_sq)
+    assert on == pytest.approx([1.0, math.exp(-0.5 * 1 / 1.0), math.exp(-0.5 * 4 / 3.0)])
+    # widening flattens the weights: more effective samples
+    assert measures.effective_samples(on) > measures.effective_samples(off)
+    with pytest.raises(ValueError, match="widths > 0"):
+        measures.kernel_weights(query, np.zeros(2), samples, np.zeros(3))
+
+
+def test_effective_samples_share_and_widening():
+    assert measures.effective_samples([1, 1, 1, 1]) == pytest.approx(4.0)
+    assert measures.effective_samples([1, 0, 0]) == pytest.approx(1.0)
+    assert measures.share([1.0, 3.0], [False, True]) == pytest.approx(0.75)
+    # σ² = (0.2, 0) against c² = 0.1 and 0.4, weighed 3:1: 0.2 · (3/0.1 + 1/0.4) / 4
+    widening = measures.widening([0.2, 0.0], [0.1, 0.4], [3.0, 1.0])
+    assert widening == pytest.approx([0.2 * (30 + 2.5) / 4, 0.0])
+    with pytest.raises(ValueError):
+        measures.effective_samples([0.0, 0.0])
+
+
+def test_quartiles_and_per_trial_means():
+    q = measures.quartiles([1.0, 2.0, 3.0, 4.0, np.nan])
+    assert (q["median"], q["q25"], q["q75"], q["n"]) == (2.5, 1.75, 3.25, 4)
+    rows = [{"t": 1, "v": 1.0}, {"t": 0, "v": 2.0}, {"t": 1, "v": 3.0}]
+    keys, means = measures.per_trial_means(rows, lambda r: r["t"], lambda r: r["v"])
+    assert keys == [0, 1] and means.tolist() == [2.0, 2.0]
+
+
+def test_outliers_move_the_chosen_rows_by_the_factor_times_the_sd():
+    rng = np.random.default_rng(0)
+    y = rng.normal(0, [1.0, 3.0], (100, 2))
+    out, rows = measures.outliers(y, 0.07, 20.0, np.random.default_rng(1))
+    assert rows.sum() == 7
+    np.testing.assert_array_equal(out[~rows], y[~rows])
+    shift = np.abs(out[rows] - y[rows]) / y.std(axis=0)
+    np.testing.assert_allclose(shift, 20.0)
+    same, none = measures.outliers(y, 0.0, 20.0, np.random.default_rng(1))
+    assert not none.any() and np.array_equal(same, y)
+    with pytest.raises(ValueError):
+        measures.outliers(y, 1.5, 20.0, rng)
+
+
+def test_without_pushes_drops_the_pushed_episodes_and_keeps_the_rest(tmp_path):
+    import tddp
+
+    filtered = load("why-lwrex", "filtered")
+    source = tmp_path / "models.sqlite"
+    moved = {0: 0.0, 1: 0.5, 2: 0.002}  # episode 1 pushed the receiver 0.5 m
+    with tddp.Database(source, task_name="st5", task_hash="h") as db:
+        for index, distance in moved.items():
+            episode = db.begin_episode(index, 100 + index)
+            db.record_observation(episode, "x1", [0.6, 0.0, 0.3], [0.4, 0.3])
+            x2 = [math.atan(distance), 0.0, 0.0, -0.2, 0.3]
+            db.record_observation(episode, "x2", x2, None, -(math.atan(distance) ** 2))
+            db.record_plan(episode, "x1", "random", float("nan"), 0.01, 1)
+            db.finish_episode(episode, "done", None, 0.1 * index)
+    target = tmp_path / "clean.sqlite"
+    assert filtered.without_pushes(source, target) == {"kept": [0, 2], "dropped": [1]}
+    assert filtered.pushed_indices(source) == [1]
+    with tddp.Database(target, readonly=True) as db, tddp.Database(source, readonly=True) as old:
+        rows = db.episodes()
+        assert [(r.index, r.seed, r.total_reward) for r in rows] == [(0, 100, 0.0), (2, 102, 0.2)]
+        x, y = db.samples(["x1"], "x2", ["x1"])
+        x_all, y_all = old.samples(["x1"], "x2", ["x1"])
+        np.testing.assert_array_equal(x, x_all[[0, 2]])
+        np.testing.assert_array_equal(y, y_all[[0, 2]])
+        assert len(db.plans(rows[0].id)) == 1
+    with pytest.raises(FileExistsError):
+        filtered.without_pushes(source, target)
