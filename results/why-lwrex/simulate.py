@@ -18,6 +18,7 @@ updating the models.
     python results/why-lwrex/simulate.py --quick          # trial 0, 2 test episodes per cell
     python results/why-lwrex/simulate.py --check 0        # re-run fig7's kept cells of trial 0
     python results/why-lwrex/simulate.py --trials 10      # the removed cells of trials 0-9
+    python results/why-lwrex/simulate.py --summary        # the 2 × 2 of simulated.json
 
 Results go to ``simulated.json`` (``simulated-quick.json``), rewritten after every
 trial; a trial already there is skipped. Each cell's test episodes are kept in
@@ -44,6 +45,7 @@ import numpy as np
 import tddp
 from tddp.core.learning import open_database, warm_start
 from tddp.core.runner import run_episodes
+from tddp.experiments.statistics import paired_difference, wilson
 
 HERE = Path(__file__).resolve().parent
 TESTS = 10
@@ -121,10 +123,80 @@ def keep(path: Path, cell: str, trial: int) -> None:
         shutil.copyfileobj(source, out)
 
 
+def summarise(out: dict) -> dict:
+    """The 2 × 2 over the trials done: per cell the mean score [bootstrap 95 % over
+    trials] and the failure rate [Wilson 95 %]; NoLWRex − Full with the pushed episodes
+    kept (fig7's own episodes of the same trials) and removed, and their difference,
+    paired over trials. A trial's score is its mean reward over its test episodes."""
+    trials = sorted(int(t) for t in out["trials"])
+    if not trials:
+        return {}
+    cells: dict[str, list[list[float]]] = {}
+    pushed: dict[str, int] = {}
+    for condition in filtered.CONDITIONS:
+        kept, removed = cell_name(condition, True), cell_name(condition, False)
+        cells[kept] = [
+            [e["reward"] for e in fig7_result(condition, t)["model_sets"]["Model-1"]["episodes"]]
+            for t in trials
+        ]
+        cells[removed] = [
+            [e["reward"] for e in out["trials"][str(t)]["cells"][removed]["episodes"]]
+            for t in trials
+        ]
+        pushed[removed] = sum(
+            e["pushed"] for t in trials for e in out["trials"][str(t)]["cells"][removed]["episodes"]
+        )
+        with tempfile.TemporaryDirectory() as scratch:
+            pushed[kept] = 0
+            for t in trials:
+                database = filtered.trial_database(condition, t, Path(scratch))
+                pushed[kept] += sum(1 for i in filtered.pushed_indices(database) if i < TESTS)
+    summary: dict = {"trials": trials, "cells": {}, "paired": {}}
+    for cell, rewards in cells.items():
+        scores = [float(np.mean(r)) for r in rewards]
+        flat = [x for r in rewards for x in r]
+        failures = sum(x < 0 for x in flat)
+        low, high = wilson(failures, len(flat))
+        d = paired_difference(scores, np.zeros(len(scores)))
+        summary["cells"][cell] = {
+            "score": {"mean": d.mean, "low": d.low, "high": d.high},
+            "scores": scores,
+            "failures": failures,
+            "episodes": len(flat),
+            "failure_rate": {"rate": failures / len(flat), "low": low, "high": high},
+            "pushed_test_episodes": pushed.get(cell),
+        }
+
+    def score(cell):
+        return np.array(summary["cells"][cell]["scores"])
+
+    gaps = {}
+    for label, kept in (("kept", True), ("removed", False)):
+        full, nolwrex = cell_name("Grad/Full", kept), cell_name("Grad/NoLWRex", kept)
+        gaps[label] = score(nolwrex) - score(full)
+        summary["paired"][f"NoLWRex - Full, pushes {label}"] = described(
+            paired_difference(score(nolwrex), score(full))
+        )
+    summary["paired"]["(NoLWRex - Full) removed - kept"] = described(
+        paired_difference(gaps["removed"], gaps["kept"])
+    )
+    for condition in filtered.CONDITIONS:
+        summary["paired"][f"{condition}: removed - kept"] = described(
+            paired_difference(score(cell_name(condition, False)), score(cell_name(condition, True)))
+        )
+    return summary
+
+
+def described(d) -> dict:
+    return {"mean": d.mean, "low": d.low, "high": d.high, "wins": d.wins, "losses": d.losses}
+
+
 def save(out: dict, path: Path, run: dict, began: float) -> None:
     """Write ``out`` (atomically) with this run's wall time and the total over runs."""
     run["seconds"] = time.perf_counter() - began
     out["revision"] = revision()
+    if path.name == "simulated.json":
+        out["summary"] = summarise(out)
     out["seconds"] = sum(r["seconds"] for r in out["runs"])
     partial = path.with_suffix(".partial")
     partial.write_text(json.dumps(out, indent=1))
@@ -143,7 +215,19 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--check", type=int, metavar="TRIAL", help="re-run fig7's kept cells of TRIAL"
     )
+    parser.add_argument(
+        "--summary", action="store_true", help="print the 2 × 2 of simulated.json and exit"
+    )
     args = parser.parse_args(argv)
+    if args.summary:  # (re)computed from the trials in simulated.json, and stored there
+        path = HERE / "simulated.json"
+        out = json.loads(path.read_text())
+        out["summary"] = summarise(out)
+        partial = path.with_suffix(".partial")
+        partial.write_text(json.dumps(out, indent=1))
+        partial.replace(path)
+        print(json.dumps(out["summary"]["paired"], indent=1))
+        return 0
     began = time.perf_counter()
     episodes = 2 if args.quick else TESTS
     if args.check is not None:
