@@ -125,3 +125,23 @@ def test_without_pushes_drops_the_pushed_episodes_and_keeps_the_rest(tmp_path):
         assert len(db.plans(rows[0].id)) == 1
     with pytest.raises(FileExistsError):
         filtered.without_pushes(source, target)
+
+
+@pytest.mark.parametrize("variance", [0.0, 0.02])
+def test_kernel_weights_are_the_lwr_models_own(variance):
+    """A weighted least-squares fit with ``kernel_weights`` (the model's own widths, a
+    negligible ridge) predicts what the lwr model predicts, improvement on (σ² > 0) and off."""
+    from tddp.plugins.models.lwr import LWRModel
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0, 1, (40, 2))
+    y = np.stack([np.sin(3 * x[:, 0]) + x[:, 1] ** 2, np.cos(2 * x[:, 1])], axis=1)
+    model = LWRModel(LWRModel.Config(ridge=1e-12, scaling="none"))
+    model.update(x, y)
+    query = np.array([0.4, 0.7])
+    cov = variance * np.eye(2)
+    mean, _, _ = model.predict(query[None], cov[None])
+    w = measures.kernel_weights(query, np.diag(cov), x, model.kernel_widths**2)
+    features = np.hstack([x, np.ones((len(x), 1))])
+    beta = np.linalg.solve(features.T @ (w[:, None] * features), features.T @ (w[:, None] * y))
+    np.testing.assert_allclose(mean[0], np.append(query, 1.0) @ beta, rtol=1e-6, atol=1e-9)
