@@ -26,7 +26,7 @@ def load(folder: str, name: str, neighbours: bool = True):
     return module
 
 
-measures = load("why-lwrex", "measures")
+measures = load("why-lwrex", "lwrex_measures")
 
 
 def test_pushed_is_why_st5s_definition():

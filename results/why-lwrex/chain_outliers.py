@@ -6,7 +6,7 @@ learns its own models from its own random episodes (``--separate-models`` there:
 s learns from the episodes of generator seed s + 1). The outliers: in a random
 ``--fraction`` of the training episodes, x1→x2's training *outputs* are shifted by
 ``--factor`` times the outputs' SD in every dimension, random signs
-(``measures.outliers``), as the pushed episodes put x2 far away on pouring. The other
+(``lwrex_measures.outliers``), as the pushed episodes put x2 far away on pouring. The other
 processes, the database's rewards and its x2 states are those of the true chain; only
 x1→x2's samples are corrupted.
 
@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-import measures
+import lwrex_measures as measures
 import numpy as np
 
 import tddp

@@ -168,8 +168,46 @@ def surface(data: dict) -> None:
     save(fig, "surface")
 
 
+def simulated(data: dict) -> None:
+    summary = data["summary"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for k, (ax, what) in enumerate(zip(axes, ("score", "failure_rate"), strict=True)):
+        for i, pushes in enumerate(("kept", "removed")):
+            for j, condition in enumerate(OWN):
+                cell = summary["cells"][f"{condition.replace('/', '-')}-{pushes}"]
+                value = cell[what]["mean"] if what == "score" else cell[what]["rate"]
+                low, high = cell[what]["low"], cell[what]["high"]
+                ax.errorbar(
+                    3 * i + j,
+                    value,
+                    yerr=[[value - low], [high - value]],
+                    fmt="o",
+                    color=COLOURS[condition],
+                    capsize=4,
+                    label=condition if i == 0 else None,
+                )
+        ax.set_xticks(
+            [0.5, 3.5], ["pushed episodes kept\n(fig7's episodes)", "pushed episodes removed"]
+        )
+        ax.axhline(0.0, color="grey", lw=0.8)
+        ax.set_ylabel(
+            "score: mean reward per trial (reward units)"
+            if k == 0
+            else "failure rate (reward < 0), Wilson 95 %"
+        )
+        ax.legend(fontsize=8)
+    n = len(summary["trials"])
+    fig.suptitle(f"B. Model-1 on the simulator, {n} trials × 10 test episodes per cell")
+    fig.tight_layout()
+    save(fig, "simulated")
+
+
 def main() -> int:
     made = []
+    path = HERE / "simulated.json"
+    if path.exists() and "summary" in json.loads(path.read_text()):
+        simulated(json.loads(path.read_text()))
+        made.append("simulated")
     if (HERE / "surface.json").exists():
         surface(json.loads((HERE / "surface.json").read_text()))
         made.append("surface")

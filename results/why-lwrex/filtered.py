@@ -6,7 +6,7 @@ own databases (``trials/<condition>/K/db.sqlite.gz``: the test episodes, with th
 states, the actions the planner chose and the states and rewards that followed).
 
 ``without_pushes`` writes a copy of a model database that leaves out every episode whose
-receiver was pushed (``measures.pushed``: moved > 1 cm by x2), through ``tddp.Database``'s
+receiver was pushed (``lwrex_measures.pushed``: moved > 1 cm by x2), through ``tddp.Database``'s
 own reads and writes, so that ``tddp`` loads it as it loads any database. Episode indices,
 seeds, states, actions, rewards and plans are kept as they were.
 
@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-import measures
+import lwrex_measures as measures
 
 import tddp
 

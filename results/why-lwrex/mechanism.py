@@ -7,7 +7,7 @@ task, then ``warm_start``), in four variants:
 * ``full``: the LWR expectation improvement on (Grad/Full's models);
 * ``nolwrex``: off (Grad/NoLWRex's models, ``expectation: false``);
 * ``full_clean``, ``nolwrex_clean``: the same, trained on the model database without
-  its pushed episodes (receiver moved > 1 cm by x2, ``measures.pushed``; every process
+  its pushed episodes (receiver moved > 1 cm by x2, ``lwrex_measures.pushed``; every process
   loses those episodes, ``filtered.without_pushes``).
 
 For every test episode of Grad/Full and Grad/NoLWRex (10 per trial and model set, the
@@ -19,7 +19,7 @@ planner chose pour_x, pour_z there). Recorded per episode and variant:
   really obtained;
 * per learned process fed by an uncertain input (x2→x3, x3→x4): the input variances
   in the model's scaled units, their size relative to the kernel widths
-  (``measures.widening``: σ_d²/c_k² averaged over the kernels with their weights), the
+  (``lwrex_measures.widening``: σ_d²/c_k² averaged over the kernels with their weights), the
   kernels' effective sample size with the improvement off and on, and the weight share
   of the pushed training episodes.
 
@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 import filtered
-import measures
+import lwrex_measures as measures
 import numpy as np
 
 import tddp

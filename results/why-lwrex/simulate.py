@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import filtered
-import measures
+import lwrex_measures as measures
 import numpy as np
 
 import tddp
