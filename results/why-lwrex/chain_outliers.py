@@ -12,9 +12,10 @@ x1→x2's samples are corrupted.
 
 For every seed and model size, Grad/Full and Grad/NoLWRex plan from the chain's start
 with and without the outliers (the same episodes, the same planner seed), and each plan
-is scored on the true functions. Reported: NoLWRex − Full in true J, paired over seeds
-[bootstrap 95 %], with and without the outliers, and the difference of the two
-(the outliers' effect on the gap).
+is scored on the true functions. At each plan's actions the input Σ of x2→x3 and x3→x4
+is set against their kernel widths, as ``mechanism.py`` does on pouring. Reported:
+NoLWRex − Full in true J, paired over seeds [bootstrap 95 %], with and without the
+outliers, and the difference of the two (the outliers' effect on the gap).
 
     python results/why-lwrex/chain_outliers.py            # 60 seeds, 90 and 30 episodes (~5 min)
     python results/why-lwrex/chain_outliers.py --quick    # 6 seeds: chain-outliers-quick.json
@@ -82,6 +83,32 @@ def learned(samples: int, expectation: bool, seed: int, fraction: float, factor:
     return task, database, rows
 
 
+def kernels(task, actions) -> dict:
+    """At the plan's actions, from the chain's start: per process fed by an uncertain
+    stage (x2→x3, x3→x4), the largest widening σ_d²/c_k² and the kernels' effective
+    sample size with the improvement off and on (as ``mechanism.kernels_at``)."""
+    evaluation = task.evaluate("x0", plan.START, actions)
+    out = {}
+    for process in task.graph.processes:
+        (source,) = process.inputs
+        if source not in ("x2", "x3"):
+            continue
+        model = process.model
+        inputs, _ = model.samples
+        scale, width_sq = model.input_scale, model.kernel_widths**2
+        mean, cov = evaluation.beliefs[source]
+        variance = np.diagonal(cov) / scale**2
+        query, xi = mean / scale, inputs / scale
+        off = measures.kernel_weights(query, np.zeros_like(variance), xi, width_sq)
+        on = measures.kernel_weights(query, variance, xi, width_sq)
+        out[source] = {
+            "widening_max": float(measures.widening(variance, width_sq, off).max()),
+            "n_eff_off": measures.effective_samples(off),
+            "n_eff_on": measures.effective_samples(on),
+        }
+    return out
+
+
 def run(seeds: int, sizes: list[int], fraction: float, factor: float) -> dict:
     block = {"plugin": "gd"}
     out = {}
@@ -100,6 +127,7 @@ def run(seeds: int, sizes: list[int], fraction: float, factor: float) -> dict:
                     entry = raw[f"{condition} {variant}"]
                     entry["true_j"].append(float(plan.true_j(plan.START, result.vector)[0]))
                     entry["predicted_j"].append(float(result.value))
+                    entry.setdefault("kernels", []).append(kernels(task, result.actions))
             print(f"  {samples} episodes, seed {seed} done", file=sys.stderr, flush=True)
         summary = {}
         for variant in VARIANTS:
@@ -111,6 +139,13 @@ def run(seeds: int, sizes: list[int], fraction: float, factor: float) -> dict:
                 bias = np.array(entry["predicted_j"]) - np.array(entry["true_j"])
                 summary[f"{condition} {variant}"] = {
                     "true_j": float(np.mean(entry["true_j"])),
+                    "kernels": {
+                        stage: {
+                            name: measures.quartiles([k[stage][name] for k in entry["kernels"]])
+                            for name in ("widening_max", "n_eff_off", "n_eff_on")
+                        }
+                        for stage in ("x2", "x3")
+                    },
                     "predicted_minus_true": described(paired_difference(bias, np.zeros(seeds))),
                 }
         gap = {

@@ -26,7 +26,7 @@ planner chose pour_x, pour_z there). Recorded per episode and variant:
 The check that the rebuilt models are the planners' own: each condition's own variant
 must reproduce the J its planner recorded for the executed actions at x1.
 
-    python results/why-lwrex/mechanism.py            # 20 trials, Model-1 and Model-2 (~2 min)
+    python results/why-lwrex/mechanism.py            # 20 trials, Model-1 and Model-2 (~3 min)
     python results/why-lwrex/mechanism.py --quick    # 3 trials, Model-1: mechanism-quick.json
 """
 
