@@ -17,13 +17,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
+plt.rcParams["svg.hashsalt"] = "why-lwrex"  # fixed element ids: the same data, the same SVG
 OWN = {"Grad/Full": "full", "Grad/NoLWRex": "nolwrex"}
 COLOURS = {"Grad/Full": "tab:blue", "Grad/NoLWRex": "tab:orange"}
 
 
 def save(fig, stem: str) -> None:
-    for ext in ("png", "svg"):
-        fig.savefig(HERE / f"{stem}.{ext}", dpi=130, bbox_inches="tight")
+    fig.savefig(HERE / f"{stem}.png", dpi=130, bbox_inches="tight")
+    # no date in the SVG, so that drawing the same data again gives the same file
+    fig.savefig(HERE / f"{stem}.svg", bbox_inches="tight", metadata={"Date": None})
     plt.close(fig)
 
 
