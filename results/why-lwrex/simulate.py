@@ -123,16 +123,28 @@ def keep(path: Path, cell: str, trial: int) -> None:
         shutil.copyfileobj(source, out)
 
 
+#: The true landscape's ridge (results/why-st5, A): best pour_x = −0.217 + 1.03 rcv_x (m)
+RIDGE = (-0.217, 1.03)
+
+
+def ridge_offset(rcv_x: float, pour_x: float) -> float:
+    """How far an executed pour_x lay beyond (+) or short of (−) the true ridge (m)."""
+    return float(pour_x - (RIDGE[0] + RIDGE[1] * rcv_x))
+
+
 def summarise(out: dict) -> dict:
     """The 2 × 2 over the trials done: per cell the mean score [bootstrap 95 % over
     trials] and the failure rate [Wilson 95 %]; NoLWRex − Full with the pushed episodes
     kept (fig7's own episodes of the same trials) and removed, and their difference,
-    paired over trials. A trial's score is its mean reward over its test episodes."""
+    paired over trials; the test episodes that pushed the receiver and the executed
+    pour_x against the true ridge. A trial's score is its mean reward over its test
+    episodes."""
     trials = sorted(int(t) for t in out["trials"])
     if not trials:
         return {}
     cells: dict[str, list[list[float]]] = {}
     pushed: dict[str, int] = {}
+    offsets: dict[str, list[float]] = {}
     for condition in filtered.CONDITIONS:
         kept, removed = cell_name(condition, True), cell_name(condition, False)
         cells[kept] = [
@@ -143,14 +155,19 @@ def summarise(out: dict) -> dict:
             [e["reward"] for e in out["trials"][str(t)]["cells"][removed]["episodes"]]
             for t in trials
         ]
-        pushed[removed] = sum(
-            e["pushed"] for t in trials for e in out["trials"][str(t)]["cells"][removed]["episodes"]
-        )
+        episodes = [e for t in trials for e in out["trials"][str(t)]["cells"][removed]["episodes"]]
+        pushed[removed] = sum(e["pushed"] for e in episodes)
+        offsets[removed] = [ridge_offset(e["x0"][0], e["a1"][0]) for e in episodes]
+        pushed[kept], offsets[kept] = 0, []
         with tempfile.TemporaryDirectory() as scratch:
-            pushed[kept] = 0
             for t in trials:
                 database = filtered.trial_database(condition, t, Path(scratch))
                 pushed[kept] += sum(1 for i in filtered.pushed_indices(database) if i < TESTS)
+                with tddp.Database(database, readonly=True) as db:
+                    for row in db.episodes():
+                        if row.index < TESTS:
+                            x1 = db.observations(row.id)["x1"]
+                            offsets[kept].append(ridge_offset(x1.state[0], x1.action[0]))
     summary: dict = {"trials": trials, "cells": {}, "paired": {}}
     for cell, rewards in cells.items():
         scores = [float(np.mean(r)) for r in rewards]
@@ -165,6 +182,7 @@ def summarise(out: dict) -> dict:
             "episodes": len(flat),
             "failure_rate": {"rate": failures / len(flat), "low": low, "high": high},
             "pushed_test_episodes": pushed.get(cell),
+            "pour_x_minus_ridge": measures.quartiles(offsets[cell]),
         }
 
     def score(cell):
