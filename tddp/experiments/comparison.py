@@ -160,11 +160,8 @@ def comparison_rows(
         if condition != baseline and common:
             diff = paired_difference([trial_scores[t] for t in common], [base[t] for t in common])
             row.update(
+                diff.columns(),
                 baseline=baseline,
-                paired_trials=diff.count,
-                difference=diff.mean,
-                difference_low=diff.low,
-                difference_high=diff.high,
                 wins=diff.wins,
                 losses=diff.losses,
                 ties=diff.ties,

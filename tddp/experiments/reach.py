@@ -132,11 +132,8 @@ def reach_rows(
             theirs = [censored if base[t] is None else base[t] for t in common]
             diff = paired_difference(mine, theirs)
             row.update(
+                diff.columns(),
                 baseline=baseline,
-                paired_trials=diff.count,
-                difference=diff.mean,
-                difference_low=diff.low,
-                difference_high=diff.high,
                 earlier=diff.losses,  # fewer episodes than the baseline's trial
                 later=diff.wins,
             )

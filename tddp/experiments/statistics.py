@@ -75,6 +75,15 @@ class PairedDifference:
     ties: int
     count: int
 
+    def columns(self) -> dict[str, float | int]:
+        """The result-table columns of the difference: its pairs, mean and interval."""
+        return {
+            "paired_trials": self.count,
+            "difference": self.mean,
+            "difference_low": self.low,
+            "difference_high": self.high,
+        }
+
     @property
     def excludes_zero(self) -> bool:
         """Whether the 95 % interval lies entirely on one side of 0."""
