@@ -255,6 +255,12 @@ def compare_command(
     reach_window: int = typer.Option(
         10, "--reach-window", help="Episodes in the trailing mean of --reach."
     ),
+    trials: str | None = typer.Option(
+        None,
+        "--trials",
+        help="Only these trials of every condition: numbers and ranges separated by commas "
+        "(e.g. 0-7), or all.",
+    ),
 ):
     """Compare the conditions of a results folder: scores, failure rates, paired differences.
 
@@ -268,6 +274,8 @@ def compare_command(
     try:
         window = _window_arg(episodes) if episodes is not None else None
         order, results = folder_results(directory)
+        if trials is not None:
+            order, results = _only_trials(order, results, _trials_arg(trials), directory)
         if baseline is not None and baseline not in order:
             raise TddpError(
                 f"--baseline {baseline!r}: no complete trial of it in {directory} "
@@ -320,15 +328,31 @@ def _window_arg(text: str) -> tuple[int, int]:
 
 
 def _trials_arg(text: str) -> list[int] | str:
-    """--trials: ``all`` or trial numbers separated by commas."""
+    """--trials: ``all``, or trial numbers and ranges FIRST-LAST separated by commas."""
     if text.strip() == "all":
         return "all"
+    numbers: list[int] = []
     try:
-        numbers = [int(part) for part in text.split(",") if part.strip()]
+        for part in (p.strip() for p in text.split(",")):
+            if part:
+                first, sep, last = part.partition("-")
+                numbers.extend(range(int(first), int(last if sep else first) + 1))
     except ValueError:
         raise TddpError(
-            f"--trials must be all or numbers separated by commas, got {text!r}"
+            f"--trials must be all or numbers and ranges separated by commas (e.g. 0,1,2 "
+            f"or 0-7), got {text!r}"
         ) from None
     if not numbers or min(numbers) < 0:
         raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text!r}")
-    return numbers
+    return list(dict.fromkeys(numbers))
+
+
+def _only_trials(order, results, chosen, directory):
+    """compare --trials: keep the chosen trial numbers of every condition."""
+    if chosen == "all":
+        return order, results
+    kept = [r for r in results if int(r["trial"]) in set(chosen)]
+    if not kept:
+        raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")
+    present = {r["condition"] for r in kept}
+    return [c for c in order if c in present], kept

@@ -78,3 +78,23 @@ def test_compare_reach_counts_the_episodes_to_a_level(tmp_path):
     assert "never does counts as 21 episodes" in out.output
     refused = runner.invoke(app, ["compare", str(folder), "--reach", "0.1", "--episodes", "1-5"])
     assert refused.exit_code != 0 and "--reach counts from the first episode" in refused.output
+
+
+def test_compare_trials_keeps_the_chosen_trials_of_every_condition(tmp_path):
+    # Other's late reward is 0.1 + trial: over trials 0-1 its mean is 0.6, over 2,3 it is 2.6.
+    folder = _collection(tmp_path, {"Base": (0.0, 0.0), "Other": (0.0, 0.1)})
+    first = runner.invoke(app, ["compare", str(folder), "--trials", "0-1", "--markdown"])
+    assert first.exit_code == 0, first.output
+    assert "| Base | 2 | +0.500 ± 0.500 |" in first.output
+    assert "| Other | 2 | +0.600 ± 0.500 | +0.100 [+0.100, +0.100] | 2/0 |" in first.output
+    last = runner.invoke(app, ["compare", str(folder), "--trials", "2,3", "--markdown"])
+    assert "| Other | 2 | +2.600 ± 0.500 |" in last.output
+    every = runner.invoke(app, ["compare", str(folder), "--trials", "all", "--markdown"])
+    assert "| Other | 4 | +1.600 ± 0.645 |" in every.output
+    for text, message in (
+        ("7-9", "--trials: no complete trial of"),
+        ("0-x", "--trials must be all or numbers and ranges"),
+        ("3-1", "--trials must name trials 0, 1, ..."),
+    ):
+        out = runner.invoke(app, ["compare", str(folder), "--trials", text])
+        assert out.exit_code != 0 and message in out.output, out.output
