@@ -203,7 +203,8 @@ def plot_command(
     trials: str | None = typer.Option(
         None,
         "--trials",
-        help="Surface: the trials drawn, one row each: numbers separated by commas, or all.",
+        help="Surface: the trials drawn, one row each: numbers and ranges separated by commas "
+        "(e.g. 0,1,2 or 0-2), or all.",
     ),
     plugins: list[str] = PluginsOption,
 ):
@@ -351,7 +352,8 @@ def _only_trials(order, results, chosen, directory):
     """compare --trials: keep the chosen trial numbers of every condition."""
     if chosen == "all":
         return order, results
-    kept = [r for r in results if int(r["trial"]) in set(chosen)]
+    wanted = set(chosen)
+    kept = [r for r in results if int(r["trial"]) in wanted]
     if not kept:
         raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")
     present = {r["condition"] for r in kept}
