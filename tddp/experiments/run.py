@@ -215,72 +215,114 @@ def run_experiment(
     if reuse:
         pending = [i for i in trial_items if _complete(i) is None]
         filled = reusing.reuse([Path(r) for r in reuse], revision, pending)
-    done = {}
-    for item in trial_items:
-        result = _complete(item)
-        if result is not None:
-            done[(item.condition, item.trial)] = result
+    done = _done(trial_items)
     todo = [i for i in trial_items if (i.condition, i.trial) not in done]
     current = revision or f"tddp {versions().get('tddp', '?')}"
     _check_revision(directory, list(done.values()), current if todo else None,
                     allow_mixed_revisions)  # fmt: skip
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / "experiment.yaml").write_text(experiment.text, encoding="utf-8")
-    write_json(directory / "experiment.json", _resolved(experiment))
+    _write_experiment(directory, experiment)
     report = Report(directory, skipped=sorted(done))
     report.reused = sorted((i.condition, i.trial) for i in filled)
     results = list(done.values())
     if collect is not None:
         carry.collect(directory, Path(collect), trial_items, experiment.text)
-    baseline = experiment.conditions[0].name
     if todo:
-        work, after = schedule(model_items, todo)
-        models_todo = [w for w in work if isinstance(w, ModelSetItem)]
-        model_errors: dict[int, str] = {}
+        run = _Run(
+            experiment, directory, report, results, allow_mixed_revisions, collect, on_result
+        )
         with registry.make("executor", block, None) as pool:
             bar = TrialProgress(
                 len(trial_items), len(done), mode_of(progress), trial_score, results
             )
             with bar:
-                meaning = SCORE_MEANING[experiment.spec.kind]
-                bar.note(f"{meaning}; each finished trial's line shows its score")
-                if models_todo:
-                    bar.note(
-                        f"learning {len(models_todo)} random-action model database(s), "
-                        "each before the trials that use it"
-                    )
-                for outcome in pool.map_after(run_work, work, after):
-                    item = work[outcome.index]
-                    if isinstance(item, ModelSetItem):
-                        if outcome.error is not None:
-                            model_errors[outcome.index] = outcome.error
-                            bar.note(f"learning {item.database} failed")
-                        continue
-                    where = (item.condition, item.trial)
-                    if outcome.error is not None:
-                        error = outcome.error
-                        failed_sets = [j for j in after[outcome.index] if j in model_errors]
-                        if failed_sets:
-                            first = failed_sets[0]
-                            error = (
-                                f"not run: learning its random-action database "
-                                f"{work[first].database} failed:\n{model_errors[first]}"
-                            )
-                        report.failed.append((*where, error))
-                        Path(item.directory).mkdir(parents=True, exist_ok=True)
-                        (Path(item.directory) / "error.txt").write_text(error)
-                        bar.failed(where, error)
-                        continue
-                    report.ran.append(where)
-                    results.append(outcome.value)
-                    if collect is not None:
-                        carry.collect_one(outcome.value, Path(collect), item)
-                    write_summary(directory, results, baseline, allow_mixed_revisions)
-                    bar.advance(outcome.value)
-                    if on_result is not None:
-                        on_result(outcome.value)
-    write_summary(directory, results, baseline, allow_mixed_revisions)
+                run.work(pool, bar, model_items, todo)
+    write_summary(directory, results, experiment.conditions[0].name, allow_mixed_revisions)
     report.results = results
     report.revisions = list(revision_mix(results))
     report.seconds = time.perf_counter() - began
     return report
+
+
+def _done(trial_items: list[TrialItem]) -> dict[tuple[str, int], dict]:
+    """The complete trials' results, by (condition, trial)."""
+    done = {}
+    for item in trial_items:
+        result = _complete(item)
+        if result is not None:
+            done[(item.condition, item.trial)] = result
+    return done
+
+
+def _write_experiment(directory: Path, experiment: Experiment) -> None:
+    """The results folder, with the experiment file copied and resolved (experiment.json)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "experiment.yaml").write_text(experiment.text, encoding="utf-8")
+    write_json(directory / "experiment.json", _resolved(experiment))
+
+
+@dataclass
+class _Run:
+    """The trials of one `run_experiment` call on an executor, and what each outcome does."""
+
+    experiment: Experiment
+    directory: Path
+    report: Report
+    results: list[dict[str, Any]]
+    allow_mixed: bool
+    collect: str | Path | None
+    on_result: Callable[[Mapping[str, Any]], None] | None
+    model_errors: dict[int, str] = field(default_factory=dict)
+
+    def work(self, pool, bar: TrialProgress, model_items, todo: list[TrialItem]) -> None:
+        """Learn the databases and run the trials in `schedule` order, each outcome as
+        it arrives."""
+        work, after = schedule(model_items, todo)
+        models_todo = [w for w in work if isinstance(w, ModelSetItem)]
+        bar.note(f"{SCORE_MEANING[self.experiment.spec.kind]}; each finished trial's line "
+                 "shows its score")  # fmt: skip
+        if models_todo:
+            bar.note(
+                f"learning {len(models_todo)} random-action model database(s), "
+                "each before the trials that use it"
+            )
+        for outcome in pool.map_after(run_work, work, after):
+            item = work[outcome.index]
+            if isinstance(item, ModelSetItem):
+                if outcome.error is not None:
+                    self.model_errors[outcome.index] = outcome.error
+                    bar.note(f"learning {item.database} failed")
+            elif outcome.error is not None:
+                self.failed(item, self.error_of(outcome, work, after), bar)
+            else:
+                self.completed(item, outcome.value, bar)
+
+    def error_of(self, outcome, work, after) -> str:
+        """A failed trial's error, or the failure of a database it waited for."""
+        failed_sets = [j for j in after[outcome.index] if j in self.model_errors]
+        if not failed_sets:
+            return outcome.error
+        first = failed_sets[0]
+        return (
+            f"not run: learning its random-action database "
+            f"{work[first].database} failed:\n{self.model_errors[first]}"
+        )
+
+    def failed(self, item: TrialItem, error: str, bar: TrialProgress) -> None:
+        """A failed trial: reported, and its error.txt written."""
+        where = (item.condition, item.trial)
+        self.report.failed.append((*where, error))
+        Path(item.directory).mkdir(parents=True, exist_ok=True)
+        (Path(item.directory) / "error.txt").write_text(error)
+        bar.failed(where, error)
+
+    def completed(self, item: TrialItem, value: dict[str, Any], bar: TrialProgress) -> None:
+        """A complete trial: collected, summarised at once, reported."""
+        self.report.ran.append((item.condition, item.trial))
+        self.results.append(value)
+        if self.collect is not None:
+            carry.collect_one(value, Path(self.collect), item)
+        baseline = self.experiment.conditions[0].name
+        write_summary(self.directory, self.results, baseline, self.allow_mixed)
+        bar.advance(value)
+        if self.on_result is not None:
+            self.on_result(value)

@@ -6,6 +6,7 @@ import textwrap
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -31,6 +32,44 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
     spec = dict(experiment.get("plots", {}).get("surface") or {})
     spec.update(surface or {})
     conditions = spec.get("conditions") or conditions_of(experiment, results)
+    chosen = _chosen(spec, conditions, results)
+    if not chosen:
+        return None
+    if "stage" not in spec or "x" not in spec or "y" not in spec:
+        default = default_surface(task_of(chosen[0]))
+        if default is None:
+            return None
+        spec = {**default, **spec}
+    estimates = _estimates(Path(directory), chosen, spec)
+    if not estimates:
+        return None
+    levels = _levels(estimates)
+    # The other inputs are held at each trial's sample medians: once above the panels
+    # when they agree (to 3 digits), else above each panel.
+    same = len({_held(d["fixed"], d["units"], 10_000) for _, d in estimates}) == 1
+    rows, columns, place = _layout(estimates, conditions)
+    figure, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(4.6 * columns + 1.4, 4.0 * rows + 1.6),
+        squeeze=False,
+        layout="constrained",
+    )
+    used = set()
+    for result, data in estimates:
+        slot = place[(result["condition"], result["trial"])]
+        used.add(slot)
+        mesh = _panel(axes.ravel()[slot], result, data, levels, same)
+    for slot, axis in enumerate(axes.ravel()):
+        if slot not in used:
+            axis.remove()
+    panels = [axes.ravel()[slot] for slot in sorted(used)]
+    _annotate(figure, panels, mesh, experiment, spec, estimates, same)
+    return figure
+
+
+def _chosen(spec: Mapping[str, Any], conditions, results) -> list[Mapping[str, Any]]:
+    """The results drawn: the trials asked for of every condition drawn, in panel order."""
     present = sorted({r["trial"] for r in results})
     wanted = spec.get("trials")
     trials = present if wanted == "all" else list(wanted) if wanted else [spec.get("trial") or 0]
@@ -44,39 +83,42 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
             for c in conditions
             if any(r["condition"] == c for r in results)
         ]
-    if not chosen:
-        return None
-    if "stage" not in spec or "x" not in spec or "y" not in spec:
-        default = default_surface(task_of(chosen[0]))
-        if default is None:
-            return None
-        spec = {**default, **spec}
+    return chosen
+
+
+def _estimates(directory: Path, chosen, spec: Mapping[str, Any]) -> list[tuple[Any, dict]]:
+    """``(result, estimate_surface data)`` of every chosen trial whose surface can be drawn;
+    a warning names each one that cannot."""
     estimates = []
     for result in chosen:
         try:
-            database = surface_database(Path(directory), result)
+            database = surface_database(directory, result)
             data = estimate_surface(
                 result, database, spec["stage"], spec["x"], spec["y"], spec.get("grid") or 25
             )
         except TddpError as error:  # e.g. too few episodes for a learned model to predict
             warnings.warn(
                 f"surface of {result['condition']} (trial {result['trial']}) not drawn: {error}",
-                stacklevel=2,
+                stacklevel=3,
             )
             continue
         estimates.append((result, data))
-    if not estimates:
-        return None
+    return estimates
+
+
+def _levels(estimates) -> np.ndarray:
+    """The contour levels of one colour scale across the panels: 21 over every finite J."""
     finite = np.concatenate([d["value"][np.isfinite(d["value"])] for _, d in estimates])
     low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if high <= low:
         low, high = low - 0.5, high + 0.5
-    levels = np.linspace(low, high, 21)  # one colour scale across the panels
-    # The other inputs are held at each trial's sample medians: once above the panels
-    # when they agree (to 3 digits), else above each panel.
-    same = len({_held(d["fixed"], d["units"], 10_000) for _, d in estimates}) == 1
-    rows_of_trials = len({r["trial"] for r, _ in estimates}) > 1
-    if rows_of_trials:  # one row per trial, one column per condition
+    return np.linspace(low, high, 21)
+
+
+def _layout(estimates, conditions) -> tuple[int, int, dict[tuple[str, int], int]]:
+    """Rows, columns and each panel's slot: a row per trial and a column per condition
+    when several trials are drawn, else the panels in rows of two."""
+    if len({r["trial"] for r, _ in estimates}) > 1:
         drawn = [c for c in conditions if any(r["condition"] == c for r, _ in estimates)]
         row_of = {n: k for k, n in enumerate(sorted({r["trial"] for r, _ in estimates}))}
         rows, columns = len(row_of), len(drawn)
@@ -86,37 +128,31 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
         columns = 1 if len(estimates) == 1 else 2
         rows = -(-len(estimates) // columns)
         place = {(r["condition"], r["trial"]): k for k, (r, _) in enumerate(estimates)}
-    figure, axes = plt.subplots(
-        rows,
-        columns,
-        figsize=(4.6 * columns + 1.4, 4.0 * rows + 1.6),
-        squeeze=False,
-        layout="constrained",
+    return rows, columns, place
+
+
+def _panel(axis, result, data, levels, same: bool):
+    """One condition and trial's surface with its samples; returns the contour set."""
+    mesh = axis.contourf(
+        data["x"], data["y"], data["value"], levels=levels, cmap="viridis", extend="neither"
     )
-    used = set()
-    for result, data in estimates:
-        slot = place[(result["condition"], result["trial"])]
-        used.add(slot)
-        axis = axes.ravel()[slot]
-        mesh = axis.contourf(
-            data["x"], data["y"], data["value"], levels=levels, cmap="viridis", extend="neither"
-        )
-        axis.scatter(
-            data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",
-            linewidths=0.3, label="observed samples: one per episode of the trial",
-        )  # fmt: skip
-        axis.set_xlabel(data["labels"][0])
-        axis.set_ylabel(data["labels"][1])
-        axis.set_xlim(data["x"][0], data["x"][-1])
-        axis.set_ylim(data["y"][0], data["y"][-1])
-        axis.set_title(f"{result['condition']} (trial {result['trial']})", fontsize="medium")
-        if not same:
-            axis.set_title(_held(data["fixed"], data["units"], 60), fontsize="x-small",
-                           loc="left", pad=18)  # fmt: skip
-    for slot, axis in enumerate(axes.ravel()):
-        if slot not in used:
-            axis.remove()
-    panels = [axes.ravel()[slot] for slot in sorted(used)]
+    axis.scatter(
+        data["points"][:, 0], data["points"][:, 1], s=6, c="white", edgecolors="black",
+        linewidths=0.3, label="observed samples: one per episode of the trial",
+    )  # fmt: skip
+    axis.set_xlabel(data["labels"][0])
+    axis.set_ylabel(data["labels"][1])
+    axis.set_xlim(data["x"][0], data["x"][-1])
+    axis.set_ylim(data["y"][0], data["y"][-1])
+    axis.set_title(f"{result['condition']} (trial {result['trial']})", fontsize="medium")
+    if not same:
+        axis.set_title(_held(data["fixed"], data["units"], 60), fontsize="x-small",
+                       loc="left", pad=18)  # fmt: skip
+    return mesh
+
+
+def _annotate(figure, panels, mesh, experiment, spec, estimates, same: bool) -> None:
+    """The legend of the samples, the colour bar and the title (with what is held)."""
     figure.legend(
         *panels[0].get_legend_handles_labels(), loc="outside lower left", fontsize="small"
     )
@@ -127,7 +163,6 @@ def surface_figure(directory, experiment, results, surface=None) -> plt.Figure |
     if same:
         title += "\n" + _held(estimates[0][1]["fixed"], estimates[0][1]["units"], 110)
     figure.suptitle(title, fontsize="medium")
-    return figure
 
 
 def _held(fixed: Mapping[str, float], units: Mapping[str, str], width: int) -> str:
