@@ -1,4 +1,6 @@
-"""What the learned models (lwr, nn) share: checked sample batches, sample stores, files.
+"""What the learned models (lwr, nn) share: `LearnedModel` (a `SampleStore`, the
+update prologue, dims, errors that name the process, and the frame of the files), checked
+predict queries and the model files.
 
 Model files are npz of plain arrays plus JSON meta. Nothing is pickled: files are read
 with ``allow_pickle=False``, and every way a file can be unreadable or malformed ends in
@@ -13,31 +15,96 @@ import math
 from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pydantic
 
 from tddp.core.errors import TddpError
-from tddp.core.protocols import ProcessContext
+from tddp.core.protocols import Model, PluginConfig, ProcessContext
 from tddp.core.schema import MAX_DIMENSIONS
+from tddp.plugins.models.sample_store import SampleStore
 
 
-def sample_batch(inputs, outputs, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """``inputs`` and ``outputs`` as float arrays (M, D_in), (M, D_out); one sample may be
-    given as vectors. ``what`` names the model in the error (``"lwr update of ..."``)."""
-    x = np.array(inputs, dtype=float, ndmin=1)
-    y = np.array(outputs, dtype=float, ndmin=1)
-    if x.ndim == 1:
-        x = x[None, :]
-    if y.ndim == 1:
-        y = y[None, :] if len(x) == 1 else y[:, None]
-    if x.ndim != 2 or y.ndim != 2 or len(x) != len(y):
-        raise TddpError(
-            f"{what}: expected inputs (M, D_in) and outputs "
-            f"(M, D_out) with the same M, got {x.shape} and {y.shape}"
-        )
-    return x, y
+class LearnedModel(Model):
+    """Base of the models that learn from samples (lwr, nn).
+
+    It holds the samples (``store``, a ``SampleStore``) and the dims (from the context,
+    else from the first update), and runs the parts of ``update``, ``save`` and ``load``
+    that every learned model shares. A subclass sets ``kind`` (the plugin name in errors),
+    ``file_format`` and ``file_version``, extends ``_set_dims`` with what the dims
+    decide, and builds itself from a file in ``_from_file``.
+    """
+
+    learned = True
+    kind: ClassVar[str] = "learned"
+    file_format: ClassVar[str] = ""
+    file_version: ClassVar[int] = 1
+
+    def __init__(self, config: PluginConfig, context: ProcessContext | None = None):
+        super().__init__(config, context)
+        self.store = SampleStore()
+        self.input_dim: int | None = None
+        self.output_dim: int | None = None
+
+    @property
+    def sample_count(self) -> int:
+        return self.store.count
+
+    @property
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the stored inputs (M, D_in) and outputs (M, D_out), in arrival order."""
+        return self.store.samples()
+
+    def _where(self) -> str:
+        return f" of process {self.context.name!r}" if self.context is not None else ""
+
+    def _set_dims(self, input_dim: int, output_dim: int) -> None:
+        """Fix the dims; refuses a process without inputs or outputs."""
+        self.input_dim, self.output_dim = int(input_dim), int(output_dim)
+        if self.input_dim < 1 or self.output_dim < 1:
+            raise TddpError(
+                f"{self.kind}{self._where()}: needs at least one input and one output "
+                f"dimension, got {self.input_dim} and {self.output_dim}"
+            )
+        self.store.shape(self.input_dim, self.output_dim)
+
+    def _batch(self, inputs, outputs) -> tuple[np.ndarray, np.ndarray] | None:
+        """The prologue of ``update``: the checked batch, or None when it is empty."""
+        what = f"{self.kind} update{self._where()}"
+        x, y = self.store.checked(inputs, outputs, what, self._set_dims)
+        return (x, y) if len(x) else None
+
+    def _file_meta(self) -> dict[str, Any]:
+        """The meta every learned model's file starts with."""
+        return {
+            "format": self.file_format,
+            "version": self.file_version,
+            "config": self.config.model_dump(mode="json"),
+            "input_dim": self.input_dim,
+            "output_dim": self.output_dim,
+            "context": context_to_json(self.context),
+        }
+
+    def _dims_from_file(self, meta: dict[str, Any]) -> None:
+        """Take a file's dims where the context gave none; refuses dims out of range."""
+        if self.input_dim is not None or meta.get("input_dim") is None:
+            return
+        dims = (meta["input_dim"], meta["output_dim"])
+        if not all(isinstance(d, int) and 1 <= d <= MAX_DIMENSIONS for d in dims):
+            raise ValueError(f"dimensions {dims}: expected integers 1..{MAX_DIMENSIONS}")
+        self._set_dims(*dims)
+
+    @classmethod
+    def load(cls, path: str | Path):
+        """Read a model written by ``save``; refuses files holding pickled objects."""
+        meta, arrays = read(path, cls.kind, cls.file_format, cls.file_version)
+        with malformed(path, cls.kind):
+            return cls._from_file(meta, arrays)
+
+    @classmethod
+    def _from_file(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]):
+        raise NotImplementedError
 
 
 def query_belief(mean, cov, dim: int, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -60,31 +127,6 @@ def query_belief(mean, cov, dim: int, what: str) -> tuple[np.ndarray, np.ndarray
     if not (np.isfinite(mean).all() and np.isfinite(cov).all()):
         raise TddpError(f"{what}: the query has a NaN or inf")
     return mean, cov
-
-
-def check_samples(x: np.ndarray, y: np.ndarray, dims: tuple, what: str, held: int) -> None:
-    """Refuse a batch of the wrong width or with a NaN or inf; ``held`` samples are kept."""
-    if x.shape[1] != dims[0] or y.shape[1] != dims[1]:
-        raise TddpError(
-            f"{what}: expected {dims[0]} inputs and "
-            f"{dims[1]} outputs per sample, got {x.shape[1]} and {y.shape[1]}"
-        )
-    for name, values in (("input", x), ("output", y)):
-        bad = ~np.isfinite(values)
-        if bad.any():
-            row, col = np.argwhere(bad)[0]
-            raise TddpError(
-                f"{what}: sample {row} of this update has a non-finite "
-                f"{name} ({name}[{col}] = {values[row, col]}); no sample was added "
-                f"(the model still holds {held})"
-            )
-
-
-def grow(array: np.ndarray, rows: int) -> np.ndarray:
-    """``array`` (n, ...) copied into zeros of (rows, ...): amortised growth of sample stores."""
-    out = np.zeros((rows,) + array.shape[1:])
-    out[: len(array)] = array
-    return out
 
 
 def write(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:

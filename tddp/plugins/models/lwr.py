@@ -40,15 +40,14 @@ from pydantic import Field
 
 from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
-from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
-from tddp.core.schema import MAX_DIMENSIONS
 from tddp.plugins.models import learned
 from tddp.plugins.models.compiled import announce_compilation
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
 from tddp.plugins.models.lwr_search import Points, Search
+from tddp.plugins.models.sample_store import grow, numeric
 
 FILE_FORMAT = "tddp-lwr"
 FILE_VERSION = 1
@@ -57,11 +56,13 @@ DENSE_CHUNK_ELEMENTS = 1 << 17
 
 
 @model("lwr")
-class LWRModel(Model):
+class LWRModel(learned.LearnedModel):
     """Locally weighted regression over the samples of one process."""
 
     exact_jacobian = False
-    learned = True
+    kind = "lwr"
+    file_format = FILE_FORMAT
+    file_version = FILE_VERSION
 
     class Config(PluginConfig):
         c_gain: float = Field(
@@ -133,13 +134,8 @@ class LWRModel(Model):
 
     def __init__(self, config: Config | None = None, context: ProcessContext | None = None):
         super().__init__(config if config is not None else self.Config(), context)
-        self.input_dim: int | None = None
-        self.output_dim: int | None = None
         if context is not None:
             self._set_dims(context.input_dim, context.output_dim)
-        self._inputs = np.zeros((0, 0))
-        self._outputs = np.zeros((0, 0))
-        self._count = 0
         self._derived = 0  # samples covered by the derived state below
         self._search: Search | None = None  # KD trees of a large memory
         self._screen = False  # whether its ball queries returned many samples
@@ -149,29 +145,20 @@ class LWRModel(Model):
 
     @property
     def ready(self) -> bool:
-        return self._count >= self.config.min_samples
-
-    @property
-    def sample_count(self) -> int:
-        return self._count
-
-    @property
-    def samples(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the stored inputs (M, D_in) and outputs (M, D_out), in arrival order."""
-        return self._inputs[: self._count].copy(), self._outputs[: self._count].copy()
+        return self.store.count >= self.config.min_samples
 
     @property
     def kernel_widths(self) -> np.ndarray:
         """c_k (M,) in scaled input units."""
-        if self._count == 0:
+        if self.store.count == 0:
             return np.zeros(0)
         self._refresh()
-        return np.sqrt(self._width_sq[: self._count])
+        return np.sqrt(self._width_sq[: self.store.count])
 
     @property
     def input_scale(self) -> np.ndarray:
         """Per-dimension input scale (D_in,): ξ = (x − centre) / scale; empty before data."""
-        if self._count == 0:
+        if self.store.count == 0:
             return np.zeros(0)
         self._refresh()
         return self._scale.copy()
@@ -181,24 +168,9 @@ class LWRModel(Model):
 
         A sample with a NaN or inf is refused with ``TddpError`` and nothing is added.
         """
-        what = f"lwr update{self._where()}"
-        x, y = learned.sample_batch(inputs, outputs, what)
-        if self.input_dim is None:
-            self._set_dims(x.shape[1], y.shape[1])
-        learned.check_samples(x, y, (self.input_dim, self.output_dim), what, self._count)
-        if len(x) == 0:
-            return
-        needed = self._count + len(x)
-        if self._inputs.shape[1:] != (self.input_dim,):
-            self._inputs = np.zeros((0, self.input_dim))
-            self._outputs = np.zeros((0, self.output_dim))
-        if needed > len(self._inputs):
-            capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = learned.grow(self._inputs, capacity)
-            self._outputs = learned.grow(self._outputs, capacity)
-        self._inputs[self._count : needed] = x
-        self._outputs[self._count : needed] = y
-        self._count = needed
+        batch = self._batch(inputs, outputs)
+        if batch is not None:
+            self.store.commit(self.store.put(*batch)[1])
 
     # -- prediction ----------------------------------------------------------------
 
@@ -210,7 +182,7 @@ class LWRModel(Model):
         """
         if not self.ready:
             raise TddpError(
-                f"lwr model{self._where()} has {self._count} sample(s) and needs "
+                f"lwr model{self._where()} has {self.store.count} sample(s) and needs "
                 f"{self.config.min_samples} before it can predict; check `model.ready` first "
                 "(planners then choose actions at random)"
             )
@@ -224,7 +196,7 @@ class LWRModel(Model):
             variance = np.maximum(variance, 0.0)
         else:
             variance = np.zeros_like(queries)
-        count = self._count
+        count = self.store.count
         if count >= self.config.tree_min_samples:
             points = self._search_points()
             if self._search is None:
@@ -250,7 +222,7 @@ class LWRModel(Model):
 
     def _dense_sums(self, queries: np.ndarray, variance: np.ndarray):
         """W Φ and W² Φ' with every sample weighed, in chunks of queries (bounded memory)."""
-        count = self._count
+        count = self.store.count
         features, features_sq = self._features[:count], self._features_sq[:count]
         chunk = max(1, DENSE_CHUNK_ELEMENTS // count)
         sums = np.empty((len(queries), features.shape[1]))
@@ -269,7 +241,7 @@ class LWRModel(Model):
     def _dense_weights(
         self, queries: np.ndarray, variance: np.ndarray, out: np.ndarray | None = None
     ) -> np.ndarray:
-        count = self._count
+        count = self.store.count
         weights = log_weights(
             queries,
             variance,
@@ -284,12 +256,7 @@ class LWRModel(Model):
     # -- derived state -------------------------------------------------------------
 
     def _set_dims(self, input_dim: int, output_dim: int) -> None:
-        self.input_dim, self.output_dim = int(input_dim), int(output_dim)
-        if self.input_dim < 1 or self.output_dim < 1:
-            raise TddpError(
-                f"lwr{self._where()}: needs at least one input and one output "
-                f"dimension, got {self.input_dim} and {self.output_dim}"
-            )
+        super()._set_dims(input_dim, output_dim)
         self._layout = FeatureLayout(self.input_dim, self.output_dim)
         # The declared bounds are read whatever the scaling: under `data` they still set
         # the floor of a dimension's scale.
@@ -337,17 +304,17 @@ class LWRModel(Model):
 
     def _refresh(self) -> None:
         """Bring scale, coordinates, widths and features up to the stored samples."""
-        count = self._count
+        count = self.store.count
         if self._derived == count:
             return
         # The first derived quantities and predictions call the compiled kernels: the
         # note comes just before the pause of their compilation, not at the first update.
         announce_compilation("the lwr model")
         old = self._derived
-        x = self._inputs[:count]
+        x = self.store.inputs[:count]
         if old == 0:
             self._low, self._high = x.min(axis=0), x.max(axis=0)
-            self._output_ref = self._outputs[0].copy()
+            self._output_ref = self.store.outputs[0].copy()
         else:
             self._low = np.minimum(self._low, x[old:].min(axis=0))
             self._high = np.maximum(self._high, x[old:].max(axis=0))
@@ -359,15 +326,15 @@ class LWRModel(Model):
         self._centre, self._scale = centre, scale
         self._inverse_scale = 1.0 / scale
         self._inverse_scale_sq = np.square(self._inverse_scale)
-        capacity = len(self._inputs)
+        capacity = len(self.store.inputs)
         if old == 0:
             self._xi = np.empty((capacity, self.input_dim))
             self._nearest_sq = np.empty(capacity)
             self._width_sq = np.empty(capacity)
         elif len(self._xi) < capacity:
-            self._xi = learned.grow(self._xi, capacity)
-            self._nearest_sq = learned.grow(self._nearest_sq, capacity)
-            self._width_sq = learned.grow(self._width_sq, capacity)
+            self._xi = grow(self._xi, capacity)
+            self._nearest_sq = grow(self._nearest_sq, capacity)
+            self._width_sq = grow(self._width_sq, capacity)
         self._xi[old:count] = (x[old:] - centre) / scale
         xi = self._xi[:count]
         self._nearest_sq[:count] = update_nearest(xi, self._nearest_sq[:old], old)
@@ -379,10 +346,11 @@ class LWRModel(Model):
                 self._features = np.empty((capacity, self._layout.size))
                 self._features_sq = np.empty((capacity, self._layout.size_squared))
             elif len(self._features) < capacity:
-                self._features = learned.grow(self._features, capacity)
-                self._features_sq = learned.grow(self._features_sq, capacity)
+                self._features = grow(self._features, capacity)
+                self._features_sq = grow(self._features_sq, capacity)
+            outputs = self.store.outputs[old:count] - self._output_ref
             self._features[old:count] = self._layout.features(
-                xi[old:], self._width_sq[old:count], self._outputs[old:count] - self._output_ref
+                xi[old:], self._width_sq[old:count], outputs
             )
             self._features_sq[old:count] = self._layout.features_squared(xi[old:])
             self._features[:old, self._layout.width] = self._width_sq[:old]
@@ -399,51 +367,29 @@ class LWRModel(Model):
             self._search = None
 
     def _search_points(self) -> Points:
-        count = self._count
+        count = self.store.count
         if self._points is None:
-            outputs = self._outputs[:count] - self._output_ref
+            outputs = self.store.outputs[:count] - self._output_ref
             width_sq = self._width_sq[:count]
             self._points = Points(self._xi[:count], self._xi_t, width_sq,
                                   self._inverse_width_sq, outputs, self._width_range,
                                   sample_rows(self._xi[:count], outputs, width_sq))  # fmt: skip
         return self._points
 
-    def _where(self) -> str:
-        return f" of process {self.context.name!r}" if self.context is not None else ""
-
     # -- files ---------------------------------------------------------------------
 
     def save(self, path: str | Path) -> None:
         """Write the samples, config and context to ``path`` (npz; no pickled objects)."""
-        meta = {
-            "format": FILE_FORMAT,
-            "version": FILE_VERSION,
-            "config": self.config.model_dump(mode="json"),
-            "input_dim": self.input_dim,
-            "output_dim": self.output_dim,
-            "context": learned.context_to_json(self.context),
-        }
         inputs, outputs = self.samples
-        learned.write(path, meta, {"inputs": inputs, "outputs": outputs})
+        learned.write(path, self._file_meta(), {"inputs": inputs, "outputs": outputs})
 
     @classmethod
-    def load(cls, path: str | Path) -> LWRModel:
-        """Read a model written by ``save``; refuses files holding pickled objects."""
-        meta, arrays = learned.read(path, "lwr", FILE_FORMAT, FILE_VERSION)
-        with learned.malformed(path, "lwr"):
-            return cls._from_file(meta, arrays["inputs"], arrays["outputs"])
-
-    @classmethod
-    def _from_file(cls, meta: dict, inputs: np.ndarray, outputs: np.ndarray) -> LWRModel:
+    def _from_file(cls, meta: dict, arrays: dict) -> LWRModel:
         config = cls.Config.model_validate(meta["config"])
         model_ = cls(config, learned.context_from_json(meta.get("context")))
-        if model_.input_dim is None and meta.get("input_dim") is not None:
-            dims = (meta["input_dim"], meta["output_dim"])
-            if not all(isinstance(d, int) and 1 <= d <= MAX_DIMENSIONS for d in dims):
-                raise ValueError(f"dimensions {dims}: expected integers 1..{MAX_DIMENSIONS}")
-            model_._set_dims(*dims)
-        if inputs.dtype.kind not in "fiu" or outputs.dtype.kind not in "fiu":
-            raise ValueError(f"samples of dtype {inputs.dtype}, {outputs.dtype}; expected numbers")
+        model_._dims_from_file(meta)
+        inputs, outputs = arrays["inputs"], arrays["outputs"]
+        numeric(inputs, outputs)
         if len(inputs):
-            model_.update(inputs, outputs)
+            model_.update(inputs, outputs)  # the samples checked as any update's
         return model_

@@ -115,6 +115,7 @@ def _output_belief(
     queries, query_var, cov, inverse_scale, ridge, count, paper_dof,
     prediction, covariance, jacobian,
 ):  # fmt: skip
+    """Per query: moments, regularised inverse, slopes, Q's degrees of freedom, Q, J Σ Jᵀ."""
     batch, dim = queries.shape
     out_dim = prediction.shape[1]
     joint = dim + out_dim
@@ -131,99 +132,142 @@ def _output_belief(
         sums = all_sums[b]
         sums_sq = all_sums_sq[b]
         s0 = sums[0]
-        inv_s0 = 1.0 / s0
-        for i in range(joint):
-            mean[i] = sums[1 + i] * inv_s0
-        # Weighted scatter of z = [ξ, ỹ] about its weighted mean: [[G, C], [Cᵀ, C_yy]].
-        for i in range(joint):
-            for j in range(joint):
-                scatter[i, j] = sums[scatter_index[i, j]] - sums[1 + i] * mean[j]
-        mean_width_sq = sums[width_column] * inv_s0  # Σ w c² / Σ w
+        _moments(sums, scatter_index, mean, scatter)
+        mean_width_sq = sums[width_column] * (1.0 / s0)  # Σ w c² / Σ w
         for i in range(dim):
             penalty[i] = ridge * s0 * (mean_width_sq + query_var[b, i])  # λ Σw h²
+        _regularised_inverse(scatter, penalty, scale, system, inverse)
+        _slopes(inverse, scatter, mean, queries[b], slopes, prediction[b])
+        dof = _error_dof(
+            sums, sums_sq, scatter_in_index, mean, inverse, penalty, kernel, count, paper_dof
+        )
+        _error_covariance(sums, out_diag_columns, scatter, slopes, penalty, dof, covariance[b])
+        _input_spread(slopes, inverse_scale, cov[b], spread, jacobian[b], covariance[b])
+
+
+@compiled
+def _moments(sums, scatter_index, mean, scatter):
+    """The weighted mean of z = [ξ, ỹ] and its weighted scatter about it, [[G, C], [Cᵀ, C_yy]]."""
+    joint = len(mean)
+    inv_s0 = 1.0 / sums[0]
+    for i in range(joint):
+        mean[i] = sums[1 + i] * inv_s0
+    for i in range(joint):
+        for j in range(joint):
+            scatter[i, j] = sums[scatter_index[i, j]] - sums[1 + i] * mean[j]
+
+
+@compiled
+def _regularised_inverse(scatter, penalty, scale, system, inverse):
+    """inverse ← A⁻¹, A = G + Λ: Jacobi-scaled, by Cholesky, pseudo-inverted if not SPD."""
+    dim = len(penalty)
+    for i in range(dim):
+        scale[i] = 1.0 / np.sqrt(scatter[i, i] + penalty[i])
+    for i in range(dim):
+        for j in range(dim):
+            system[i, j] = scatter[i, j] * scale[i] * scale[j]
+        system[i, i] = (scatter[i, i] + penalty[i]) * scale[i] * scale[i]
+    if not _cholesky_inverse(system, inverse):
+        inverse[:, :] = np.linalg.pinv(system)
+    for i in range(dim):
+        for j in range(dim):
+            inverse[i, j] *= scale[i] * scale[j]
+
+
+@compiled
+def _slopes(inverse, scatter, mean, query, slopes, prediction):
+    """β = A⁻¹ C (Eq. 15) into ``slopes`` and the prediction at the query (Eq. 16, 18)."""
+    dim, out_dim = slopes.shape
+    for i in range(dim):
+        for o in range(out_dim):
+            value = 0.0
+            for m in range(dim):
+                value += inverse[i, m] * scatter[m, dim + o]
+            slopes[i, o] = value
+    for o in range(out_dim):
+        value = mean[dim + o]
         for i in range(dim):
-            scale[i] = 1.0 / np.sqrt(scatter[i, i] + penalty[i])
+            value += (query[i] - mean[i]) * slopes[i, o]
+        prediction[o] = value
+
+
+@compiled
+def _error_dof(sums, sums_sq, scatter_in_index, mean, inverse, penalty, kernel, count, paper_dof):
+    """Degrees of freedom of Q (Eq. 17), floored at 1e-4 Σw."""
+    dim = len(penalty)
+    s0 = sums[0]
+    floor = 1e-4 * s0
+    if paper_dof:
+        params = dim + 1
+        dof = s0 * (1.0 - params / count) if count > params else floor
+    else:
+        # E[Σ w r rᵀ] = σ² (tr W − 2 tr(W H) + tr(Hᵀ W H)): Eq. 17's tr(W)(1 − D/M)
+        # with D/M replaced by its weighted counterpart (equal to it when W = I,
+        # λ = 0). With A = G + Λ and G'' = Σ w² v vᵀ: dof = Σw − Σw²/Σw − tr(K G''),
+        # K = A⁻¹ + A⁻¹ Λ A⁻¹, G'' expanded about the weighted mean m.
+        t0 = sums_sq[0]
         for i in range(dim):
             for j in range(dim):
-                system[i, j] = scatter[i, j] * scale[i] * scale[j]
-            system[i, i] = (scatter[i, i] + penalty[i]) * scale[i] * scale[i]
-        if not _cholesky_inverse(system, inverse):
-            inverse[:, :] = np.linalg.pinv(system)
-        for i in range(dim):
-            for j in range(dim):
-                inverse[i, j] *= scale[i] * scale[j]
-        # β = A⁻¹ C (Eq. 15) and the prediction at the query (Eq. 16, 18).
-        for i in range(dim):
-            for o in range(out_dim):
-                value = 0.0
+                value = inverse[i, j]
                 for m in range(dim):
-                    value += inverse[i, m] * scatter[m, dim + o]
-                slopes[i, o] = value
-        for o in range(out_dim):
-            value = mean[dim + o]
-            for i in range(dim):
-                value += (queries[b, i] - mean[i]) * slopes[i, o]
-            prediction[b, o] = value
-        # Degrees of freedom of Q (Eq. 17).
-        floor = 1e-4 * s0
-        if paper_dof:
-            params = dim + 1
-            dof = s0 * (1.0 - params / count) if count > params else floor
-        else:
-            # E[Σ w r rᵀ] = σ² (tr W − 2 tr(W H) + tr(Hᵀ W H)): Eq. 17's tr(W)(1 − D/M)
-            # with D/M replaced by its weighted counterpart (equal to it when W = I,
-            # λ = 0). With A = G + Λ and G'' = Σ w² v vᵀ: dof = Σw − Σw²/Σw − tr(K G''),
-            # K = A⁻¹ + A⁻¹ Λ A⁻¹, G'' expanded about the weighted mean m.
-            t0 = sums_sq[0]
-            for i in range(dim):
-                for j in range(dim):
-                    value = inverse[i, j]
-                    for m in range(dim):
-                        value += inverse[i, m] * penalty[m] * inverse[m, j]
-                    kernel[i, j] = value
-            trace = 0.0
-            for i in range(dim):
-                k_mean = 0.0
-                k_first = 0.0
-                for j in range(dim):
-                    trace += kernel[i, j] * sums_sq[scatter_in_index[i, j]]
-                    k_mean += kernel[i, j] * mean[j]
-                    k_first += kernel[i, j] * sums_sq[1 + j]
-                trace += mean[i] * (t0 * k_mean - 2.0 * k_first)
-            dof = s0 - t0 * inv_s0 - trace
-        dof = max(dof, floor)
-        # Weighted residual scatter Σ w (ỹ − ŷ)(ỹ − ŷ)ᵀ = C_yy − Cᵀ A⁻¹ C − βᵀ Λ β; the
-        # rounding in the sums is of order eps·Σ w ỹ², a jitter of that size keeps Q PSD.
-        total = 0.0
-        for o in range(out_dim):
-            total += sums[out_diag_columns[o]]
-        for o in range(out_dim):
-            for p in range(o + 1):
-                value = scatter[dim + o, dim + p]
-                for i in range(dim):
-                    value -= slopes[i, o] * (scatter[i, dim + p] + penalty[i] * slopes[i, p])
-                other = scatter[dim + p, dim + o]
-                for i in range(dim):
-                    other -= slopes[i, p] * (scatter[i, dim + o] + penalty[i] * slopes[i, o])
-                value = 0.5 * (value + other) / dof
-                covariance[b, o, p] = value
-                covariance[b, p, o] = value
-            covariance[b, o, o] += JITTER * total / dof
-        # J = β dξ/dx and Eq. 19's J Σ Jᵀ, symmetrised.
-        for o in range(out_dim):
-            for i in range(dim):
-                jacobian[b, o, i] = slopes[i, o] * inverse_scale[i]
+                    value += inverse[i, m] * penalty[m] * inverse[m, j]
+                kernel[i, j] = value
+        trace = 0.0
         for i in range(dim):
-            for o in range(out_dim):
-                value = 0.0
-                for j in range(dim):
-                    value += cov[b, i, j] * jacobian[b, o, j]
-                spread[i, o] = value  # Σ Jᵀ
+            k_mean = 0.0
+            k_first = 0.0
+            for j in range(dim):
+                trace += kernel[i, j] * sums_sq[scatter_in_index[i, j]]
+                k_mean += kernel[i, j] * mean[j]
+                k_first += kernel[i, j] * sums_sq[1 + j]
+            trace += mean[i] * (t0 * k_mean - 2.0 * k_first)
+        dof = s0 - t0 * (1.0 / s0) - trace
+    return max(dof, floor)
+
+
+@compiled
+def _error_covariance(sums, out_diag_columns, scatter, slopes, penalty, dof, covariance):
+    """Q (Eq. 17) into ``covariance`` (D_out, D_out), symmetrised.
+
+    The weighted residual scatter Σ w (ỹ − ŷ)(ỹ − ŷ)ᵀ = C_yy − Cᵀ A⁻¹ C − βᵀ Λ β; the
+    rounding in the sums is of order eps·Σ w ỹ², a jitter of that size keeps Q PSD.
+    """
+    dim, out_dim = slopes.shape
+    total = 0.0
+    for o in range(out_dim):
+        total += sums[out_diag_columns[o]]
+    for o in range(out_dim):
+        for p in range(o + 1):
+            value = scatter[dim + o, dim + p]
+            for i in range(dim):
+                value -= slopes[i, o] * (scatter[i, dim + p] + penalty[i] * slopes[i, p])
+            other = scatter[dim + p, dim + o]
+            for i in range(dim):
+                other -= slopes[i, p] * (scatter[i, dim + o] + penalty[i] * slopes[i, o])
+            value = 0.5 * (value + other) / dof
+            covariance[o, p] = value
+            covariance[p, o] = value
+        covariance[o, o] += JITTER * total / dof
+
+
+@compiled
+def _input_spread(slopes, inverse_scale, cov, spread, jacobian, covariance):
+    """J = β dξ/dx into ``jacobian``, and Eq. 19's J Σ Jᵀ added to ``covariance``."""
+    dim, out_dim = slopes.shape
+    for o in range(out_dim):
+        for i in range(dim):
+            jacobian[o, i] = slopes[i, o] * inverse_scale[i]
+    for i in range(dim):
         for o in range(out_dim):
-            for p in range(o + 1):
-                value = 0.0
-                for i in range(dim):
-                    value += jacobian[b, o, i] * spread[i, p] + jacobian[b, p, i] * spread[i, o]
-                covariance[b, o, p] += 0.5 * value
-                if p != o:
-                    covariance[b, p, o] += 0.5 * value
+            value = 0.0
+            for j in range(dim):
+                value += cov[i, j] * jacobian[o, j]
+            spread[i, o] = value  # Σ Jᵀ
+    for o in range(out_dim):
+        for p in range(o + 1):
+            value = 0.0
+            for i in range(dim):
+                value += jacobian[o, i] * spread[i, p] + jacobian[p, i] * spread[i, o]
+            covariance[o, p] += 0.5 * value
+            if p != o:
+                covariance[p, o] += 0.5 * value

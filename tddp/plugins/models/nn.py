@@ -39,7 +39,6 @@ from pydantic import Field
 
 from tddp.core.errors import TddpError
 from tddp.core.graph import ProcessContext
-from tddp.core.protocols import Model
 from tddp.core.registry import PluginConfig, model
 from tddp.plugins.models import learned
 from tddp.plugins.models.nn_scaling import Ranges, scaling
@@ -75,11 +74,13 @@ def _x64():
 
 
 @model("nn")
-class NNModel(Model):
+class NNModel(learned.LearnedModel):
     """Mean and log-variance networks (an ensemble of them) over one process's samples."""
 
     exact_jacobian = True
-    learned = True
+    kind = "nn"
+    file_format = FILE_FORMAT
+    file_version = FILE_VERSION
 
     class Config(PluginConfig):
         hidden: tuple[int, ...] = Field(
@@ -135,9 +136,6 @@ class NNModel(Model):
     def __init__(self, config: Config | None = None, context: ProcessContext | None = None):
         super().__init__(config if config is not None else self.Config(), context)
         self._net = _networks()
-        self.input_dim: int | None = None
-        self.output_dim: int | None = None
-        self._count = 0
         self._rounds = 0
         self._ranges: Ranges | None = None
         self._scaling: tuple[np.ndarray, ...] | None = None
@@ -153,37 +151,18 @@ class NNModel(Model):
         return self._params is not None
 
     @property
-    def sample_count(self) -> int:
-        return self._count
-
-    @property
     def rounds(self) -> int:
         """Training rounds run so far."""
         return self._rounds
-
-    @property
-    def samples(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the stored inputs (M, D_in) and outputs (M, D_out), in arrival order."""
-        return self._inputs[: self._count].copy(), self._outputs[: self._count].copy()
 
     def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` and run the training
         rounds they complete. A sample with a NaN or inf is refused with
         ``TddpError`` and the model is unchanged; so is a round that diverges."""
-        what = f"nn update{self._where()}"
-        x, y = learned.sample_batch(inputs, outputs, what)
-        if self.input_dim is None:
-            self._set_dims(x.shape[1], y.shape[1])
-        learned.check_samples(x, y, (self.input_dim, self.output_dim), what, self._count)
-        if len(x) == 0:
+        batch = self._batch(inputs, outputs)
+        if batch is None:
             return
-        old, needed = self._count, self._count + len(x)
-        if needed > len(self._inputs):
-            capacity = max(needed, 2 * len(self._inputs), 16)
-            self._inputs = learned.grow(self._inputs, capacity)
-            self._outputs = learned.grow(self._outputs, capacity)
-        self._inputs[old:needed] = x
-        self._outputs[old:needed] = y
+        old, needed = self.store.put(*batch)
         saved = (self._rounds, self._ranges.copy(), self._scaling, self._params, self._opt_state)
         try:
             for n in self._round_points(old, needed):
@@ -191,7 +170,7 @@ class NNModel(Model):
         except BaseException:
             self._rounds, self._ranges, self._scaling, self._params, self._opt_state = saved
             raise
-        self._count = needed
+        self.store.commit(needed)
 
     def _round_points(self, old: int, new: int) -> range:
         """Sample counts n in (old, new] at which a training round runs."""
@@ -202,7 +181,7 @@ class NNModel(Model):
 
     def _train_round(self, n: int) -> None:
         cfg, net = self.config, self._net
-        self._ranges.extend(self._inputs, self._outputs, n)
+        self._ranges.extend(self.store.inputs, self.store.outputs, n)
         new = scaling(self._ranges, self._bounds, cfg.scaling)
         if self._params is None:
             rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))
@@ -224,8 +203,8 @@ class NNModel(Model):
             for start in range(0, cfg.steps_per_round, STEP_CHUNK):
                 steps = min(STEP_CHUNK, cfg.steps_per_round - start)
                 rows = rng.integers(0, n, (steps, cfg.ensemble, cfg.batch_size))
-                xi = (self._inputs[rows] - c_in) / s_in
-                eta = (self._outputs[rows] - c_out) / s_out
+                xi = (self.store.inputs[rows] - c_in) / s_in
+                eta = (self.store.outputs[rows] - c_out) / s_out
                 params, state, _ = train(params, state, xi, eta)
         if not net.all_finite(params):
             raise TddpError(
@@ -245,7 +224,7 @@ class NNModel(Model):
         """
         if not self.ready:
             raise TddpError(
-                f"nn model{self._where()} has {self._count} sample(s) and trains first at "
+                f"nn model{self._where()} has {self.store.count} sample(s) and trains first at "
                 f"{self.config.min_samples}; check `model.ready` first "
                 "(planners then choose actions at random)"
             )
@@ -275,12 +254,7 @@ class NNModel(Model):
     # -- scaling and context -------------------------------------------------------
 
     def _set_dims(self, input_dim: int, output_dim: int) -> None:
-        self.input_dim, self.output_dim = int(input_dim), int(output_dim)
-        if self.input_dim < 1 or self.output_dim < 1:
-            raise TddpError(
-                f"nn{self._where()}: needs at least one input and one output "
-                f"dimension, got {self.input_dim} and {self.output_dim}"
-            )
+        super()._set_dims(input_dim, output_dim)
         bounds = [np.full((self.input_dim, 2), np.nan), np.full((self.output_dim, 2), np.nan)]
         if self.context is not None:
             for i, given in enumerate((self.context.input_bounds, self.context.output_bounds)):
@@ -289,11 +263,6 @@ class NNModel(Model):
                     bounds[i] = given
         self._bounds = tuple(bounds)
         self._ranges = Ranges(self.input_dim, self.output_dim)
-        self._inputs = np.zeros((0, self.input_dim))
-        self._outputs = np.zeros((0, self.output_dim))
-
-    def _where(self) -> str:
-        return f" of process {self.context.name!r}" if self.context is not None else ""
 
     # -- files ---------------------------------------------------------------------
 
@@ -302,16 +271,9 @@ class NNModel(Model):
         (npz of plain arrays and JSON; nothing pickled). A loaded model continues exactly."""
         import jax
 
-        meta = {
-            "format": FILE_FORMAT,
-            "version": FILE_VERSION,
-            "config": self.config.model_dump(mode="json"),
-            "input_dim": self.input_dim,
-            "output_dim": self.output_dim,
-            "context": learned.context_to_json(self.context),
-            "rounds": self._rounds,
-            "ranged": None if self._ranges is None else self._ranges.count,
-        }
+        meta = self._file_meta()
+        meta["rounds"] = self._rounds
+        meta["ranged"] = None if self._ranges is None else self._ranges.count
         arrays = {}
         arrays["inputs"], arrays["outputs"] = self.samples
         if self._ranges is not None:
@@ -328,14 +290,7 @@ class NNModel(Model):
         return [np.r_[c_in, c_out], np.r_[s_in, s_out]]
 
     @classmethod
-    def load(cls, path: str | Path) -> NNModel:
-        """Read a model written by ``save``; refuses files holding pickled objects."""
-        meta, arrays = learned.read(path, "nn", FILE_FORMAT, FILE_VERSION)
-        with learned.malformed(path, "nn"):
-            return cls._from_arrays(meta, arrays)
-
-    @classmethod
-    def _from_arrays(cls, meta: dict, arrays: dict) -> NNModel:
+    def _from_file(cls, meta: dict, arrays: dict) -> NNModel:
         import jax
 
         model_ = cls(
@@ -344,13 +299,8 @@ class NNModel(Model):
         )
         if meta["input_dim"] is None:
             return model_
-        if model_.input_dim is None:
-            model_._set_dims(meta["input_dim"], meta["output_dim"])
-        inputs, outputs = arrays["inputs"], arrays["outputs"]
-        if inputs.dtype.kind not in "fiu" or outputs.dtype.kind not in "fiu":
-            raise ValueError(f"samples of dtype {inputs.dtype}, {outputs.dtype}; expected numbers")
-        model_._inputs, model_._outputs = inputs.astype(float), outputs.astype(float)
-        model_._count = len(inputs)
+        model_._dims_from_file(meta)
+        model_.store.load(arrays["inputs"], arrays["outputs"])
         model_._rounds = int(meta["rounds"])
         model_._ranges.restore(arrays, int(meta["ranged"]))
         if "scaling" not in arrays:
