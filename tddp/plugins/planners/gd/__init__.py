@@ -5,7 +5,8 @@
 * ``step`` — StepGD (Alg. 1), the sequential sweep;
 * ``joint`` — StepGD's joint sweep, every action stage at once;
 * ``plan`` — PlanGD (Alg. 2) and the initial guess;
-* ``selection`` — the complete action selection (Sec. II-G);
+* ``actions`` — choosing a stage's actions: the paper's complete action selection
+  (Sec. II-G);
 * ``planner`` — the registered plugin.
 """
 

@@ -1,4 +1,8 @@
-"""The complete action selection (Sec. II-G): reference search, PlanGD, exploration noise."""
+"""Choosing a stage's actions: the paper's complete action selection (Sec. II-G).
+
+Reference search, PlanGD, exploration noise. (In the rest of tddp a *selection* is a
+skill choice, ``select:``; this module only chooses continuous actions.)
+"""
 
 from __future__ import annotations
 
@@ -69,7 +73,7 @@ def exploration_noise(
     return problem.clip(actions + noise), scale
 
 
-def select_actions(
+def choose_actions(
     problem: Problem,
     options: GradientConfig,
     rng: np.random.Generator,

@@ -16,8 +16,6 @@ from pydantic import Field, field_validator
 from tddp.core.errors import PluginError
 from tddp.core.protocols import PluginConfig
 
-CRITERIA = ("ref", "sum", "ucb", "evaluation")
-STEP_RULES = ("hybrid", "linesearch", "fixed", "adadelta")
 CriterionName = Literal["ref", "sum", "ucb", "evaluation"]
 StepRule = Literal["hybrid", "linesearch", "fixed", "adadelta"]
 Sweep = Literal["joint", "sequential"]

@@ -32,13 +32,13 @@ from tddp.plugins.planners.gd.step import (
     _point,
     criterion_rule,
     evaluate_candidates,
+    step_sizes,
+    unit,
 )
 
 #: AdaDelta steps are tried whole and times ``shrink``: one failed joint step would end
 #: a criterion, and more lengths cost more than they gain (bench/plan.py).
 ADADELTA_LENGTHS = 2
-#: Directions shorter than this (range-scaled) count as zero.
-ZERO = 1e-15
 
 
 def candidate_directions(
@@ -73,12 +73,8 @@ def unit_steps(problem: Problem, gradients: np.ndarray) -> np.ndarray:
     lengths = [problem.slices[s].stop - problem.slices[s].start for s in problem.plan_stages]
     norms = np.sqrt(np.add.reduceat(gradients**2, starts, axis=1))  # (C, stages)
     per_coordinate = np.repeat(norms, lengths, axis=1)  # (C, K)
-    per_stage = np.where(
-        per_coordinate > ZERO, gradients / np.where(per_coordinate > ZERO, per_coordinate, 1), 0
-    )
     largest = norms.max(axis=1, keepdims=True)
-    joint = np.where(largest > ZERO, gradients / np.where(largest > ZERO, largest, 1), 0.0)
-    return np.concatenate([per_stage, joint])
+    return np.concatenate([unit(gradients, per_coordinate), unit(gradients, largest)])
 
 
 def joint_step_gd(
@@ -114,9 +110,7 @@ def joint_step_gd(
         if rule == "fixed":
             sizes = np.array([options.step])
         else:
-            last = max(scales.values(), default=options.initial_step) if scales else None
-            first = options.initial_step if last is None else min(last / options.shrink, 1.0)
-            sizes = first * options.shrink ** np.arange(options.tries)
+            sizes = step_sizes(options, max(scales.values()) if scales else None)
         units = unit_steps(problem, gradients)
         steps = (sizes[:, None, None] * units[None]).reshape(-1, problem.dim)
     candidates = point.actions[None, :] + steps * side

@@ -9,7 +9,7 @@ from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.references import ReferenceSearch
-from tddp.plugins.planners.gd.selection import select_actions
+from tddp.plugins.planners.gd.actions import choose_actions
 from tddp.plugins.planners.gd.training import ReferenceTraining, train_references
 
 
@@ -41,16 +41,17 @@ class GradientPlanner(Planner):
             self.search.restore(state)
 
     def train_references(
-        self, task, database, rng: np.random.Generator, rounds: int, tolerance: float
+        self, task, database, rng: np.random.Generator, passes: int, tolerance: float
     ) -> ReferenceTraining | None:
         """Train the reference points on ``database``'s episodes before planning, as the
-        on-line loop would have (`tddp.plugins.planners.gd.training`); ``None`` without
-        references."""
+        on-line loop would have, at most ``passes`` passes over them
+        (`tddp.plugins.planners.gd.training`); ``None`` without references
+        (`tddp.core.protocols.ReferenceTrainer`)."""
         if not self.config.references:
             return None
         if self.search is None or self.search.graph is not task.graph:
             self.search = self._new_search(task.graph)
-        return train_references(task, self.search, self.config, database, rng, rounds, tolerance)
+        return train_references(task, self.search, self.config, database, rng, passes, tolerance)
 
     def training_options(self) -> dict:
         """The options `train_references` reads: two planners equal in these (and in the
@@ -65,7 +66,7 @@ class GradientPlanner(Planner):
             self.search is None or self.search.graph is not problem.graph
         ):
             self.search = self._new_search(problem.graph)
-        actions, value, iterations, info = select_actions(
+        actions, value, iterations, info = choose_actions(
             problem, self.config, rng, self.search, database
         )
         return problem.to_plan(actions, value, iterations=iterations, planner="gd", info=info)

@@ -25,6 +25,24 @@ from tddp.plugins.planners.gd.value_functions import OneStepReferenceCriterion
 MIN_STEP = 1e-6
 #: Multiples of the last two sweeps' displacement tried by the line search (extrapolate).
 EXTRAPOLATION = (1.0, 2.0, 4.0)
+#: Directions shorter than this (range-scaled) count as zero: they give no step.
+ZERO = 1e-15
+
+
+def step_sizes(options: GradientConfig, last: float | None = None) -> np.ndarray:
+    """The line search's ``tries`` step sizes, each ``shrink`` times the one before.
+
+    After an accepted step ``last`` they start at ``last / shrink`` (at most 1, the
+    whole action range), so that the search can grow the step again; without one, at
+    ``initial_step``. Both sweeps, sequential and joint, use this schedule.
+    """
+    first = options.initial_step if last is None else min(last / options.shrink, 1.0)
+    return first * options.shrink ** np.arange(options.tries)
+
+
+def unit(vectors: np.ndarray, norms: np.ndarray) -> np.ndarray:
+    """``vectors / norms`` (broadcast), 0 where a norm is not above ``ZERO``."""
+    return np.where(norms > ZERO, vectors / np.where(norms > ZERO, norms, 1), 0.0)
 
 
 @dataclass
@@ -177,7 +195,7 @@ def step_gd(
     if rule == "fixed":
         sizes = np.array([options.step])
     elif rule == "linesearch":
-        sizes = options.initial_step * options.shrink ** np.arange(options.tries)
+        sizes = step_sizes(options)
     else:
         sizes = np.array([1.0])
     ref_count = options.reference_candidates if search is not None else 0
@@ -185,8 +203,7 @@ def step_gd(
     for stage in reversed(problem.plan_stages):
         where = problem.slices[stage]
         if rule == "linesearch" and scales is not None:
-            first = min(scales.get(stage, options.initial_step) / options.shrink, 1.0)
-            sizes = first * options.shrink ** np.arange(options.tries)
+            sizes = step_sizes(options, scales.get(stage, options.initial_step))
         directions = [point.gradient[stage][None, :]]
         if ref_count:
             directions.append(reference_directions(problem, point, stage, search, ref_count))
@@ -194,8 +211,7 @@ def step_gd(
         if adadelta is not None:
             scaled_steps = adadelta.steps(where, gradients)
         else:
-            norm = np.linalg.norm(gradients, axis=1, keepdims=True)
-            scaled_steps = np.where(norm > 1e-15, gradients / np.where(norm > 1e-15, norm, 1), 0.0)
+            scaled_steps = unit(gradients, np.linalg.norm(gradients, axis=1, keepdims=True))
             scaled_steps = (sizes[:, None, None] * scaled_steps[None]).reshape(
                 -1, gradients.shape[1]
             )
