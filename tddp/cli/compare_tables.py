@@ -33,10 +33,7 @@ def reach_table(name, rows, level, window, baseline, markdown) -> None:
         )
         difference = later = ""
         if row.get("baseline"):
-            difference = (
-                f"{signed(row['difference'])} [{signed(row['difference_low'])}, "
-                f"{signed(row['difference_high'])}]"
-            )
+            difference = _with_interval(row, signed)
             later = f"{row['earlier']}/{row['later']}"
         lines.append([row["condition"], str(row["trials"]), reached, median_text(row)])
         lines[-1] += [difference, later]
@@ -106,7 +103,13 @@ def paired_cells(row, fmt) -> tuple[str, str]:
     for the baseline's own row), its numbers written by ``fmt``."""
     if not row.get("baseline"):
         return "", ""
-    difference = (
-        f"{fmt(row['difference'])} [{fmt(row['difference_low'])}, {fmt(row['difference_high'])}]"
-    )
-    return difference, f"{row['wins']}/{row['losses']}"
+    return _with_interval(row, fmt), f"{row['wins']}/{row['losses']}"
+
+
+def _with_interval(row, fmt) -> str:
+    """A paired difference as "mean [low, high]", or as "mean (no interval: 2 trials)"
+    where the row gives none (fewer than `MIN_PAIRS` paired trials)."""
+    low, high = row["difference_low"], row["difference_high"]
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return f"{fmt(row['difference'])} (no interval: {row['paired_trials']} trials)"
+    return f"{fmt(row['difference'])} [{fmt(low)}, {fmt(high)}]"

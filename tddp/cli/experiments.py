@@ -141,6 +141,7 @@ def _condition_table(
     """
     from tddp.experiments.comparison import comparison_rows
     from tddp.experiments.revisions import short
+    from tddp.experiments.statistics import MIN_PAIRS
     from tddp.experiments.summary import best_reward
 
     baseline = baseline or conditions[0]
@@ -184,14 +185,17 @@ def _condition_table(
             difference,
             wins,
         )
-    console().print(table)
     fewest = min((r["trials"] for r in rows), default=0)
-    if fewest < 3:
+    if fewest < MIN_PAIRS:  # before the table, which then gives no intervals
+        sys.stdout.flush()
         print(
-            f"warning: {fewest} trial(s) per condition; with fewer than 3 the conditions "
-            "cannot be compared (set trials: 3 or more in the experiment file)",
+            f"warning: {fewest} trial(s) per condition; with fewer than {MIN_PAIRS} the "
+            "conditions cannot be compared, so no interval is given (set trials: "
+            f"{MIN_PAIRS} or more in the experiment file)",
             file=sys.stderr,
+            flush=True,
         )
+    console().print(table)
 
 
 def plot_command(
@@ -218,7 +222,7 @@ def plot_command(
         load_plugins(plugins)
         surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
         if trials is not None:
-            surface["trials"] = _trials_arg(trials)
+            surface["trials"] = _surface_trials(_trials_arg(trials), directory)
         written = plot_results(directory, out, surface=surface or None)
     except (TddpError, OSError) as error:
         fail(error)
@@ -316,6 +320,23 @@ def compare_command(
     )
 
 
+def _surface_trials(ranges, directory: Path):
+    """plot --trials: the complete trials of ``directory`` that ``ranges`` name."""
+    if ranges == "all":
+        return "all"
+    present = {
+        int(path.parent.name)
+        for path in directory.glob("trials/*/*/result.json")
+        if path.parent.name.isdigit()
+    }
+    if not present:  # not a results folder, or nothing complete: plot_results says which
+        return [ranges[0][0]]
+    chosen = _chosen(ranges, present)
+    if not chosen:
+        raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")
+    return chosen
+
+
 def _window_arg(text: str) -> tuple[int, int]:
     """--episodes: FIRST-LAST, 1-based and inclusive."""
     first, sep, last = text.partition("-")
@@ -328,31 +349,46 @@ def _window_arg(text: str) -> tuple[int, int]:
     return window
 
 
-def _trials_arg(text: str) -> list[int] | str:
-    """--trials: ``all``, or trial numbers and ranges FIRST-LAST separated by commas."""
+def _trials_arg(text: str) -> list[tuple[int, int]] | str:
+    """--trials: ``all``, or trial numbers and ranges FIRST-LAST separated by commas.
+
+    The ranges are kept as (FIRST, LAST) pairs and tested against the trials a folder
+    has (`_chosen`), never expanded: ``0-99999999999`` costs what ``0-1`` does.
+    """
     if text.strip() == "all":
         return "all"
-    numbers: list[int] = []
+    ranges: list[tuple[int, int]] = []
     try:
         for part in (p.strip() for p in text.split(",")):
             if part:
                 first, sep, last = part.partition("-")
-                numbers.extend(range(int(first), int(last if sep else first) + 1))
+                ranges.append((int(first), int(last if sep else first)))
     except ValueError:
         raise TddpError(
             f"--trials must be all or numbers and ranges separated by commas (e.g. 0,1,2 "
-            f"or 0-7), got {text!r}"
+            f"or 0-7), got {text[:80]!r}"
         ) from None
-    if not numbers or min(numbers) < 0:
-        raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text!r}")
-    return list(dict.fromkeys(numbers))
+    if not ranges or min(first for first, _ in ranges) < 0:
+        raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text[:80]!r}")
+    for first, last in ranges:
+        if first > last:
+            raise TddpError(f"--trials: the range {first}-{last} is empty (FIRST > LAST)")
+    return ranges
+
+
+def _chosen(ranges: list[tuple[int, int]], present) -> list[int]:
+    """The trial numbers of ``present`` that ``ranges`` name, in the order named, once."""
+    have, out = sorted(set(present)), {}
+    for first, last in ranges:
+        out.update(dict.fromkeys(n for n in have if first <= n <= last))
+    return list(out)
 
 
 def _only_trials(order, results, chosen, directory):
     """compare --trials: keep the chosen trial numbers of every condition."""
     if chosen == "all":
         return order, results
-    wanted = set(chosen)
+    wanted = set(_chosen(chosen, (int(r["trial"]) for r in results)))
     kept = [r for r in results if int(r["trial"]) in wanted]
     if not kept:
         raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")

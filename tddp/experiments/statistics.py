@@ -5,6 +5,11 @@
 * `paired_difference`: the mean of paired differences ``a − b`` over the same trials
   (same seeds, same model databases) with a percentile-bootstrap 95 % interval and the
   win, loss and tie counts.
+
+Below `MIN_PAIRS` paired trials a bootstrap interval is not an interval (with 2 trials it
+is little more than the two differences), so the tables leave it out
+(`PairedDifference.columns` gives nan bounds) and warn that the conditions cannot be
+compared.
 """
 
 from __future__ import annotations
@@ -17,6 +22,9 @@ import numpy as np
 
 #: The normal quantile of a two-sided 95 % interval.
 Z95 = 1.959963984540054
+
+#: The fewest paired trials whose difference gets an interval in the result tables.
+MIN_PAIRS = 3
 
 
 def _finite(values: Sequence[float], what: str) -> np.ndarray:
@@ -76,12 +84,14 @@ class PairedDifference:
     count: int
 
     def columns(self) -> dict[str, float | int]:
-        """The result-table columns of the difference: its pairs, mean and interval."""
+        """The result-table columns of the difference: its pairs, mean and interval; the
+        interval's bounds are nan below `MIN_PAIRS` pairs (too few to give one)."""
+        shown = self.count >= MIN_PAIRS
         return {
             "paired_trials": self.count,
             "difference": self.mean,
-            "difference_low": self.low,
-            "difference_high": self.high,
+            "difference_low": self.low if shown else math.nan,
+            "difference_high": self.high if shown else math.nan,
         }
 
     @property

@@ -16,7 +16,7 @@ import pytest
 
 import tddp
 from tddp import Database, DatabaseError
-from tddp.core.database import SCHEMA_VERSION
+from tddp.core.database import SCHEMA_VERSION, writes
 
 TASK, HASH = "pour", "a1b2c3"
 
@@ -253,7 +253,7 @@ def test_finish_is_atomic_when_it_fails_midway(tmp_path, monkeypatch):
         def fail(*args):
             raise RuntimeError("disk vanished")
 
-        monkeypatch.setattr(db, "_insert_plans", fail)  # after the observations are inserted
+        monkeypatch.setattr(writes, "insert_plans", fail)  # after the observations are inserted
         with pytest.raises(RuntimeError, match="disk vanished"):
             db.finish_episode(episode, total_reward=3.0)
         with Database(path, readonly=True) as other:
@@ -273,7 +273,7 @@ def _die_inside_finish(path: str) -> None:
     episode = db.begin_episode(0, seed=0)
     db.record_observation(episode, "s0", [1.0])
     db.record_plan(episode, "s0", "gd", 1.0, 0.5, 4)
-    db._insert_plans = lambda *args: os.kill(os.getpid(), signal.SIGKILL)
+    writes.insert_plans = lambda *args: os.kill(os.getpid(), signal.SIGKILL)
     db.finish_episode(episode, total_reward=1.0)
 
 

@@ -138,7 +138,7 @@ def flip_a_page_byte(path: Path, page: int = 2, offset: int = 100) -> None:
     path.write_bytes(bytes(data))
 
 
-def test_a_file_failing_quick_check_is_refused_before_any_write(learned, gd_task, tmp_path):
+def test_a_file_failing_sqlite_checks_is_refused_before_any_write(learned, gd_task, tmp_path):
     path = copy(learned, tmp_path / "flipped.sqlite")
     with sqlite3.connect(path) as connection:  # a rollback-journal file: no WAL beside it
         connection.execute("PRAGMA journal_mode = DELETE")
@@ -154,7 +154,7 @@ def test_a_file_failing_quick_check_is_refused_before_any_write(learned, gd_task
     else:
         pytest.skip("no page flip that quick_check notices in this file")
     before = path.read_bytes()
-    with pytest.raises(tddp.DatabaseError, match="quick_check"):
+    with pytest.raises(tddp.DatabaseError, match="integrity_check"):
         tddp.learn(tddp.load_task(gd_task), 6, path, progress=False)
     assert path.read_bytes() == before
     assert not Path(f"{path}-wal").exists()
@@ -179,10 +179,9 @@ def test_a_good_rollback_journal_file_switches_to_wal_at_its_first_write(
         connection.execute("PRAGMA journal_mode = DELETE")
     connection.close()
     with tddp.Database(path, task_name="x") as db:
-        mode = db._db.execute("PRAGMA journal_mode").fetchone()[0]
-        assert mode == "delete"
+        assert db.connection.query("PRAGMA journal_mode") == [("delete",)]
         db.finish_episode(db.begin_episode(99, 1), "failed", reason="test")
-        assert db._db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert db.connection.query("PRAGMA journal_mode") == [("wal",)]
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow,

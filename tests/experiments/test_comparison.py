@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import pytest
 
@@ -140,3 +141,40 @@ def test_folder_results_reads_a_collection_in_its_experiment_order(tmp_path):
     (tmp_path / "empty" / "experiment.yaml").write_text("conditions: {A: }\n")
     with pytest.raises(TddpError, match="no complete trial"):
         folder_results(tmp_path / "empty")
+
+
+def _collection(tmp_path, trials: int):
+    tmp_path.mkdir()
+    (tmp_path / "experiment.yaml").write_text("conditions:\n  A:\n  B:\n")
+    for condition, shift in (("A", 0.0), ("B", -0.1)):
+        for trial in range(trials):
+            path = tmp_path / "trials" / condition / str(trial) / "result.json"
+            path.parent.mkdir(parents=True)
+            rewards = [0.2 + shift + 0.03 * trial + 0.01 * k for k in range(10)]
+            path.write_text(json.dumps(_online(condition, trial, rewards)))
+    return tmp_path
+
+
+def test_below_three_trials_the_warning_comes_first_and_no_interval_is_given(tmp_path):
+    from typer.testing import CliRunner
+
+    from tddp.cli import app
+
+    folder = _collection(tmp_path / "two", 2)
+    outcome = CliRunner().invoke(app, ["compare", str(folder)])
+    assert outcome.exit_code == 0, outcome.output
+    text = outcome.output
+    assert "cannot be compared" in text
+    assert text.index("cannot be compared") < text.index("mean score")
+    row = next(line for line in text.splitlines() if line.strip("│ ").startswith("B "))
+    assert "(no interval: 2 trials)" in row and "[" not in row, row
+    markdown = CliRunner().invoke(app, ["compare", str(folder), "--markdown"]).output
+    assert "(no interval: 2 trials)" in markdown
+    rows = {r["condition"]: r for r in comparison_rows(folder_results(folder)[1])}
+    assert math.isnan(rows["B"]["difference_low"]) and math.isnan(rows["B"]["difference_high"])
+    assert rows["B"]["difference"] == pytest.approx(-0.1)
+    # From 3 trials on, the interval is back and nothing is said about too few trials.
+    three = CliRunner().invoke(app, ["compare", str(_collection(tmp_path / "three", 3))])
+    assert "cannot be compared" not in three.output and "no interval" not in three.output
+    row = next(line for line in three.output.splitlines() if line.strip("│ ").startswith("B "))
+    assert "[" in row, row

@@ -16,12 +16,13 @@ Vectors are stored as little-endian float64 BLOBs with their dimension, so readi
 gives bitwise-identical arrays. Schema and guarantees: ``docs/database.md``.
 
 The package is split by concern: ``schema`` (tables and version), ``records`` (the rows
-read back and the vector encoding), ``connection`` (opening, version checks, SQLite error
-translation, transactions), ``store`` (the [`Database`][tddp.Database], made of the
-per-table modules: ``writes`` for the buffered episode writes, ``reads`` for the queries
-on episodes, observations and plans, ``branches`` and ``states`` for those tables),
-``samples`` (a process's (inputs, outputs) samples, laid out by `tddp.core.layout`) and
-``export`` (CSV and JSON).
+read back and the vector encoding), ``paths`` (what a database path may be, checked before
+SQLite opens it), ``connection`` (the SQLite connection: queries, snapshots, transactions,
+error translation), ``opening`` (the schema created or checked before anything is
+written), ``writes`` (the buffered episode writes), ``reads`` (the queries), ``samples``
+(a process's (inputs, outputs) samples, laid out by `tddp.core.layout`), ``export`` (CSV
+and JSON) and ``store``: the [`Database`][tddp.Database], which owns a ``Connection`` and
+calls into the others.
 """
 
 from tddp.core.database.records import EpisodeRow, Observation, PlanRow

@@ -3,6 +3,7 @@ and numbers are checked and encoded on the way in and out."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -183,3 +184,16 @@ def json_vector(vector: np.ndarray | None) -> list | None:
     if vector is None:
         return None
     return [json_number(float(x)) for x in vector]
+
+
+def taken_branches(where: str, taken) -> list[str]:
+    """The stored JSON list of branches taken, or a damaged-database error at ``where``."""
+    try:
+        value = json.loads(taken)
+    except (TypeError, ValueError, RecursionError):
+        value = None
+    if not isinstance(value, list) or not all(isinstance(b, str) for b in value):
+        raise damaged(
+            where, f"the branches taken are {str(taken)[:80]!r}, not a JSON list of names"
+        )
+    return value

@@ -3,28 +3,23 @@ bifurcation model's (the stage's state and action, which branches were taken).""
 
 from __future__ import annotations
 
-import json
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from tddp.core import layout
-from tddp.core.database.records import damaged, decode
+from tddp.core.database.connection import Connection
+from tddp.core.database.records import damaged, decode, taken_branches
 from tddp.core.errors import DatabaseError
-
-if TYPE_CHECKING:
-    from tddp.core.database.store import Database
 
 
 def process_samples(
-    database: Database, inputs: list[str], output: str, action_stages: list[str] | None = None
+    connection: Connection, inputs: list[str], output: str, action_stages: list[str] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """X (M, D_in) and Y (M, D_out) of one process: see ``Database.samples``."""
     action_set = set(action_stages or ())
     acting = [stage for stage in inputs if stage in action_set]
     wanted = list(dict.fromkeys([*inputs, output]))
     marks = ", ".join("?" * len(wanted))
-    rows = database._query(
+    rows = connection.query(
         "SELECT e.episode_index, o.stage, o.state_dim, o.state, o.action_dim, o.action "
         "FROM observations AS o JOIN episodes AS e ON e.id = o.episode "
         f"WHERE e.status IN ('done', 'failed') AND o.stage IN ({marks}) "
@@ -42,19 +37,19 @@ def process_samples(
     ]
     if not complete:
         return np.zeros((0, 0)), np.zeros((0, 0))
-    states = {stage: _column(database, complete, stage, 0) for stage in inputs}
-    actions = {stage: _column(database, complete, stage, 2) for stage in acting}
+    states = {stage: _column(connection.path, complete, stage, 0) for stage in inputs}
+    actions = {stage: _column(connection.path, complete, stage, 2) for stage in acting}
     state_slices, action_slices = layout.slices(
         inputs,
         {stage: v.shape[1] for stage, v in states.items()},
         {stage: v.shape[1] for stage, v in actions.items()},
     )
     x = layout.assemble(state_slices, action_slices, states, actions, batch=len(complete))
-    y = _column(database, complete, output, 0)
+    y = _column(connection.path, complete, output, 0)
     return x, y
 
 
-def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
+def _column(path, complete: list, stage: str, at: int) -> np.ndarray:
     """The vectors of ``stage`` (at=0: state, at=2: action) of every episode, as (M, D)."""
     dims = {seen[stage][at] for _, seen in complete}
     if len(dims) != 1:
@@ -62,14 +57,14 @@ def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
         found = {seen[stage][at]: index for index, seen in complete}
         raise DatabaseError(
             f"the {which} of stage {stage!r} has different dimensions in different "
-            f"episodes of {database.path} (dimension: an episode index having it = {found}); "
+            f"episodes of {path} (dimension: an episode index having it = {found}); "
             "samples cannot be stacked"
         )
     (dim,) = dims
     # Each vector is decoded (and checked) on its own: a damaged one is named, not reshaped.
     vectors = []
     for index, seen in complete:
-        where = f"{database.path}, episode {index}, stage {stage!r}"
+        where = f"{path}, episode {index}, stage {stage!r}"
         vector = decode(seen[stage][at], seen[stage][at + 1], where)
         if vector is None:
             raise damaged(where, "a stored vector is missing")
@@ -78,10 +73,10 @@ def _column(database, complete: list, stage: str, at: int) -> np.ndarray:
 
 
 def bifurcation_samples(
-    database: Database, stage: str, branches: list[str], acting: bool
+    connection: Connection, stage: str, branches: list[str], acting: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """X (M, D_in) and Y (M, branches) of a bifurcation: see ``Database.bifurcation_samples``."""
-    rows = database._query(
+    rows = connection.query(
         "SELECT e.episode_index, o.state_dim, o.state, o.action_dim, o.action, b.taken "
         "FROM branches AS b JOIN episodes AS e ON e.id = b.episode "
         "JOIN observations AS o ON o.episode = b.episode AND o.stage = b.stage "
@@ -93,7 +88,7 @@ def bifurcation_samples(
         (
             index,
             {stage: (sd, s, ad, a)},
-            taken_branches(f"{database.path}, episode {index}, stage {stage!r}", taken),
+            taken_branches(f"{connection.path}, episode {index}, stage {stage!r}", taken),
         )
         for index, sd, s, ad, a, taken in rows
         if not acting or a is not None
@@ -101,25 +96,8 @@ def bifurcation_samples(
     if not complete:
         return np.zeros((0, 0)), np.zeros((0, 0))
     pairs = [(index, seen) for index, seen, _ in complete]
-    x = _column(database, pairs, stage, 0)
+    x = _column(connection.path, pairs, stage, 0)
     if acting:
-        x = np.concatenate([x, _column(database, pairs, stage, 2)], axis=1)
+        x = np.concatenate([x, _column(connection.path, pairs, stage, 2)], axis=1)
     y = np.array([[float(b in taken) for b in branches] for _, _, taken in complete])
     return x, y
-
-
-def _where(database, index: int, stage: str) -> str:
-    return f"{database.path}, episode {index}, stage {stage!r}"
-
-
-def taken_branches(where: str, taken) -> list[str]:
-    """The stored JSON list of branches taken, or a damaged-database error at ``where``."""
-    try:
-        value = json.loads(taken)
-    except (TypeError, ValueError, RecursionError):
-        value = None
-    if not isinstance(value, list) or not all(isinstance(b, str) for b in value):
-        raise damaged(
-            where, f"the branches taken are {str(taken)[:80]!r}, not a JSON list of names"
-        )
-    return value
