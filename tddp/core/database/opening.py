@@ -120,9 +120,7 @@ def check_contents(connection: Connection) -> None:
     over the column types and blob lengths (no blob is read) finds them first.
     """
     for table, where in CONTENT_CHECKS.items():
-        rows = connection.query(
-            f"SELECT rowid FROM {table} WHERE {where} LIMIT 1", action=OPENING
-        )
+        rows = connection.query(f"SELECT rowid FROM {table} WHERE {where} LIMIT 1", action=OPENING)
         if rows:
             raise DatabaseError(
                 f"{connection.path}: row {rows[0][0]} of table {table!r} holds a value no tddp "

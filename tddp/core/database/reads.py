@@ -47,9 +47,7 @@ def episode(connection: Connection, episode_id: int) -> EpisodeRow:
 
 def done_indices(connection: Connection) -> set[int]:
     """Indices of the finished episodes (done or failed)."""
-    rows = connection.query(
-        "SELECT episode_index FROM episodes WHERE status IN ('done', 'failed')"
-    )
+    rows = connection.query("SELECT episode_index FROM episodes WHERE status IN ('done', 'failed')")
     if any(isinstance(i, bool) or not isinstance(i, int) for (i,) in rows):
         raise damaged(str(connection.path), "an episode index is not an integer")
     return {index for (index,) in rows}
