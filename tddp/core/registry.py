@@ -1,6 +1,9 @@
 """The plugin registry: models, rewards, planners, environments and executors by name.
 
 Plugins register with the decorators of this module (re-exported as ``tddp.model`` etc.).
+The standard plugins are registered by name with `register_lazy` (``"module:Class"``, as
+Gymnasium's ``register`` does): their module is imported when the plugin is first looked
+at (``entry.factory``), so ``import tddp`` imports neither cma/scipy.stats nor numba.
 Installed distributions add plugins through the entry-point group ``tddp.plugins``; those
 are imported lazily, on the first lookup of a name that is not registered yet (or by
 `load_entry_points`), never at ``import tddp``.
@@ -15,7 +18,6 @@ import importlib.util
 import sys
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +30,55 @@ KINDS = ("model", "reward", "planner", "environment", "executor")
 ENTRY_POINT_GROUP = "tddp.plugins"
 
 
-@dataclass(frozen=True)
 class Entry:
-    """One registered plugin."""
+    """One registered plugin; a lazy one (``target`` ``"module:Class"``) imports on first use.
 
-    kind: str
-    name: str
-    factory: Any
-    origin: str
+    ``factory`` is the plugin class: reading it imports the module of a lazy entry (whose
+    class decorator then registers it); a module that fails to import raises a
+    [`PluginError`][tddp.PluginError] naming the plugin, the module and the error.
+    """
+
+    __slots__ = ("kind", "name", "origin", "target", "_factory")
+
+    def __init__(self, kind: str, name: str, factory: Any, origin: str, target: str | None = None):
+        self.kind, self.name, self.origin, self.target = kind, name, origin, target
+        self._factory = factory
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the plugin's class is imported (always, for a non-lazy entry)."""
+        return self._factory is not None
+
+    @property
+    def factory(self) -> Any:
+        if self._factory is None:
+            _load_lazy(self)
+        return self._factory
+
+    def __repr__(self) -> str:
+        what = self.target if self._factory is None else self._factory
+        return f"Entry({self.kind!r}, {self.name!r}, {what!r}, {self.origin!r})"
+
+
+def _load_lazy(entry: Entry) -> None:
+    module_name, _, qualname = entry.target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except TddpError:
+        raise
+    except Exception as error:
+        raise PluginError(
+            f"{entry.kind} plugin {entry.name!r}: importing {module_name} failed: "
+            f"{type(error).__name__}: {error}"
+        ) from None
+    if entry._factory is None:  # the module defines the class without registering it
+        factory = getattr(module, qualname, None)
+        if factory is None:
+            raise PluginError(
+                f"{entry.kind} plugin {entry.name!r}: {module_name} has no {qualname!r}"
+            )
+        _check_config(entry.kind, entry.name, factory)
+        entry._factory = factory
 
 
 _entries: dict[str, dict[str, Entry]] = {kind: {} for kind in KINDS}
@@ -57,20 +100,53 @@ def register(kind: str, name: str, factory: Any, origin: str | None = None) -> A
         raise PluginError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
     if not isinstance(name, str) or not name:
         raise PluginError(f"a {kind} plugin needs a non-empty string name, got {name!r}")
-    config = getattr(factory, "Config", None)
-    if not (isinstance(config, type) and issubclass(config, pydantic.BaseModel)):
-        raise PluginError(
-            f"{kind} plugin {name!r} ({factory!r}) needs a pydantic `Config` class attribute"
-        )
+    _check_config(kind, name, factory)
     existing = _entries[kind].get(name)
     if existing is not None:
-        if existing.factory is factory:
+        if existing._factory is None and existing.target == _target_of(factory):
+            existing._factory = factory  # the lazy entry's module is being imported
+            return factory
+        if existing._factory is factory:
             return factory
         raise PluginError(
             f"duplicate {kind} plugin name {name!r}: already registered from {existing.origin}"
         )
     _entries[kind][name] = Entry(kind, name, factory, origin or origin_of(factory))
     return factory
+
+
+def _check_config(kind: str, name: str, factory: Any) -> None:
+    config = getattr(factory, "Config", None)
+    if not (isinstance(config, type) and issubclass(config, pydantic.BaseModel)):
+        raise PluginError(
+            f"{kind} plugin {name!r} ({factory!r}) needs a pydantic `Config` class attribute"
+        )
+
+
+def _target_of(factory: Any) -> str:
+    return f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', '?')}"
+
+
+def register_lazy(kind: str, name: str, target: str, origin: str | None = None) -> None:
+    """Register plugin ``name`` of ``kind`` by ``target`` ``"module:Class"``, not importing it.
+
+    The module is imported on the first use of the entry's ``factory`` (a lookup that
+    builds the plugin, a listing with descriptions); its class decorator then completes
+    the entry. ``origin`` defaults to the module's name, as for an imported plugin.
+    """
+    if kind not in KINDS:
+        raise PluginError(f"unknown plugin kind {kind!r}; expected one of {', '.join(KINDS)}")
+    module_name, colon, qualname = target.partition(":")
+    if not (module_name and colon and qualname):
+        raise PluginError(f"{kind} plugin {name!r}: target {target!r} is not 'module:Class'")
+    existing = _entries[kind].get(name)
+    if existing is not None:
+        if existing.target == target or _target_of(existing._factory) == target:
+            return
+        raise PluginError(
+            f"duplicate {kind} plugin name {name!r}: already registered from {existing.origin}"
+        )
+    _entries[kind][name] = Entry(kind, name, None, origin or module_name, target)
 
 
 def register_function(kind: str, name: str, base: type, function: Callable, **attributes) -> type:

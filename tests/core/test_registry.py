@@ -148,3 +148,54 @@ def test_identity_example_matches_protocol_shapes():
     model = tddp.make("model", {"plugin": "linear", "A": [[1.0, 0.0]], "B": [[2.0]]})
     mean, cov, jac = model.predict(np.ones((4, 3)), np.zeros((4, 3, 3)))
     assert mean.shape == (4, 1) and cov.shape == (4, 1, 1) and jac.shape == (4, 1, 3)
+
+
+def test_import_tddp_imports_no_standard_plugin_module():
+    """Issue 27.3: the standard plugins are registered by name; cma (scipy.stats) and lwr
+    (numba) are imported when first used, not by ``import tddp`` (it took 3 s)."""
+    script = textwrap.dedent("""
+        import sys
+        import tddp
+        from tddp.core import registry
+        heavy = [m for m in ("cma", "scipy.stats", "numba", "tddp.plugins.models.lwr",
+                             "tddp.plugins.planners.cma", "jax") if m in sys.modules]
+        assert not heavy, heavy
+        entry = registry.lookup("planner", "cma")
+        assert not entry.loaded and "tddp.plugins.planners.cma" not in sys.modules
+        assert entry.factory.Config.model_fields  # first use imports the module
+        assert entry.loaded and "cma" in sys.modules
+        assert entry.origin == "tddp.plugins.planners.cma"
+        print("ok")
+    """)
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_every_standard_plugin_resolves_to_the_class_its_module_registers():
+    from tddp.plugins import STANDARD
+
+    for kind, name, target in STANDARD:
+        entry = registry.lookup(kind, name)
+        module, _, qualname = target.partition(":")
+        assert entry.factory.__module__ == module and entry.factory.__qualname__ == qualname
+        assert entry.factory.plugin_name == name  # registered by the module's decorator
+
+
+def test_a_lazy_plugin_whose_module_fails_names_the_plugin_and_module():
+    registry.register_lazy("model", "test-lazy-broken", "tddp_no_such_module_xyz:Model")
+    try:
+        with pytest.raises(tddp.PluginError, match="model plugin 'test-lazy-broken': importing "
+                           "tddp_no_such_module_xyz failed: ModuleNotFoundError"):  # fmt: skip
+            tddp.make("model", {"plugin": "test-lazy-broken"})
+    finally:
+        del registry._entries["model"]["test-lazy-broken"]
+
+
+def test_a_lazy_name_taken_by_another_target_is_a_duplicate():
+    with pytest.raises(tddp.PluginError, match="duplicate planner plugin name 'cma'"):
+        registry.register_lazy("planner", "cma", "somewhere.else:CMA")
+    with pytest.raises(tddp.PluginError, match="is not 'module:Class'"):
+        registry.register_lazy("planner", "test-bad-target", "no_colon_here")

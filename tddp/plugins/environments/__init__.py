@@ -1,3 +1,1 @@
-"""Standard environments."""
-
-from tddp.plugins.environments import simulated  # noqa: F401
+"""Standard environments (registered by name in `tddp.plugins`, imported on first use)."""

@@ -1,3 +1,1 @@
-"""Standard models."""
-
-from tddp.plugins.models import function, linear, lwr, nn  # noqa: F401
+"""Standard models (registered by name in `tddp.plugins`, imported on first use)."""

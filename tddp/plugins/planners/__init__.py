@@ -1,3 +1,1 @@
-"""Standard planners."""
-
-from tddp.plugins.planners import cma, episode_cma, gd, ilqr, random  # noqa: F401
+"""Standard planners (registered by name in `tddp.plugins`, imported on first use)."""

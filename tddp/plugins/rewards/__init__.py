@@ -1,3 +1,1 @@
-"""Standard rewards."""
-
-from tddp.plugins.rewards import function, linear, quadratic  # noqa: F401
+"""Standard rewards (registered by name in `tddp.plugins`, imported on first use)."""

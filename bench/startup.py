@@ -1,0 +1,111 @@
+"""Start-up time: ``import tddp``, ``tddp validate`` and what each imports (-X importtime).
+
+    python bench/startup.py            # 7 runs of each
+    python bench/startup.py --runs 3
+
+Prints a table (minimum and median wall time of fresh processes; the minimum is the figure
+least disturbed by other load on a shared machine), the ten slowest top-level imports of
+``import tddp`` by ``python -X importtime`` (cumulative microseconds), and writes
+bench/results/startup.json. The targets of docs/performance.md: ``import tddp`` <= 0.4 s,
+``tddp validate`` of a three-stage file <= 0.8 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _table import report  # noqa: E402
+
+ROOT = Path(__file__).parents[1]
+TASK = ROOT / "examples" / "tasks" / "toy-chain.yaml"  # three stages, linear models
+
+COMMANDS = {
+    "python -c pass": [sys.executable, "-c", "pass"],
+    "import tddp": [sys.executable, "-c", "import tddp"],
+    "import tddp; load_task": [
+        sys.executable,
+        "-c",
+        f"import tddp; tddp.load_task({str(TASK)!r})",
+    ],
+    "tddp validate toy-chain": [sys.executable, "-m", "tddp.cli", "validate", str(TASK)],
+    "tddp --help": [sys.executable, "-m", "tddp.cli", "--help"],
+}
+TARGETS = {"import tddp": 0.4, "tddp validate toy-chain": 0.8}
+
+
+def wall(command: list[str], runs: int) -> list[float]:
+    """Seconds of ``runs`` fresh processes of ``command``."""
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True, cwd=ROOT)
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def import_times(statement: str) -> list[tuple[str, int, int]]:
+    """(module, self µs, cumulative µs) of every import ``statement`` makes, by -X importtime."""
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", statement],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    rows = []
+    for line in done.stderr.splitlines():
+        if not line.startswith("import time:") or "self [us]" in line:
+            continue
+        own, total, name = line.removeprefix("import time:").split("|")
+        rows.append((name.rstrip(), int(own), int(total)))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=7)
+    args = parser.parse_args()
+    rows = []
+    for name, command in COMMANDS.items():
+        times = wall(command, args.runs)
+        target = TARGETS.get(name)
+        rows.append(
+            [
+                name,
+                round(min(times), 3),
+                round(statistics.median(times), 3),
+                target,
+                None if target is None else ("yes" if min(times) <= target else "no"),
+            ]
+        )
+    imports = import_times("import tddp")
+    top = [(n.strip(), own, total) for n, own, total in imports if not n.startswith("  ")]
+    top.sort(key=lambda row: -row[2])
+    heavy = {"cma", "scipy", "scipy.stats", "numba", "matplotlib", "jax", "mujoco"}
+    loaded = sorted({n.strip() for n, _, _ in imports} & heavy)
+    print("slowest top-level imports of `import tddp` (-X importtime, cumulative):")
+    for name, _, total in top[:10]:
+        print(f"  {total / 1e3:8.1f} ms  {name}")
+    print(f"heavy libraries imported by `import tddp`: {', '.join(loaded) or 'none'}\n")
+    report(
+        "startup",
+        ["command", "min s", "median s", "target s", "met"],
+        rows,
+        {
+            "runs": args.runs,
+            "import_tddp_top": [
+                {"module": n, "cumulative_us": t, "self_us": s} for n, s, t in top[:20]
+            ],
+            "heavy_imported": loaded,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()
