@@ -98,6 +98,8 @@ class Search:
         reach = best.reshape(batch, near).min(axis=1) + cut
         rows, cols = self._balls(queries, variance.max(axis=1), reach)
         self.screen = len(rows) > SCREEN_FRACTION * batch * len(points.xi)
+        if self.screen:  # the next query screens: order the samples now, not inside it
+            self.in_tree_order(points)
         # Pairs come sorted by query, then sample; every query has its nearest samples.
         indptr = np.zeros(batch + 1, dtype=np.intp)
         np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
