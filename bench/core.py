@@ -15,14 +15,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
 from _table import report  # noqa: E402
-from conftest import chain_task  # noqa: E402
 
 import tddp  # noqa: E402
+
+CHAIN = Path(__file__).parent / "core_chain.yaml"  # 5 stages of linear models
 
 
 def best_of(repeats, function):
@@ -40,7 +41,8 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     for kind in ("sum", "ucb"):
-        task = tddp.load_task(chain_task(0, n_stages=5, evaluation={"kind": kind}, action_every=1))
+        spec = yaml.safe_load(CHAIN.read_text(encoding="utf-8"))
+        task = tddp.load_task({**spec, "evaluation": {"kind": kind}})
         info = task.graph.stages["s0"]
         problem = task.problem("s0", {"s0": (np.zeros(info.dim), np.zeros((info.dim,) * 2))})
         rng = np.random.default_rng(0)

@@ -1,17 +1,15 @@
-"""results/fig8-nn-long/timing.py's pure functions: window means, growth, complete trials."""
+"""paper/fig8-nn-long/timing.py's pure functions: window means, growth, complete trials.
+
+Imported by its bare name: pytest puts this folder first on ``sys.path`` to import
+this file, as Python does when it runs ``timing.py``.
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
-
-PATH = Path(__file__).parents[1] / "results" / "fig8-nn-long" / "timing.py"
-spec = importlib.util.spec_from_file_location("nnlong_timing", PATH)
-timing = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(timing)
+import timing
 
 
 def test_window_means_average_each_trial_then_over_trials():

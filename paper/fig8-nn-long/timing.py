@@ -3,15 +3,15 @@
 Reads the collection's result.json files (every trial's ``plan_seconds``, the planner's
 own time in an episode, and ``seconds``, the episode's wall time: simulation, planning
 and the models' update) for trials 0 … k − 1, k the number of trials complete in every
-condition (the experiment's stopping rule, results/README.md), or the trials given.
+condition (the experiment's stopping rule, paper/README.md), or the trials given.
 Writes ``timing.json`` (per condition: the mean over trials of each window of
 ``--width`` episodes, ± SE; and each trial's growth, the mean over the last window of
 100 episodes divided by the mean over the first) and ``timing.png``/``.svg`` next to
 this script. All conditions ran interleaved in one run on one machine, so their times
 compare with each other; they are not timings of a quiet machine.
 
-    python results/fig8-nn-long/timing.py               # trials complete in every condition
-    python results/fig8-nn-long/timing.py --trials 5    # trials 0-4
+    python paper/fig8-nn-long/timing.py               # trials complete in every condition
+    python paper/fig8-nn-long/timing.py --trials 5    # trials 0-4
 
 No simulation; a second.
 """
@@ -30,7 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tddp.experiments.statistics import mean_se, paired_difference  # noqa: E402
+from tddp.experiments import mean_se, paired_difference  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 CONDITIONS = {"LWR": "LWR", "NN": "NN", "NN/E5": "NN-E5"}  # name: folder

@@ -7,8 +7,8 @@ the plan selected at x2 (the database's branches) and the episode's total reward
 skill) and ``selection.png``/``.svg`` (the share of trials selecting shake, episode by
 episode and per window, with 95 % Wilson intervals) next to this script.
 
-    python results/skills/selection.py                        # the committed collection
-    python results/skills/selection.py --folder runs/skills   # a results folder
+    python paper/skills/selection.py                        # the committed collection
+    python paper/skills/selection.py --folder runs/skills   # a results folder
 
 No simulation; a few seconds.
 """
@@ -33,7 +33,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tddp  # noqa: E402
-from tddp.experiments.statistics import mean_se, wilson  # noqa: E402
+from tddp.experiments import mean_se, wilson  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STAGE = "x2"

@@ -1,17 +1,15 @@
-"""results/skills/selection.py's pure functions: selection shares per window, reward by skill."""
+"""paper/skills/selection.py's pure functions: selection shares per window, reward by skill.
+
+Imported by its bare name: pytest puts this folder first on ``sys.path`` to import
+this file, as Python does when it runs ``selection.py``.
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
-
-PATH = Path(__file__).parents[1] / "results" / "skills" / "selection.py"
-spec = importlib.util.spec_from_file_location("skills_selection", PATH)
-selection = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(selection)
+import selection
 
 
 def test_window_shares_pool_the_trials_and_skip_missing_selections():

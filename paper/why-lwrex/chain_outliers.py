@@ -1,9 +1,10 @@
 """C. The synthetic chain of ``bench/plan.py`` with heavy-tailed outliers in one process.
 
-The chain, its true functions, its task (``task_spec``), its random training episodes and
-its planner conditions are ``bench/plan.py``'s own (imported from there). Each seed
-learns its own models from its own random episodes (``--separate-models`` there: seed
-s learns from the episodes of generator seed s + 1). The outliers: in a random
+The chain's true functions and its task are ``chain.py`` and ``chain.yaml``, a copy of
+``bench/plan.py``'s; the random training episodes are drawn as that script draws them and
+the two conditions are its Grad/Full and Grad/NoLWRex. Each seed learns its own models
+from its own random episodes (``--separate-models`` there: seed s learns from the
+episodes of generator seed s + 1). The outliers: in a random
 ``--fraction`` of the training episodes, x1→x2's training *outputs* are shifted by
 ``--factor`` times the outputs' SD in every dimension, random signs
 (``lwrex_measures.outliers``), as the pushed episodes put x2 far away on pouring. The other
@@ -17,43 +18,28 @@ is set against their kernel widths, as ``mechanism.py`` does on pouring. Reporte
 NoLWRex − Full in true J, paired over seeds [bootstrap 95 %], with and without the
 outliers, and the difference of the two (the outliers' effect on the gap).
 
-    python results/why-lwrex/chain_outliers.py            # 60 seeds, 90 and 30 episodes (~5 min)
-    python results/why-lwrex/chain_outliers.py --quick    # 6 seeds: chain-outliers-quick.json
+    python paper/why-lwrex/chain_outliers.py            # 60 seeds, 90 and 30 episodes (~5 min)
+    python paper/why-lwrex/chain_outliers.py --quick    # 6 seeds: chain-outliers-quick.json
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import chain
 import lwrex_measures as measures
 import numpy as np
 
-import tddp
-from tddp.experiments.statistics import paired_difference
+from tddp.experiments import paired_difference
 
 HERE = Path(__file__).resolve().parent
-BENCH = HERE.parents[1] / "bench"
 CONDITIONS = ("Grad/Full", "Grad/NoLWRex")
 VARIANTS = ("clean", "outliers")
-
-
-def bench_plan():
-    """``bench/plan.py`` as a module (its chain, task and conditions)."""
-    if str(BENCH) not in sys.path:
-        sys.path.insert(0, str(BENCH))
-    spec = importlib.util.spec_from_file_location("bench_plan", BENCH / "plan.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-plan = bench_plan()
 
 
 def revision() -> str:
@@ -70,16 +56,16 @@ def learned(samples: int, expectation: bool, seed: int, fraction: float, factor:
     x0 = rng.uniform(0, 1, (samples, 2))
     a0 = rng.uniform(0, 1, (samples, 1))
     a1 = np.stack([rng.uniform(-1, 1, samples), rng.uniform(0, 1, samples)], 1)
-    xs = plan.true_rollout(x0, a0, a1)
+    xs = chain.true_rollout(x0, a0, a1)
     xs = [xs[0]] + [x + rng.normal(0, 0.005, x.shape) for x in xs[1:]]  # sensor noise
-    task = tddp.load_task(plan.task_spec(expectation))
+    task = chain.task(expectation)
     inputs = [np.hstack([xs[0], a0]), np.hstack([xs[1], a1]), xs[2], xs[3]]
     outputs = list(xs[1:])
     corrupt = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
     outputs[1], rows = measures.outliers(outputs[1], fraction, factor, corrupt)
     for process, x_in, x_out in zip(task.graph.processes, inputs, outputs, strict=True):
         process.model.update(x_in, x_out)
-    database = plan.Episodes(xs, {"x0": a0, "x1": a1}, plan.true_reward(xs[2], xs[4]))
+    database = chain.Episodes(xs, {"x0": a0, "x1": a1}, chain.true_reward(xs[2], xs[4]))
     return task, database, rows
 
 
@@ -87,7 +73,7 @@ def kernels(task, actions) -> dict:
     """At the plan's actions, from the chain's start: per process fed by an uncertain
     stage (x2→x3, x3→x4), the largest widening σ_d²/c_k² and the kernels' effective
     sample size with the improvement off and on (as ``mechanism.kernels_at``)."""
-    evaluation = task.evaluate("x0", plan.START, actions)
+    evaluation = task.evaluate("x0", chain.START, actions)
     out = {}
     for process in task.graph.processes:
         (source,) = process.inputs
@@ -122,10 +108,10 @@ def run(seeds: int, sizes: list[int], fraction: float, factor: float) -> dict:
                     task, database, _ = learned(samples, expectation, seed + 1, share, factor)
                     planner = task.planner(block)
                     result = task.plan(
-                        "x0", plan.START, database=database, seed=seed, planner=planner
+                        "x0", chain.START, database=database, seed=seed, planner=planner
                     )
                     entry = raw[f"{condition} {variant}"]
-                    entry["true_j"].append(float(plan.true_j(plan.START, result.vector)[0]))
+                    entry["true_j"].append(float(chain.true_j(chain.START, result.vector)[0]))
                     entry["predicted_j"].append(float(result.value))
                     entry.setdefault("kernels", []).append(kernels(task, result.actions))
             print(f"  {samples} episodes, seed {seed} done", file=sys.stderr, flush=True)

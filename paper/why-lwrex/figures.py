@@ -1,6 +1,6 @@
 """The figures of this folder, from the JSON the measurements wrote (no computation).
 
-python results/why-lwrex/figures.py     # mechanism.png/.svg (from mechanism.json),
+python paper/why-lwrex/figures.py     # mechanism.png/.svg (from mechanism.json),
                                         # chain-outliers.png/.svg (chain-outliers.json)
 """
 
@@ -116,7 +116,7 @@ def mechanism(data: dict, model_set: str = "Model-1") -> None:
     save(fig, "mechanism")
 
 
-#: The true landscape's ridge (results/why-st5, A): best pour_x = −0.217 + 1.03 rcv_x (m)
+#: The true landscape's ridge (paper/why-st5, A): best pour_x = −0.217 + 1.03 rcv_x (m)
 RIDGE = (-0.217, 1.03)
 
 

@@ -1,6 +1,6 @@
 """Model databases without the pushed episodes, and the fig7 data this folder reads.
 
-``results/fig7`` keeps each trial's random-action model databases
+``paper/fig7`` keeps each trial's random-action model databases
 (``models/trial-K/Model-{1,2}-*.sqlite.gz``) and the Grad/Full and Grad/NoLWRex trials'
 own databases (``trials/<condition>/K/db.sqlite.gz``: the test episodes, with their start
 states, the actions the planner chose and the states and rewards that followed).
@@ -10,7 +10,7 @@ receiver was pushed (``lwrex_measures.pushed``: moved > 1 cm by x2), through ``t
 own reads and writes, so that ``tddp`` loads it as it loads any database. Episode indices,
 seeds, states, actions, rewards and plans are kept as they were.
 
-    python results/why-lwrex/filtered.py           # prints, per trial, the pushed episodes
+    python paper/why-lwrex/filtered.py           # prints, per trial, the pushed episodes
                                                    # of Model-1 and Model-2 (no simulation)
 """
 
@@ -35,7 +35,7 @@ MODEL_SETS = ("Model-1", "Model-2")
 def unpacked(gz: Path, target: Path) -> Path:
     """``gz`` decompressed to ``target`` (done once; a later call reuses it)."""
     if not gz.is_file():
-        raise FileNotFoundError(f"{gz}: not found (results/fig7 holds the fig7 databases)")
+        raise FileNotFoundError(f"{gz}: not found (paper/fig7 holds the fig7 databases)")
     if not target.exists():
         target.parent.mkdir(parents=True, exist_ok=True)
         partial = target.with_suffix(".partial")

@@ -1,7 +1,7 @@
 """Pure functions of the LWR expectation-improvement measurements in this folder.
 
 Used by ``mechanism.py``, ``filtered.py``, ``simulate.py`` and ``chain_outliers.py`` and
-tested by ``tests/test_why_lwrex.py``. Nothing here simulates or opens a database.
+tested by ``paper/why-lwrex/test_why_lwrex.py``. Nothing here simulates or opens a database.
 
 Units: ``scaled`` means the LWR model's own input coordinates ξ = (x − centre) / scale
 (docs/lwr.md, "Input scaling"), in which its kernel widths c_k are given.
@@ -27,7 +27,7 @@ def displacement(x2) -> float:
 
 def pushed(x2) -> bool:
     """Whether an St5 episode pushed the receiver: it had moved more than ``PUSH_LIMIT``
-    by x2, before the pour (results/why-st5's definition)."""
+    by x2, before the pour (paper/why-st5's definition)."""
     return displacement(x2) > PUSH_LIMIT
 
 

@@ -1,6 +1,6 @@
 """A. Why the LWR expectation improvement hurts on pouring: the mechanism, offline.
 
-For each fig7 trial (``results/fig7``) and model set, the St5 task's models are rebuilt
+For each fig7 trial (``paper/fig7``) and model set, the St5 task's models are rebuilt
 as ``tddp`` loads a model database (``tddp.load_task`` with the trial's own resolved
 task, then ``warm_start``), in four variants:
 
@@ -26,8 +26,8 @@ planner chose pour_x, pour_z there). Recorded per episode and variant:
 The check that the rebuilt models are the planners' own: each condition's own variant
 must reproduce the J its planner recorded for the executed actions at x1.
 
-    python results/why-lwrex/mechanism.py            # 20 trials, Model-1 and Model-2 (~3 min)
-    python results/why-lwrex/mechanism.py --quick    # 3 trials, Model-1: mechanism-quick.json
+    python paper/why-lwrex/mechanism.py            # 20 trials, Model-1 and Model-2 (~3 min)
+    python paper/why-lwrex/mechanism.py --quick    # 3 trials, Model-1: mechanism-quick.json
 """
 
 from __future__ import annotations
@@ -45,8 +45,7 @@ import lwrex_measures as measures
 import numpy as np
 
 import tddp
-from tddp.core.learning import warm_start
-from tddp.experiments.statistics import paired_difference
+from tddp.experiments import paired_difference, warm_start
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = ("full", "nolwrex", "full_clean", "nolwrex_clean")

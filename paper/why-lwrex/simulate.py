@@ -1,6 +1,6 @@
 """B. The 2 × 2 on the real simulator: {expectation on, off} × {pushed episodes kept, removed}.
 
-Model-1 of the fig7 trials (``results/fig7``), with the fig7 Grad/Full and Grad/NoLWRex
+Model-1 of the fig7 trials (``paper/fig7``), with the fig7 Grad/Full and Grad/NoLWRex
 planner settings, the same trials' model databases and the same test start states
 (paired). The "kept" cells are fig7's own Grad/Full and Grad/NoLWRex test episodes: a
 trial is deterministic for its seed, and ``--check`` re-runs them here to show that this
@@ -12,13 +12,13 @@ guesses come from, exactly where fig7 used the whole database.
 A test episode is run as the fig7 offline trial runs it: the condition's resolved task
 (``result.json``), a fresh planner, the references trained on the model database with
 the trial's stream (``SeedSequence(seed, spawn_key=(2, 0))``, fig7's rounds and
-tolerance), then ``run_episodes`` of episodes 0…9 from the trial's seed without
+tolerance), then ``run_test_episodes`` of episodes 0…9 from the trial's seed without
 updating the models.
 
-    python results/why-lwrex/simulate.py --quick          # trial 0, 2 test episodes per cell
-    python results/why-lwrex/simulate.py --check 0        # re-run fig7's kept cells of trial 0
-    python results/why-lwrex/simulate.py --trials 10      # the removed cells of trials 0-9
-    python results/why-lwrex/simulate.py --summary        # the 2 × 2 of simulated.json
+    python paper/why-lwrex/simulate.py --quick          # trial 0, 2 test episodes per cell
+    python paper/why-lwrex/simulate.py --check 0        # re-run fig7's kept cells of trial 0
+    python paper/why-lwrex/simulate.py --trials 10      # the removed cells of trials 0-9
+    python paper/why-lwrex/simulate.py --summary        # the 2 × 2 of simulated.json
 
 Results go to ``simulated.json`` (``simulated-quick.json``), rewritten after every
 trial; a trial already there is skipped. Each cell's test episodes are kept in
@@ -43,9 +43,7 @@ import lwrex_measures as measures
 import numpy as np
 
 import tddp
-from tddp.core.learning import open_database, warm_start
-from tddp.core.runner import run_episodes
-from tddp.experiments.statistics import paired_difference, wilson
+from tddp.experiments import paired_difference, run_test_episodes, warm_start, wilson
 
 HERE = Path(__file__).resolve().parent
 TESTS = 10
@@ -78,17 +76,10 @@ def run_cell(condition: str, trial: int, models_path: Path, record_path: Path, e
         report = planner.train_references(
             task, models, rng, training["rounds"], training["tolerance"]
         )
-        record = open_database(task, record_path)
+        record_path.parent.mkdir(parents=True, exist_ok=True)
+        record = tddp.Database(record_path, task_name=task.name, task_hash=task.hash)
         try:
-            run_episodes(
-                task,
-                range(episodes),
-                result["seed"],
-                record,
-                planner=planner,
-                models=models,
-                update=False,
-            )
+            run_test_episodes(task, models, record, range(episodes), result["seed"], planner)
             for row in sorted(record.episodes(), key=lambda r: r.index):
                 obs = record.observations(row.id)
                 rows.append(
@@ -123,7 +114,7 @@ def keep(path: Path, cell: str, trial: int) -> None:
         shutil.copyfileobj(source, out)
 
 
-#: The true landscape's ridge (results/why-st5, A): best pour_x = −0.217 + 1.03 rcv_x (m)
+#: The true landscape's ridge (paper/why-st5, A): best pour_x = −0.217 + 1.03 rcv_x (m)
 RIDGE = (-0.217, 1.03)
 
 

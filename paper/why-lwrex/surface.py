@@ -4,12 +4,12 @@ For every Model-1 test episode of fig7's Grad/Full (20 trials × 10), at the epi
 observed x1 and executed pour_z, J at x1 is evaluated over pour_x ∈ [0.2, 1.2] m (21
 points, 0.05 m apart) by the four model variants of ``mechanism.py`` (the improvement on
 or off × the pushed episodes kept or removed). Recorded: the pour_x of J's maximum minus
-the true landscape's ridge (results/why-st5, A: best pour_x = −0.217 + 1.03 rcv_x), and
+the true landscape's ridge (paper/why-st5, A: best pour_x = −0.217 + 1.03 rcv_x), and
 J's range over the slice. The planner searched pour_x and pour_z jointly; this slice
 holds pour_z at the value it chose.
 
-    python results/why-lwrex/surface.py            # 20 trials: surface.json (~4 CPU-min)
-    python results/why-lwrex/surface.py --quick    # 2 trials: surface-quick.json
+    python paper/why-lwrex/surface.py            # 20 trials: surface.json (~4 CPU-min)
+    python paper/why-lwrex/surface.py --quick    # 2 trials: surface-quick.json
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ import filtered
 import mechanism
 import numpy as np
 
-from tddp.experiments.statistics import paired_difference
+from tddp.experiments import paired_difference
 
 HERE = Path(__file__).resolve().parent
 GRID = np.linspace(0.2, 1.2, 21)
-RIDGE = (-0.217, 1.03)  # results/why-st5: best pour_x = −0.217 + 1.03 rcv_x (m)
+RIDGE = (-0.217, 1.03)  # paper/why-st5: best pour_x = −0.217 + 1.03 rcv_x (m)
 
 
 def trial_rows(trial: int, scratch: Path) -> list[dict]:

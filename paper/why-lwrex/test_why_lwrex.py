@@ -1,36 +1,38 @@
-"""The pure functions behind results/why-lwrex: pushes, kernel weights, outliers."""
+"""The pure functions behind paper/why-lwrex: pushes, kernel weights, outliers.
+
+pytest imports this file with its folder first on ``sys.path`` (no ``__init__.py``
+here), as Python runs a script of the folder, so the scripts import here as they import
+each other when run (``python paper/why-lwrex/mechanism.py``).
+"""
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
-import sys
 from pathlib import Path
 
+import lwrex_measures as measures
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).parents[1] / "results"
+import tddp
+
+HERE = Path(__file__).resolve().parent
 
 
-def load(folder: str, name: str, neighbours: bool = True):
-    """A module of results/<folder>; with ``neighbours`` the folder goes on sys.path, as
-    its modules import each other by their bare names (why-lwrex's ``measures`` must
-    then be the one found, so why-st5's is loaded without it)."""
-    where = ROOT / folder
-    if neighbours and str(where) not in sys.path:
-        sys.path.insert(0, str(where))
-    spec = importlib.util.spec_from_file_location(f"{folder}_{name}", where / f"{name}.py")
+def why_st5_measures():
+    """paper/why-st5/measures.py, loaded from its file: it imports no neighbour, and its
+    bare name ``measures`` stays free for that folder's own tests."""
+    path = HERE.parent / "why-st5" / "measures.py"
+    spec = importlib.util.spec_from_file_location("why_st5_measures", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-measures = load("why-lwrex", "lwrex_measures")
-
-
 def test_pushed_is_why_st5s_definition():
-    st5 = load("why-st5", "measures", neighbours=False)
+    st5 = why_st5_measures()
     rng = np.random.default_rng(3)
     for _ in range(200):
         moved = rng.uniform(0, 0.03)
@@ -99,9 +101,8 @@ def test_outliers_move_the_chosen_rows_by_the_factor_times_the_sd():
 
 
 def test_without_pushes_drops_the_pushed_episodes_and_keeps_the_rest(tmp_path):
-    import tddp
+    import filtered
 
-    filtered = load("why-lwrex", "filtered")
     source = tmp_path / "models.sqlite"
     moved = {0: 0.0, 1: 0.5, 2: 0.002}  # episode 1 pushed the receiver 0.5 m
     with tddp.Database(source, task_name="st5", task_hash="h") as db:
@@ -131,12 +132,10 @@ def test_without_pushes_drops_the_pushed_episodes_and_keeps_the_rest(tmp_path):
 def test_kernel_weights_are_the_lwr_models_own(variance):
     """A weighted least-squares fit with ``kernel_weights`` (the model's own widths, a
     negligible ridge) predicts what the lwr model predicts, improvement on (σ² > 0) and off."""
-    from tddp.plugins.models.lwr import LWRModel
-
     rng = np.random.default_rng(5)
     x = rng.uniform(0, 1, (40, 2))
     y = np.stack([np.sin(3 * x[:, 0]) + x[:, 1] ** 2, np.cos(2 * x[:, 1])], axis=1)
-    model = LWRModel(LWRModel.Config(ridge=1e-12, scaling="none"))
+    model = tddp.make("model", {"plugin": "lwr", "ridge": 1e-12, "scaling": "none"})
     model.update(x, y)
     query = np.array([0.4, 0.7])
     cov = variance * np.eye(2)
@@ -145,3 +144,27 @@ def test_kernel_weights_are_the_lwr_models_own(variance):
     features = np.hstack([x, np.ones((len(x), 1))])
     beta = np.linalg.solve(features.T @ (w[:, None] * features), features.T @ (w[:, None] * y))
     np.testing.assert_allclose(mean[0], np.append(query, 1.0) @ beta, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("condition", ["Grad/Full", "Grad/NoLWRex"])
+@pytest.mark.parametrize("variant", ["clean", "outliers"])
+def test_the_chain_copy_replans_the_recorded_seed(condition, variant):
+    """chain.py and chain.yaml are the chain chain-outliers.json was made with: seed 0's
+    plan on 30 episodes gives the recorded true and predicted J."""
+    import chain_outliers
+
+    recorded = json.loads((HERE / "chain-outliers.json").read_text(encoding="utf-8"))
+    run = recorded["results"]["30"]["runs"][f"{condition} {variant}"]
+    share = recorded["fraction"] if variant == "outliers" else 0.0
+    expectation = condition == "Grad/Full"
+    task, database, _ = chain_outliers.learned(30, expectation, 1, share, recorded["factor"])
+    result = task.plan(
+        "x0",
+        chain_outliers.chain.START,
+        database=database,
+        seed=0,
+        planner=task.planner({"plugin": "gd"}),
+    )
+    true_j = float(chain_outliers.chain.true_j(chain_outliers.chain.START, result.vector)[0])
+    assert true_j == pytest.approx(run["true_j"][0], rel=1e-9, abs=1e-12)
+    assert float(result.value) == pytest.approx(run["predicted_j"][0], rel=1e-9, abs=1e-12)

@@ -4,7 +4,7 @@ Runs the pouring plugin's episodes (``tddp_pouring.PouringEpisode``: reset, gras
 the same scene the ``pouring`` environment runs) with chosen actions on a grid of
 receiver positions ``rcv_x`` and pouring positions ``pour_x``; the grasp height ``h_g``
 and the pouring height ``pour_z`` are held at the medians of the St5 episodes of
-``results/fig9`` that scored above 0.3. The reward is the St5 task's own (its stage
+``paper/fig9`` that scored above 0.3. The reward is the St5 task's own (its stage
 rewards at x2 and x4, from ``tasks/pouring/st5.yaml``).
 
 The receiver's position is the only randomness of an episode's physics (the seed draws it
@@ -15,8 +15,8 @@ width more exactly. Two checks run first, recorded under ``checks`` in the JSON:
 recorded St5 episode re-run from its seed and actions (its states and reward should come
 back bit for bit), and one cell run with two seeds (the outcome should be the same).
 
-    python results/why-st5/landscape.py            # 253 episodes, writes landscape.json
-    python results/why-st5/landscape.py --quick    # a 9-episode smoke run (landscape-quick.json)
+    python paper/why-st5/landscape.py            # 253 episodes, writes landscape.json
+    python paper/why-st5/landscape.py --quick    # a 9-episode smoke run (landscape-quick.json)
 
 The JSON is rewritten after every episode, and a run started again skips the episodes it
 already holds (same grid and fixed actions).
@@ -41,7 +41,7 @@ import tddp
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-FIG9 = ROOT / "results" / "fig9" / "trials"
+FIG9 = HERE.parent / "fig9" / "trials"
 TASK = ROOT / "tasks" / "pouring" / "st5.yaml"
 RCV_X = np.linspace(0.5, 0.9, 7)  # the start range of the receiver's x
 POUR_X = np.linspace(0.2, 1.2, 15)  # pour_x's action bounds
@@ -59,7 +59,7 @@ def revision() -> str:
 
 
 def st5_episodes(directory: Path) -> list[dict]:
-    """Every done St5 episode of results/fig9: trial, index, seed, reward, states, actions."""
+    """Every done St5 episode of paper/fig9: trial, index, seed, reward, states, actions."""
     rows = []
     for trial in sorted((FIG9 / "St5-Sum-Grad").iterdir(), key=lambda p: int(p.name)):
         path = measures.unpacked(trial / "db.sqlite.gz", Path(directory) / f"St5-{trial.name}")
@@ -133,7 +133,7 @@ def fixed_actions(episodes: list[dict], threshold: float = 0.3) -> dict:
         "h_g": round(h_g, 2),
         "pour_z": round(pour_z, 2),
         "from": f"medians over the {len(good)} of {len(episodes)} St5 episodes of "
-        f"results/fig9 (10 trials x 100) with reward > {threshold}: "
+        f"paper/fig9 (10 trials x 100) with reward > {threshold}: "
         f"h_g {h_g:.4f}, pour_z {pour_z:.4f}",
     }
 

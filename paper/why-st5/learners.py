@@ -1,13 +1,13 @@
 """What the Fig. 9 learners saw: their executed (rcv_x, pour_x), the true window, failures.
 
-Reads the 10 trials × 100 episodes of St5, St4 and St3 in ``results/fig9`` (each trial's
+Reads the 10 trials × 100 episodes of St5, St4 and St3 in ``paper/fig9`` (each trial's
 ``db.sqlite.gz``) and the true landscape of ``landscape.json`` (run ``landscape.py``
 first). For every episode: the receiver's x at x1, the executed ``pour_x``, the reward,
 and whether (rcv_x, pour_x) lies inside the true window (the landscape's mean reward,
 interpolated bilinearly on its grid, above 0 or above 0.3). For St5's failing episodes
 (reward < 0) the cause, from the recorded x2, x3 and x4 (``measures.failure_cause``).
 
-    python results/why-st5/learners.py       # writes learners.json, learners.png/.svg
+    python paper/why-st5/learners.py       # writes learners.json, learners.png/.svg
 
 No simulation; a few seconds.
 """
@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from landscape import FIG9, HERE, revision, save  # noqa: E402
 
 import tddp  # noqa: E402
-from tddp.experiments.statistics import paired_difference, wilson  # noqa: E402
+from tddp.experiments import paired_difference, wilson  # noqa: E402
 
 CONDITIONS = ("St5", "St4", "St3")
 BLOCKS = ((0, 10), (10, 30), (30, 60), (60, 100))  # episode index ranges (0-based, end excl.)

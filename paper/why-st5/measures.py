@@ -1,7 +1,7 @@
 """Pure functions of the St5 measurements: reward windows, landscape look-up, failure causes.
 
 Used by ``landscape.py``, ``learners.py`` and ``models.py`` in this folder and tested by
-``tests/test_why_st5.py``. Nothing here simulates or reads a database.
+``paper/why-st5/test_why_st5.py``. Nothing here simulates or reads a database.
 """
 
 from __future__ import annotations

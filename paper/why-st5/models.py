@@ -1,6 +1,6 @@
 """Which St5 model is the bottleneck: LWR's prediction errors, and J at x1 against the truth.
 
-For each of the 10 St5 trials of ``results/fig9``, with the St5 task's own models
+For each of the 10 St5 trials of ``paper/fig9``, with the St5 task's own models
 (``tasks/pouring/st5.yaml``: LWR with its default settings, built by ``tddp.load_task``):
 
 1. **Held-out error per process** (x0→x1, x1→x2, x2→x3, x3→x4): the model learns the
@@ -20,7 +20,7 @@ For each of the 10 St5 trials of ``results/fig9``, with the St5 task's own model
    landscape's mean reward: Pearson correlation over the cells, the best pour_x per
    rcv_x and the slope of a line through them.
 
-    python results/why-st5/models.py     # writes models.json, models-errors.png/.svg,
+    python paper/why-st5/models.py     # writes models.json, models-errors.png/.svg,
                                          # models-surface.png/.svg (no simulation; ~1 min)
 """
 
@@ -38,7 +38,7 @@ import numpy as np
 from landscape import FIG9, HERE, TASK, revision, save
 
 import tddp
-from tddp.experiments.statistics import paired_difference
+from tddp.experiments import paired_difference
 
 KS = (10, 30, 60, 90)
 

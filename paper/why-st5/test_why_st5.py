@@ -1,29 +1,17 @@
-"""The pure functions behind results/why-st5: reward windows, grid look-up, failure causes."""
+"""The pure functions behind paper/why-st5: reward windows, grid look-up, failure causes.
+
+pytest imports this file with its folder first on ``sys.path`` (no ``__init__.py``
+here), as Python runs a script of the folder, so the scripts import here as they import
+each other when run (``python paper/why-st5/models.py``).
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
+import measures
 import numpy as np
 import pytest
-
-FOLDER = Path(__file__).parents[1] / "results" / "why-st5"
-
-
-def load(name: str):
-    """A module of results/why-st5 (which imports its neighbours by their bare names)."""
-    if str(FOLDER) not in sys.path:
-        sys.path.insert(0, str(FOLDER))
-    spec = importlib.util.spec_from_file_location(f"why_st5_{name}", FOLDER / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-measures = load("measures")
 
 BALL = measures.AMOUNT_PER_BALL
 
@@ -122,7 +110,8 @@ def cell(rcv_x, pour_x, reward, x2=None, x3=None, rcv_y=-0.05):
 
 
 def test_landscape_summary_averages_repetitions_and_finds_windows():
-    landscape = load("landscape")
+    import landscape
+
     pour = [0.2, 0.4, 0.6, 0.8]
     rewards = {0.2: (-0.1, -0.1), 0.4: (0.3, 0.5), 0.6: (0.1, 0.1), 0.8: (-0.1, -0.3)}
     cells = [
@@ -142,7 +131,8 @@ def test_landscape_summary_averages_repetitions_and_finds_windows():
 
 
 def test_landscape_sides_count_pushes_and_short_pours():
-    landscape = load("landscape")
+    import landscape
+
     cells = [
         cell(0.7, 0.2, -0.1, x3=[math.atan(-0.3), 0.0, 0.0, 0.4]),  # short, flow short
         cell(0.7, 0.3, -0.1, x3=[math.atan(0.0), 0.0, 0.0, 0.4]),  # short, flow inside

@@ -18,6 +18,7 @@ PAGES = sorted(
         *(ROOT / "docs").rglob("*.md"),
         *(ROOT / "tasks").rglob("README.md"),
         *(ROOT / "examples").rglob("*.md"),
+        *(ROOT / "paper").rglob("README.md"),
     ]
 )
 LINK = re.compile(r"\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
