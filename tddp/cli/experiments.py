@@ -67,7 +67,7 @@ def experiment(
     """Run conditions × trials in parallel; resumes the trials a results folder lacks.
 
     Example: tddp experiment tasks/pouring/experiments/fig7.yaml --workers 2
-    --collect results/fig7
+    --collect paper/fig7
     """
     from tddp.experiments import load_experiment, plot_results, run_experiment
     from tddp.experiments.schema import folder_name
@@ -272,7 +272,7 @@ def compare_command(
     The statistics of comparison.csv (docs/experiments.md), over any window of episodes;
     with --reach, the episodes each condition needs to reach a reward level.
 
-    Example: tddp compare results/fig8 --episodes 21-30 --baseline Sum/Grad/NoNoise
+    Example: tddp compare paper/fig8 --episodes 21-30 --baseline Sum/Grad/NoNoise
     """
     from tddp.experiments.comparison import comparison_rows, folder_results
 
