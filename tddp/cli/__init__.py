@@ -11,7 +11,10 @@ on; this module makes the app and lists the commands in the order help shows the
 * ``tddp.cli.experiments``: ``experiment``, ``plot`` (experiment files, results folders).
 
 The console script ``tddp``, ``python -m tddp`` and ``python -m tddp.cli`` all run
-[`main`][tddp.cli.main].
+[`main`][tddp.cli.main]. For the commands that run episodes (`PINNED_COMMANDS`) it first
+applies the reproducible mode (`tddp.core.reproducible`): numpy is loaded by then, so it
+starts the command again with the mode's environment (once; ``TDDP_REPRODUCIBLE=0`` turns
+it off).
 """
 
 from __future__ import annotations
@@ -22,6 +25,10 @@ import typer
 
 from tddp.cli import database, experiments, project, suite, tasks
 from tddp.cli.common import command_logging, errors, metavar
+from tddp.core import reproducible
+
+PINNED_COMMANDS = frozenset({"learn", "plan", "experiment", "suite"})
+"""The commands that run in the reproducible mode (they run or plan episodes)."""
 
 
 def _version(show: bool) -> None:
@@ -64,11 +71,18 @@ app.command("compare")(experiments.compare_command)
 
 def main() -> None:
     """Console entry point."""
+    if _command(sys.argv[1:]) in PINNED_COMMANDS:
+        reproducible.reexec(sys.argv[1:])
     try:
         app()
     except KeyboardInterrupt:
         errors.print("interrupted")
         sys.exit(130)
+
+
+def _command(argv: list[str]) -> str | None:
+    """The command word of ``argv`` (the first argument not an option), if any."""
+    return next((word for word in argv if not word.startswith("-")), None)
 
 
 __all__ = ["app", "main", "metavar"]

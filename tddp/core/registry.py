@@ -50,6 +50,13 @@ class Entry:
         return self._factory is not None
 
     @property
+    def module(self) -> str:
+        """The module that defines the plugin (without importing a lazy one)."""
+        if self._factory is None:
+            return self.target.partition(":")[0]
+        return getattr(self._factory, "__module__", None) or "?"
+
+    @property
     def factory(self) -> Any:
         if self._factory is None:
             _load_lazy(self)

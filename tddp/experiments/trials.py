@@ -12,14 +12,16 @@ import json
 import math
 import os
 import platform
+import re
 import socket
 import time
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from tddp.core import registry
+from tddp.core import registry, reproducible
 from tddp.core.database import Database
 from tddp.core.errors import TddpError
 from tddp.core.files import atomic_open
@@ -37,13 +39,15 @@ VERSIONED = (
     "networkx",
     "cma",
     "numba",
-    "tddp-pouring",
-    "mujoco",
-    "dm-control",
+    "llvmlite",
+    "jax",
+    "jaxlib",
     "dask",
     "distributed",
     "ray",
 )
+"""The distributions whose versions every result records (tddp's own and its extras');
+the task's plugins add theirs (`plugin_distributions`)."""
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -64,14 +68,55 @@ def _number(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def versions() -> dict[str, str]:
+def versions(task: Mapping[str, Any] | None = None) -> dict[str, str]:
+    """Python's version and those of `VERSIONED`, and of the distributions that provide
+    ``task``'s plugins (with their own requirements, e.g. a simulator)."""
     out = {"python": platform.python_version()}
-    for name in VERSIONED:
+    names = list(VERSIONED)
+    if task is not None:
+        names += [n for n in plugin_distributions(task) if n not in names]
+    for name in names:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             pass
     return out
+
+
+def plugin_distributions(task: Mapping[str, Any]) -> list[str]:
+    """The distributions that provide the plugins a task (as a dict) names, then their
+    requirements (not optional extras), in order; tddp's own plugins add nothing new.
+
+    A plugin is found by its name in every kind; one defined in a file of its own
+    (``--plugins FILE.py``) belongs to no distribution and adds nothing.
+    """
+    names = set(_plugin_names(task))
+    modules = {e.module for e in registry.entries() if e.name in names}
+    provided = importlib.metadata.packages_distributions()
+    out: list[str] = []
+    for module in sorted(modules):
+        for dist in provided.get(module.partition(".")[0], []):
+            if dist not in out:
+                out.append(dist)
+    for dist in [d for d in out if d != "tddp"]:  # tddp's own are in VERSIONED
+        for requirement in importlib.metadata.requires(dist) or []:
+            if "extra ==" in requirement:
+                continue
+            name = re.split(r"[\s<>=!~;\[(]", requirement, maxsplit=1)[0]
+            if name and name not in out:
+                out.append(name)
+    return out
+
+
+def _plugin_names(value: Any) -> Iterator[str]:
+    if isinstance(value, Mapping):
+        if isinstance(value.get("plugin"), str):
+            yield value["plugin"]
+        for inner in value.values():
+            yield from _plugin_names(inner)
+    elif isinstance(value, list | tuple):
+        for inner in value:
+            yield from _plugin_names(inner)
 
 
 def episode_records(database: Database) -> list[dict[str, Any]]:
@@ -180,7 +225,8 @@ def run_trial(item: TrialItem) -> dict[str, Any]:
     else:
         result["model_sets"] = _offline_trial(item, path)
     result.update(
-        versions=versions(),
+        versions=versions(item.task),
+        platform=reproducible.describe(),
         git=item.git,
         host=socket.gethostname(),
         seconds=time.perf_counter() - began,
@@ -289,7 +335,7 @@ def _shared_training(item: TrialItem, planner, models: Database, position: int) 
         "rounds": offline.reference_rounds,
         "tolerance": offline.reference_tolerance,
         "git": item.git,
-        "versions": versions(),
+        "versions": versions(item.task),
     }
     text = json.dumps(definition, sort_keys=True, default=_jsonable)
     key = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
