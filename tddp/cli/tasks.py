@@ -208,3 +208,44 @@ def learn(
                 number(summary.max),
             )
         console().print(table)
+        for line in verdict(rewards, task.spec):
+            console().print(line, markup=False, highlight=False)
+
+
+def verdict(rewards: list[float], spec) -> list[str]:
+    """The lines under `tddp learn`'s table: the last 10 episodes judged, and against what.
+
+    The last-10 mean and its failures (reward < 0) with a 95 % Wilson interval, then what
+    the task file declares to compare with: ``best_reward`` and ``reward_reference`` (the
+    reward reachable in practice, a recorded learning run's score). The core knows no
+    task: every reference figure comes from the task file.
+    """
+    from tddp.experiments.statistics import wilson
+
+    last = rewards[-10:]
+    first = len(rewards) - len(last) + 1
+    failed = sum(r < 0 for r in last)
+    low, high = wilson(failed, len(last))
+    lines = [
+        f"last {len(last)} episodes ({first}-{len(rewards)}): mean reward "
+        f"{RewardSummary.of(last).mean:+.4g}; {failed} of {len(last)} failed (reward < 0; "
+        f"95 % Wilson {low:.0%}-{high:.0%})"
+    ]
+    reference = spec.reward_reference
+    against = []
+    if spec.best_reward is not None:
+        against.append(f"best possible {spec.best_reward:.4g}")
+    if reference is not None and reference.reachable is not None:
+        note = f" ({reference.reachable_note})" if reference.reachable_note else ""
+        against.append(f"about {reference.reachable:.4g} reachable{note}")
+    if reference is not None and reference.learned is not None:
+        failures = (
+            f", {reference.learned_failures:.0%} failed"
+            if reference.learned_failures is not None
+            else ""
+        )
+        note = f" ({reference.learned_note})" if reference.learned_note else ""
+        against.append(f"a learned run: {reference.learned:+.4g} over its last 10{failures}{note}")
+    if against:
+        lines.append("compare with: " + "; ".join(against))
+    return lines

@@ -259,6 +259,41 @@ class Evaluation(pydantic.BaseModel):
     f_ucb: float = Field(default=1.0, description="UCB coefficient f_UCB of Eq. 2.")
 
 
+class RewardReference(pydantic.BaseModel):
+    """What a task's rewards are judged against besides ``best_reward``; for people.
+
+    ``tddp learn`` prints it under its table; it changes nothing an episode records.
+    """
+
+    model_config = _STRICT
+
+    reachable: float | None = Field(
+        default=None,
+        allow_inf_nan=False,
+        description="The total reward a good episode reaches in practice, where that is "
+        "below best_reward (pouring: about 0.35).",
+    )
+    reachable_note: str = Field(
+        default="", max_length=200, description="Why that is reachable, printed beside it."
+    )
+    learned: float | None = Field(
+        default=None,
+        allow_inf_nan=False,
+        description="A recorded learning run's score: the mean reward of its last 10 episodes.",
+    )
+    learned_failures: float | None = Field(
+        default=None,
+        ge=0.0,
+        le=1.0,
+        description="That run's failure rate (reward < 0), from 0 to 1.",
+    )
+    learned_note: str = Field(
+        default="",
+        max_length=200,
+        description="Where that run is recorded (episodes, trials, revision).",
+    )
+
+
 class TaskSpec(pydantic.BaseModel):
     """A whole task: stages, processes, evaluation, planner and environment."""
 
@@ -272,6 +307,11 @@ class TaskSpec(pydantic.BaseModel):
         default=None,
         description="The highest total reward an episode can reach, where the task knows "
         "it; printed with every reward summary (pouring: 0.55).",
+    )
+    reward_reference: RewardReference | None = Field(
+        default=None,
+        description="What the rewards are judged against besides best_reward: the reward "
+        "reachable in practice and a recorded learning run's score. Not part of the hash.",
     )
     stages: dict[str, Stage] = Field(min_length=1, description="Stages by name.")
     processes: list[Process] = Field(default_factory=list, description="Processes (edges).")
@@ -292,6 +332,16 @@ class TaskSpec(pydantic.BaseModel):
     @classmethod
     def _name(cls, value: str) -> str:
         return check_name(value, "task")
+
+    @pydantic.model_validator(mode="after")
+    def _reference_below_best(self) -> TaskSpec:
+        reference, best = self.reward_reference, self.best_reward
+        if reference is not None and best is not None:
+            for what in ("reachable", "learned"):
+                value = getattr(reference, what)
+                if value is not None and value > best:
+                    raise ValueError(f"reward_reference.{what} {value} exceeds best_reward {best}")
+        return self
 
     @pydantic.field_validator("stages")
     @classmethod

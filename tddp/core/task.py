@@ -88,11 +88,11 @@ class Task:
     def hash(self) -> str:
         """SHA-256 of the canonical definition (what a database was written for).
 
-        ``best_reward`` is left out: it describes the reward for people and changes
-        nothing an episode records.
+        ``best_reward`` and ``reward_reference`` are left out: they describe the reward
+        for people and change nothing an episode records.
         """
         canonical = json.dumps(
-            self.spec.model_dump(by_alias=True, exclude={"best_reward"}),
+            self.spec.model_dump(by_alias=True, exclude={"best_reward", "reward_reference"}),
             sort_keys=True,
             default=_canonical,
         )

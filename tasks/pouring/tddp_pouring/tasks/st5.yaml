@@ -6,6 +6,12 @@ name: pouring-st5
 description: Pouring 100 bouncing spheres; St5 decomposition of Sec. IV-C.
 # 100 balls in the receiver, none spilled, the receiver still: 0.0055 per ball.
 best_reward: 0.55
+reward_reference:   # printed under `tddp learn`'s table (docs/results.md)
+  reachable: 0.35
+  reachable_note: flow control stops pouring at 0.3 received
+  learned: 0.063
+  learned_failures: 0.49
+  learned_note: "docs/results.md: Fig. 8 Sum/Grad, last 10 of 100 episodes, 10 trials, at 67201ef"
 stages:
   x0:
     state: {rcv_x: [0.5, 0.9], rcv_y: [-0.1, 0.1]}
