@@ -32,9 +32,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
+
+from tddp.core.errors import MissingExtra
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:
+    raise MissingExtra("tddp.gymnasium_env", "gymnasium", "gymnasium") from None
 
 from tddp.core.branching import not_taken
 from tddp.core.errors import EpisodeFailure, TddpError

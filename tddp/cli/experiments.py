@@ -29,6 +29,14 @@ def _executor_block(name, workers, address, experiment) -> dict | None:
     return block
 
 
+def _workers(name, workers, address, experiment) -> int:
+    """The workers the experiment would run on (the local executor's default: the cores)."""
+    from tddp.plugins.executors.base import default_workers
+
+    block = _executor_block(name, workers, address, experiment) or experiment.spec.executor
+    return int(block.get("workers") or default_workers())
+
+
 def experiment(
     path: Path = typer.Argument(..., help="Experiment file (YAML)."),
     out: Path | None = typer.Option(
@@ -41,7 +49,9 @@ def experiment(
     address: str | None = typer.Option(
         None, "--address", help="Scheduler or cluster address (dask, ray)."
     ),
-    check: bool = typer.Option(False, "--check", help="Only validate the experiment file."),
+    check: bool = typer.Option(
+        False, "--check", help="Only validate the file, and estimate its time from one episode."
+    ),
     collect: Path | None = typer.Option(
         None,
         "--collect",
@@ -80,6 +90,9 @@ def experiment(
                 f"{path}: valid {spec.spec.kind} experiment {spec.name!r} — "
                 f"{len(spec.conditions)} conditions × {spec.spec.trials} trials"
             )
+            from tddp.experiments.estimate import estimate
+
+            print(estimate(spec, _workers(executor, workers, address, spec)).line())
             return
         directory = out or Path("runs") / folder_name(spec.name, "experiment")
         report = run_experiment(

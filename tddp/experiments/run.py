@@ -25,6 +25,7 @@ Running again skips complete trials; an incomplete one resumes from its database
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import time
 from collections.abc import Callable, Mapping
@@ -45,22 +46,30 @@ from tddp.reporting import SCORE_MEANING, TrialProgress, mode_of
 
 
 def git_revision() -> str | None:
-    """The git revision of the tddp checkout (``+dirty`` with uncommitted changes), or None."""
+    """The git revision of the tddp checkout (``+dirty`` with uncommitted changes), or None.
+
+    Read without git's optional locks: ``git status`` otherwise takes ``.git/index.lock``
+    to refresh the index, and a user's ``git commit`` at that moment fails.
+    """
     where = Path(__file__).resolve().parent
+    git = ["git", "--no-optional-locks", "-C", str(where)]
+    quiet = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
     try:
         revision = subprocess.run(
-            ["git", "-C", str(where), "rev-parse", "HEAD"],
+            [*git, "rev-parse", "HEAD"],
             capture_output=True,
             text=True,
             timeout=10,
             check=True,
+            env=quiet,
         ).stdout.strip()
         status = subprocess.run(
-            ["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+            [*git, "status", "--porcelain", "--untracked-files=no"],
             capture_output=True,
             text=True,
             timeout=10,
             check=True,
+            env=quiet,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None

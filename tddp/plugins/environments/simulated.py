@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from tddp.core import layout, registry
-from tddp.core.errors import EpisodeFailure, TddpError
+from tddp.core import layout
+from tddp.core.errors import EpisodeFailure, TddpError, ValidationError
+from tddp.core.graph import _build_plugin
 from tddp.core.protocols import Environment, PluginConfig
 from tddp.core.registry import environment
 
@@ -42,6 +43,16 @@ def check_action(info, action: np.ndarray) -> np.ndarray:
             f"its bounds [{low[j]:g}, {high[j]:g}]"
         )
     return action
+
+
+def _located(task, block, context, where) -> Any:
+    """The model a truth or branches block names; its mistakes as located problems
+    (file, line and field inside the block), not one dump at the ``environment:`` line."""
+    problems: list[str] = []
+    model = _build_plugin("model", block, context, where, task.lines, problems)
+    if problems:
+        raise ValidationError(problems, task.source)
+    return model
 
 
 def psd_sqrt(cov: np.ndarray) -> np.ndarray:
@@ -82,7 +93,8 @@ class SimulatedEnvironment(Environment):
                     f"truth given for {stage!r}, which no process produces "
                     f"(produced stages: {', '.join(graph.producer)})"
                 )
-            self.truth[stage] = registry.make("model", block, graph.producer[stage].context)
+            where = ("environment", "truth", stage)
+            self.truth[stage] = _located(task, block, graph.producer[stage].context, where)
         for stage, process in graph.producer.items():
             original = graph.origin[stage]
             if stage not in self.truth and original != stage and original in self.truth:
@@ -130,9 +142,8 @@ class SimulatedEnvironment(Environment):
                     f"branches given for {stage!r}, which has no bifurcation "
                     f"(bifurcating stages: {', '.join(bifurcating) or 'none'})"
                 )
-            self.branch_truth[stage] = registry.make(
-                "model", block, graph.branchings[stage].context
-            )
+            where = ("environment", "branches", stage)
+            self.branch_truth[stage] = _located(task, block, graph.branchings[stage].context, where)
         for stage in bifurcating:
             original = graph.origin[stage]
             if stage not in self.branch_truth and original in self.branch_truth:
