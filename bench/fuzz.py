@@ -2,7 +2,8 @@
 must end in a valid result or a clean, located refusal — never a traceback — within 20 s
 and 3 GB.
 
-    python bench/fuzz.py --tasks 1000 --experiments 200 --cli 300 --runtime 100 --seed 0
+    python bench/fuzz.py --tasks 1000 --experiments 200 --cli 300 --runtime 100 \
+        --numbers 300 --paths 150 --seed 0
 
 Families (mutations drawn from ``--seed``):
 
@@ -21,6 +22,11 @@ Families (mutations drawn from ``--seed``):
   faulty plugins during ``tddp learn`` (bench/fuzz_commands.py). A refused command must
   leave its database's bytes as they were, and a runtime case's database must stay
   consistent; column ``touched-or-inconsistent`` counts those that did not.
+- ``numbers`` and ``paths`` (bench/fuzz_inputs.py): every number a user can type (CLI
+  options, JSON states, task and experiment files) as huge integers, ``1e999``, ``-0``,
+  NaN in every spelling and 10⁶-element lists; every path a command reads as a FIFO, a
+  directory, a device (read side only) or a /proc file, and results folders holding
+  deep, huge or special JSON files; a dead loopback cluster address.
 
 Each case runs in a forked child (the parent imports tddp once) with ``RLIMIT_AS`` at
 3 GB; the parent kills it at 20 s. Outcomes: ``valid`` (exit 0), ``refused`` (exit 1 or 2
@@ -52,6 +58,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fuzz_commands  # noqa: E402
+import fuzz_inputs  # noqa: E402
 from _table import RESULTS, report  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -413,17 +420,26 @@ def run_case(family: str, text: str, work: Path) -> dict:
 def command_families(args, rng, scratch: Path, kept: Path, details: list) -> list[list]:
     """The ``cli`` and ``runtime`` families (bench/fuzz_commands.py): one row each."""
     bases = fuzz_commands.bases(scratch)
+    if args.numbers or args.paths:
+        bases["results"] = fuzz_inputs.results(scratch)
     rows = []
-    for family, count in (("cli", args.cli), ("runtime", args.runtime)):
+    families = (("cli", args.cli), ("runtime", args.runtime), ("numbers", args.numbers),
+                ("paths", args.paths))  # fmt: skip
+    for family, count in families:
         tally = {k: 0 for k in ("valid", "refused", "traceback", "over-limit", "signal")}
         spoiled = 0
         slowest = largest = 0.0
         kinds: dict[str, int] = {}
+        bad: dict[str, int] = {}  # cases of a kind that did not end valid or refused
         for i in range(count):
             work = scratch / f"{family}-{i}"
             work.mkdir()
             if family == "cli":
                 label, commands, guard, check = fuzz_commands.cli_case(rng, i, work, bases)
+            elif family == "numbers":
+                label, commands, guard, check = fuzz_inputs.numbers_case(rng, i, work, bases)
+            elif family == "paths":
+                label, commands, guard, check = fuzz_inputs.paths_case(rng, i, work, bases)
             else:
                 label, commands, guard, check = fuzz_commands.runtime_case(rng, i, work)
             before = guard.read_bytes() if guard is not None and guard.exists() else None
@@ -438,6 +454,8 @@ def command_families(args, rng, scratch: Path, kept: Path, details: list) -> lis
             tally[worst] += 1
             kind = ":".join(label.split(":")[:2])
             kinds[kind] = kinds.get(kind, 0) + 1
+            if worst not in ("valid", "refused"):
+                bad[kind] = bad.get(kind, 0) + 1
             # A refused command leaves the database it was given as it was.
             touched = worst == "refused" and before is not None and guard.read_bytes() != before
             broken = check is not None and not fuzz_commands.consistent(check)
@@ -459,8 +477,8 @@ def command_families(args, rng, scratch: Path, kept: Path, details: list) -> lis
              tally["over-limit"], tally["signal"], "-", "-", "-", spoiled, round(slowest, 2),
              round(largest, 1)]
         )  # fmt: skip
-        print(f"{family} cases by kind: {dict(sorted(kinds.items()))}")
-        details.append({"family": family, "kinds": kinds})
+        print(f"{family} cases by kind: {dict(sorted(kinds.items()))}; not clean: {bad}")
+        details.append({"family": family, "kinds": kinds, "not_clean": bad})
     return rows
 
 
@@ -490,6 +508,8 @@ def main() -> None:
     parser.add_argument("--experiments", type=int, default=200, help="Mutated experiments.")
     parser.add_argument("--cli", type=int, default=200, help="Command-line and database cases.")
     parser.add_argument("--runtime", type=int, default=60, help="Runtime plugin faults.")
+    parser.add_argument("--numbers", type=int, default=150, help="Hostile numbers typed.")
+    parser.add_argument("--paths", type=int, default=80, help="Special files as inputs.")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--name", default="fuzz", help="Results: bench/results/NAME.json.")
     args = parser.parse_args()
@@ -530,7 +550,7 @@ def main() -> None:
                  tally["over-limit"], tally["signal"], learned, learn_refused, unlocated, "-",
                  round(slowest, 2), round(largest, 1)]
             )  # fmt: skip
-        if args.cli or args.runtime:
+        if args.cli or args.runtime or args.numbers or args.paths:
             rows += command_families(args, rng, Path(scratch), kept, details)
     columns = ["family", "tried", "valid", "refused", "traceback", "over-limit", "signal",
                "learn-ran", "learn-refused", "refused-unlocated", "touched-or-inconsistent",

@@ -118,9 +118,10 @@ def cli_case(rng, i: int, work: Path, bases: dict[str, Path]):
             argv = ["learn", str(TOY), "-n", "1", "--db", str(db), "-q"]
         return kind, [[*argv, "--seed", pick(rng, INTS)]], None, None
     if kind == "episodes":
-        # Only counts a run can finish in seconds, or refuse: 2**63 episodes is a request.
-        n = pick(rng, ["-1", "-0", "0", "1", "1e12", "0.5", "x", "", str(-(2**70)), str(10**12)])
-        if n == str(10**12):  # only lazily affordable: every episode fails, the limit stops it
+        # Counts a run finishes in seconds or refuses (beyond 10**6 episodes: refused).
+        n = pick(rng, ["-1", "-0", "0", "1", "1e12", "0.5", "x", "", str(-(2**70)), str(10**12),
+                       str(2**63), str(10**6)])  # fmt: skip
+        if n == str(10**6):  # only lazily affordable: every episode fails, the limit stops it
             task = work / "flaky.yaml"
             spec = yaml.safe_load(LEARN.read_text())
             spec["environment"].update(plugin="flaky-simulated", fail_every=1)

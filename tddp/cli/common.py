@@ -14,6 +14,7 @@ import math
 import re
 import sys
 import typing
+import warnings
 from pathlib import Path
 
 import typer
@@ -105,6 +106,10 @@ def plain(doc: str) -> str:
     return re.sub(r"`+([^`]+)`+", r"\1", first)
 
 
+MAX_EPISODES = 1_000_000
+"""Most episodes ``learn -n`` and ``suite run -n`` take: experiment files' own limit
+(`tddp.experiments.schema.MAX_EPISODES`); a count beyond it is a typo, not a run."""
+
 PluginsOption = typer.Option(
     None,
     "--plugins",
@@ -151,6 +156,14 @@ def json_arg(text: str, what: str):
         raise TddpError(f"{what} is not valid JSON: {error.msg} at column {error.colno}") from None
     except RecursionError:
         raise TddpError(f"{what} is nested too deeply to be a state") from None
+    except ValueError:  # int() refuses more than sys.get_int_max_str_digits() digits
+        raise TddpError(
+            f"{what} holds an integer of more than {sys.get_int_max_str_digits()} digits, "
+            "far beyond any float"
+        ) from None
+
+
+MAX_FLOAT = int(sys.float_info.max)
 
 
 def state_arg(value, what: str):
@@ -167,6 +180,11 @@ def state_arg(value, what: str):
     for key, entry in items:
         if isinstance(entry, bool) or not isinstance(entry, int | float):
             raise TddpError(f"{what}: {key!r} must be a number, got {json.dumps(entry)[:80]}")
+        if isinstance(entry, int) and not -MAX_FLOAT <= entry <= MAX_FLOAT:
+            raise TddpError(
+                f"{what}: {key!r} is an integer of {len(str(abs(entry)))} digits, "
+                "beyond the largest float (about 1.8e308)"
+            )
         if not math.isfinite(entry):
             raise TddpError(f"{what}: {key!r} must be finite, got {entry}")
     return value
@@ -200,8 +218,17 @@ class _WarningLines(logging.Handler):
         print(f"{record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
 
 
+def warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A Python warning as one ``warning: ...`` line: no file, line number or source line
+    (matplotlib's and numpy's warnings are about their input, not about their code)."""
+    text = " ".join(str(message).split())
+    name = getattr(category, "__name__", "Warning")
+    print(f"warning: {text}" + ("" if name == "UserWarning" else f" ({name})"), file=sys.stderr)
+
+
 def command_logging(ctx: typer.Context) -> None:
-    """While a command runs, tddp's log records are plain ``warning: ...`` lines.
+    """While a command runs, tddp's log records and Python's warnings are plain
+    ``warning: ...`` lines.
 
     They do not reach the root logger: a dependency that configures it (absl, imported
     by dm_control, does) would print them a second time as ``WARNING:tddp.learn:...``.
@@ -211,9 +238,12 @@ def command_logging(ctx: typer.Context) -> None:
     handler, propagate = _WarningLines(logging.WARNING), logger.propagate
     logger.addHandler(handler)
     logger.propagate = False
+    shown = warnings.showwarning
+    warnings.showwarning = warning_line
 
     def restore() -> None:
         logger.removeHandler(handler)
         logger.propagate = propagate
+        warnings.showwarning = shown
 
     ctx.call_on_close(restore)

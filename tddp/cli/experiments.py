@@ -133,8 +133,49 @@ def experiment(
         )
     for figure in written:
         print(figure)
+    unscored = _unscored(report.results)
+    for condition, reason in unscored.items():
+        print(
+            f"warning: condition {condition!r}: every episode of its trials failed "
+            f"(the first: {reason}); it has no score",
+            file=sys.stderr,
+        )
+    if report.results and len(unscored) == len({r["condition"] for r in report.results}):
+        print(
+            "error: every episode of every trial failed, so nothing was learned or compared "
+            "(the reasons are above and in each trial's result.json)",
+            file=sys.stderr,
+        )
+        raise typer.Exit(1)
     if report.failed:
         raise typer.Exit(1)
+
+
+def _episodes(node) -> list[dict]:
+    """Every episode record of a trial's result (on-line: ``episodes``; off-line: those of
+    each model set's test episodes)."""
+    if isinstance(node, dict):
+        listed = node.get("episodes")
+        found = [e for e in listed if isinstance(e, dict)] if isinstance(listed, list) else []
+        for key, value in node.items():
+            if key != "episodes" and isinstance(value, dict | list):
+                found += _episodes(value)
+        return found
+    if isinstance(node, list):
+        return [e for item in node for e in _episodes(item)]
+    return []
+
+
+def _unscored(results) -> dict[str, str]:
+    """The conditions whose every episode failed, each with the first failure's reason."""
+    episodes: dict[str, list[dict]] = {}
+    for result in results:
+        episodes.setdefault(result["condition"], []).extend(_episodes(result))
+    return {
+        condition: next((str(e.get("reason")) for e in found if e.get("reason")), "no reason")
+        for condition, found in episodes.items()
+        if found and all(e.get("status") == "failed" for e in found)
+    }
 
 
 def _condition_table(

@@ -8,7 +8,14 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from tddp.cli.common import PluginsOption, console, episode_rewards, fail, load_plugins
+from tddp.cli.common import (
+    MAX_EPISODES,
+    PluginsOption,
+    console,
+    episode_rewards,
+    fail,
+    load_plugins,
+)
 from tddp.core.errors import TddpError
 from tddp.reporting import RECENT, RewardSummary, number, reward_scale, window
 
@@ -40,7 +47,9 @@ def list_suites(plugins: list[str] = PluginsOption):
 def run_suite(
     name: str = typer.Argument(..., help="Suite name, e.g. pouring."),
     variant: list[str] = typer.Argument(None, help="Variants to run (default: all)."),
-    episodes: int = typer.Option(20, "--episodes", "-n", min=0, help="Episodes per variant."),
+    episodes: int = typer.Option(
+        20, "--episodes", "-n", min=0, max=MAX_EPISODES, help="Episodes per variant."
+    ),
     out: Path = typer.Option(
         Path("runs/suite"),
         "--out",

@@ -11,6 +11,7 @@ import typer
 from rich.table import Table
 
 from tddp.cli.common import (
+    MAX_EPISODES,
     PluginsOption,
     console,
     episode_rewards,
@@ -38,6 +39,8 @@ def validate(
         if environment and task.spec.environment is not None:
             try:
                 task.environment().close()
+            except ValidationError:  # already located (environment.truth.* and the like)
+                raise
             except (ValueError, TypeError, TddpError) as error:
                 raise ValidationError(
                     task.lines.message(
@@ -143,7 +146,9 @@ def _action_units(task, actions) -> dict:
 
 def learn(
     path: Path = typer.Argument(..., help="Task file (YAML)."),
-    episodes: int = typer.Option(..., "--episodes", "-n", min=0, help="Episodes in the run."),
+    episodes: int = typer.Option(
+        ..., "--episodes", "-n", min=0, max=MAX_EPISODES, help="Episodes in the run."
+    ),
     db: Path = typer.Option(..., "--db", help="Episode database; resumed when it exists."),
     seed: int = typer.Option(0, min=0, help="Root seed of the run."),
     reuse_db: bool = typer.Option(

@@ -51,3 +51,17 @@ class PluginFault(EpisodeFailure):
     def __init__(self, kind: str, plugin: str, where: str, message: str):
         self.kind, self.plugin, self.where = kind, plugin, where
         super().__init__(f"{kind} plugin {plugin!r} at {where}: {message}")
+
+
+class MissingExtra(TddpError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install.
+
+    An ``ImportError`` too, so that code catching a failed import still catches it.
+    """
+
+    def __init__(self, what: str, library: str, extra: str):
+        super().__init__(
+            f"{what} needs {library}, which is not installed; "
+            f'install it with: pip install "tddp[{extra}]"'
+        )
+        self.extra = extra

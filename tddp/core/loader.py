@@ -18,7 +18,8 @@ from typing import Any
 import pydantic
 import yaml
 
-from tddp.core.errors import ValidationError
+from tddp.core.errors import TddpError, ValidationError
+from tddp.core.files import read_regular
 
 Location = tuple[Any, ...]
 
@@ -177,8 +178,9 @@ def read_yaml(path: str | Path) -> tuple[Any, LineMap]:
     """
     source = str(path)
     try:
-        with open(path, "rb") as stream:
-            raw = stream.read(MAX_DOCUMENT_BYTES + 1)
+        raw = read_regular(path, "a task or experiment file", MAX_DOCUMENT_BYTES)
+    except TddpError as error:  # a named pipe, a device, a /proc file
+        raise ValidationError(str(error)) from None
     except FileNotFoundError:
         raise ValidationError(f"{source}: no such file") from None
     except IsADirectoryError:

@@ -256,7 +256,9 @@ class Evaluation(pydantic.BaseModel):
     model_config = _STRICT
 
     kind: Literal["sum", "ucb"] = Field(default="sum", description="sum (Eq. 1) or ucb (Eq. 2).")
-    f_ucb: float = Field(default=1.0, description="UCB coefficient f_UCB of Eq. 2.")
+    f_ucb: float = Field(
+        default=1.0, allow_inf_nan=False, description="UCB coefficient f_UCB of Eq. 2."
+    )
 
 
 class RewardReference(pydantic.BaseModel):
@@ -305,6 +307,7 @@ class TaskSpec(pydantic.BaseModel):
     description: str = Field(default="", description="Free text for people.")
     best_reward: float | None = Field(
         default=None,
+        allow_inf_nan=False,
         description="The highest total reward an episode can reach, where the task knows "
         "it; printed with every reward summary (pouring: 0.55).",
     )

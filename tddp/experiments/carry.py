@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from tddp.core.errors import TddpError
-from tddp.core.files import atomic_open
+from tddp.core.files import atomic_open, read_json
 from tddp.experiments.items import TrialItem
 from tddp.experiments.trials import RESULT
 
@@ -36,8 +36,8 @@ def read_result(path: Path, item: TrialItem) -> dict[str, Any] | None:
     file being written is never read: it is renamed into place whole); a `TddpError`
     when it belongs to another definition of the trial."""
     try:
-        result = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        result = read_json(path, "a trial's result")
+    except (OSError, TddpError):  # missing, special, too deep or large, not JSON
         return None
     if not isinstance(result, dict):
         return None

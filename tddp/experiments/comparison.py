@@ -196,17 +196,18 @@ def folder_results(directory: str | Path) -> tuple[list[str], list[dict[str, Any
     Raises:
         TddpError: no experiment file, or no complete trial.
     """
-    import json
-
     import yaml
+
+    from tddp.core.files import read_json
+    from tddp.core.loader import read_yaml
 
     directory = Path(directory)
     meta, source = directory / "experiment.json", directory / "experiment.yaml"
     try:
         if meta.is_file():
-            order = [c["name"] for c in json.loads(meta.read_text(encoding="utf-8"))["conditions"]]
+            order = [c["name"] for c in read_json(meta, "experiment.json")["conditions"]]
         elif source.is_file():
-            order = [str(name) for name in (yaml.safe_load(source.read_text()) or {})["conditions"]]
+            order = [str(name) for name in (read_yaml(source)[0] or {})["conditions"]]
         else:
             raise TddpError(
                 f"{directory}: not a results folder or collection of `tddp experiment` "
@@ -219,9 +220,12 @@ def folder_results(directory: str | Path) -> tuple[list[str], list[dict[str, Any
         if not path.parent.name.isdigit():
             continue
         try:
-            results.append(json.loads(path.read_text(encoding="utf-8")))
-        except (OSError, ValueError) as error:
+            result = read_json(path, "a trial's result")
+        except OSError as error:
             raise TddpError(f"{path}: not readable as a trial's result: {error}") from None
+        if not isinstance(result, dict):
+            raise TddpError(f"{path}: not a trial's result (a JSON {type(result).__name__})")
+        results.append(result)
     if not results:
         raise TddpError(f"{directory}: no complete trial (no trials/*/*/result.json)")
     rank = {name: n for n, name in enumerate(order)}

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from tddp.core.errors import TddpError
-from tddp.core.files import atomic_open
+from tddp.core.files import atomic_open, read_json
 from tddp.experiments.items import TrialItem
 from tddp.experiments.trials import RESULT
 
@@ -70,8 +70,8 @@ def index(sources: list[Path], revision: str | None) -> dict[str, Path]:
             raise TddpError(f"--reuse {source}: not a results folder (it has no trials/)")
         for path in sorted(source.glob(f"trials/*/*/{RESULT}")):
             try:
-                result = json.loads(path.read_text(encoding="utf-8"))
-            except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+                result = read_json(path, "a trial's result")
+            except (OSError, TddpError):
                 continue
             if not isinstance(result, dict) or result.get("kind") != "online":
                 continue
@@ -96,7 +96,7 @@ def reuse(sources: list[Path], revision: str | None, todo: list[TrialItem]) -> l
         directory = Path(item.directory)
         if origin is None or (directory.exists() and any(directory.iterdir())):
             continue
-        result = json.loads((origin / RESULT).read_text(encoding="utf-8"))
+        result = read_json(origin / RESULT, "a trial's result")
         directory.mkdir(parents=True, exist_ok=True)
         database = str(result.get("database", "db.sqlite"))
         shutil.copyfile(origin / database, directory / database)

@@ -3,6 +3,7 @@ memory, and values that validate cannot crash the run later."""
 
 from __future__ import annotations
 
+import os
 import re
 import time
 from pathlib import Path
@@ -461,3 +462,99 @@ def test_an_unknown_key_that_looks_like_a_union_tag_is_located():
     }
     with pytest.raises(tddp.ValidationError, match=r"processes\[0\]\.model\.\[: unknown key"):
         tddp.load_task(spec)
+
+
+# -- numbers that must be finite, truth blocks, special files, JSON limits --------------
+
+
+@pytest.mark.parametrize("value", [".nan", ".NaN", ".NAN", ".inf", "-.inf", "1.0e999", "nan"])
+@pytest.mark.parametrize("field", ["evaluation: {kind: ucb, f_ucb: %s}", "best_reward: %s"])
+def test_numbers_that_must_be_finite_refuse_nan_and_infinities(field, value, tmp_path):
+    text = TOY + field % value + "\n"
+    message = refused(text, tmp_path, r"finite number")
+    assert LOCATED.match(message) and (".f_ucb" in message or "best_reward" in message), message
+
+
+@pytest.mark.parametrize(
+    ("block", "where", "match"),
+    [
+        ("{plugin: linear, A: [[1.0]], B: [[1.0]], typo: 3}", "end.typo", "unknown key"),
+        ("{plugin: linear, A: [[.nan]], B: [[1.0]]}", r"end.A\[0\]\[0\]", "finite number"),
+        ("{plugin: linear, A: x, B: [[1.0]]}", "end.A", "valid list"),
+        ("{plugin: nope}", "end.plugin", "unknown model plugin 'nope'"),
+        ("{plugin: linear, A: [[1.0, 2.0]], B: [[1.0]]}", "end", "A has 2 columns"),
+    ],
+)
+def test_mistakes_inside_the_truth_are_located_at_their_field(block, where, match, tmp_path):
+    text = TOY.replace(
+        "environment: {plugin: simulated}",
+        f"environment:\n  plugin: simulated\n  truth:\n    end: {block}\n",
+    )
+    path = tmp_path / "task.yaml"
+    path.write_text(text)
+    task = tddp.load_task(path)
+    with pytest.raises(ValidationError) as caught:
+        task.environment()
+    problem = caught.value.problems[0]
+    assert re.match(rf"^{re.escape(str(path))}:15: environment\.truth\.{where}: ", problem), problem
+    assert re.search(match, problem) and "pydantic" not in problem and "\n" not in problem
+
+
+def test_special_files_are_refused_without_being_read(tmp_path):
+    from tddp.core.files import read_json, read_regular, require_regular_file
+
+    pipe = tmp_path / "pipe"
+    os.mkfifo(pipe)  # a reader opening it as a file would block: nobody writes
+    for path, kind in [(pipe, "a named pipe"), ("/dev/zero", "a device"), (tmp_path, "dir")]:
+        if kind == "dir":
+            with pytest.raises(IsADirectoryError):
+                read_regular(path, "the thing", 10)
+            with pytest.raises(TddpError, match="is a directory; the thing must be a regular"):
+                require_regular_file(path, "the thing")
+            continue
+        for call in (
+            lambda p=path: read_regular(p, "the thing", 10),
+            lambda p=path: read_json(p, "the thing"),
+            lambda p=path: require_regular_file(p, "the thing"),
+        ):
+            with pytest.raises(TddpError, match=f"{path}: is {kind}.*the thing must be a regular"):
+                call()
+    with pytest.raises(TddpError, match="/proc/self/status: is a file of /proc"):
+        read_regular("/proc/self/status", "the thing", 10)
+    regular = tmp_path / "x.json"
+    regular.write_text('{"a": [1, 2]}')
+    assert read_json(regular, "x") == {"a": [1, 2]}
+    require_regular_file(regular, "x")
+    require_regular_file(tmp_path / "missing", "x")  # left to whoever opens it
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[" * 65 + "]" * 65, "nested more than 64 levels deep"),
+        ("[" * 100_000 + "]" * 100_000, "nested more than 64 levels deep"),
+        ('{"a":' * 3000 + "1" + "}" * 3000, "nested more than 64 levels deep"),
+        ("9" * 5000, "an integer of more than 4300 digits"),
+        ("{bad", "not valid JSON: Expecting property name"),
+    ],
+)
+def test_json_gets_the_limits_of_task_files(text, match, tmp_path):
+    from tddp.core.files import read_json
+
+    path = tmp_path / "result.json"
+    path.write_text(text)
+    with pytest.raises(TddpError, match=match):
+        read_json(path, "a trial's result")
+    assert loader.MAX_DEPTH == 64
+    path.write_text("[" * 64 + "]" * 64)
+    assert read_json(path, "a trial's result") is not None
+
+
+def test_json_larger_than_the_limit_is_refused(tmp_path, monkeypatch):
+    from tddp.core import files
+
+    monkeypatch.setattr(files, "MAX_JSON_BYTES", 100)
+    path = tmp_path / "result.json"
+    path.write_text("[" + ",".join(["1"] * 100) + "]")
+    with pytest.raises(TddpError, match="larger than 100 bytes"):
+        files.read_json(path, "a trial's result")

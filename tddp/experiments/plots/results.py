@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
+from tddp.core import files
 from tddp.core.errors import TddpError
 from tddp.experiments.trials import RESULT
 
@@ -39,8 +39,8 @@ def load_results(directory: str | Path) -> tuple[dict[str, Any], list[dict[str, 
 def read_json(path: Path) -> dict[str, Any]:
     """A JSON object written by `tddp experiment`, or a TddpError saying why it is not one."""
     try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as error:
+        value = files.read_json(path, "the JSON `tddp experiment` writes")
+    except OSError as error:  # special files, depth and size: TddpError from read_json
         raise TddpError(
             f"{path}: not readable as the JSON `tddp experiment` writes: {error}"
         ) from None

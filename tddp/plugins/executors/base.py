@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from tddp.core.errors import MissingExtra
 from tddp.core.protocols import PluginConfig
 
 # Each worker runs one trial at a time: one BLAS thread each, so that N workers use N cores.
@@ -207,8 +208,6 @@ def call(function: Callable[[Any], Any], index: int, item: Any) -> Outcome:
         return Outcome(index, error=traceback.format_exc())
 
 
-def missing_extra(library: str, extra: str) -> ImportError:
-    return ImportError(
-        f"the {extra!r} executor needs {library}, which is not installed; "
-        f'install it with: pip install "tddp[{extra}]"'
-    )
+def missing_extra(library: str, extra: str) -> MissingExtra:
+    """The one-line error of an executor whose optional library is not installed."""
+    return MissingExtra(f"the {extra!r} executor", library, extra)

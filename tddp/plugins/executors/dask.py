@@ -24,6 +24,10 @@ from tddp.plugins.executors.base import (
     single_threaded_environment,
 )
 
+CONNECT_TIMEOUT = 5.0
+"""Default seconds to wait for a scheduler's address (``connect_timeout``); distributed's
+own default is 30 s, and a dead address would hold the command that long."""
+
 
 def _distributed():
     try:
@@ -41,6 +45,12 @@ class DaskExecutor(Executor):
         address: str | None = Field(
             default=None,
             description="Scheduler address (tcp://host:8786); none starts a LocalCluster.",
+        )
+        connect_timeout: float = Field(
+            default=CONNECT_TIMEOUT,
+            gt=0,
+            le=3600,
+            description="Seconds to wait for the scheduler at address before giving up.",
         )
         workers: int | None = Field(
             default=None,
@@ -67,10 +77,13 @@ class DaskExecutor(Executor):
         distributed = _distributed()
         if self.config.address is not None:
             try:
-                self._client = distributed.Client(self.config.address)
+                self._client = distributed.Client(
+                    self.config.address, timeout=self.config.connect_timeout
+                )
             except (OSError, TimeoutError, ValueError) as error:
                 raise TddpError(
-                    f"dask: cannot reach the scheduler at {self.config.address!r}: {error}"
+                    f"dask: cannot reach the scheduler at {self.config.address!r} within "
+                    f"{self.config.connect_timeout:g} s (connect_timeout): {error}"
                 ) from None
         else:
             with single_threaded_environment():
