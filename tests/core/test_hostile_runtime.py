@@ -5,6 +5,8 @@ row, and the database stays consistent."""
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -19,10 +21,19 @@ from tddp.plugins.environments.simulated import SimulatedEnvironment
 FAULTS = ("raise", "none", "scalar", "string", "shape", "nan")
 
 
+# Weak references to the batches that did not fit (the "memory" fault), to see them freed.
+BATCHES: list[weakref.ref] = []
+
+
 def faulty(fault: str, good):
     """The value (or exception) of ``fault``, for a call whose good answer is ``good``."""
     if fault == "raise":
         raise RuntimeError("the plugin broke")
+    if fault == "memory":  # what numpy raises for an array too large to allocate
+        assert all(ref() is None for ref in BATCHES), "the last batch that did not fit lives on"
+        batch = np.ones(1000)  # stands for the part of the batch that was allocated
+        BATCHES.append(weakref.ref(batch))
+        raise MemoryError("Unable to allocate 7.60 GiB for an array with shape (100000, 101, 101)")
     if fault == "nan":  # the good answer's shape, every number NaN
         if isinstance(good, dict):
             return {key: np.full_like(np.asarray(v, float), np.nan) for key, v in good.items()}
@@ -219,3 +230,22 @@ def test_hypothesis_any_fault_at_any_time_is_recorded_not_raised(
         assert len(db.episodes("running")) == 0
         assert all(r.total_reward is not None for r in db.episodes("done"))
         assert all(r.reason for r in db.episodes("failed"))
+
+
+@pytest.mark.parametrize("kind", ["model", "reward", "planner", "environment"])
+def test_a_memory_error_in_a_plugin_fails_its_episode_and_frees_its_batch(kind, tmp_path):
+    """Not a traceback that ends the run and leaves the episode ``running``: the episode
+    fails naming the plugin, the batch is freed before the next call, the run goes on."""
+    BATCHES.clear()
+    after = {"model": 0, "reward": 0, "planner": 1, "environment": 1}[kind]
+    result = run(kind, "memory", tmp_path, episodes=4, after=after, max_failures=None)
+    statuses = [e.status for e in result.episodes]
+    assert statuses == ["done"] * after + ["failed"] * (4 - after)
+    reasons = [e.reason for e in result.episodes if e.status == "failed"]
+    assert all("MemoryError: out of memory (Unable to allocate 7.60 GiB" in r for r in reasons)
+    if kind in PLUGIN:
+        assert all(f"{kind} plugin {PLUGIN[kind]!r}" in r for r in reasons), reasons
+    assert len(BATCHES) >= 4 - after and all(ref() is None for ref in BATCHES)
+    with tddp.Database(tmp_path / "run.sqlite", readonly=True) as db:
+        assert db.episodes("running") == []
+        assert [r.status for r in db.episodes()] == statuses

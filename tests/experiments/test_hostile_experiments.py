@@ -4,6 +4,7 @@ choose the host the executor talks to."""
 
 from __future__ import annotations
 
+import os
 import re
 import warnings
 from pathlib import Path
@@ -225,3 +226,93 @@ def test_plotting_draws_what_it_can_and_says_what_it_cannot(task, episodes, tmp_
     drawn = any("surface" in f.name for f in figures)
     said = [str(w.message) for w in caught if "not drawn" in str(w.message)]
     assert drawn or said, "the surface was neither drawn nor reported"
+
+
+# -- a dead scheduler, git's index lock, an experiment whose every episode fails ---------
+
+
+def test_a_scheduler_address_is_given_up_after_the_connect_timeout(tmp_path, monkeypatch):
+    """distributed waits 30 s by default; the executor passes its own connect_timeout
+    (5 s unless the executor block says otherwise) and names the address when it fails."""
+    distributed = pytest.importorskip("distributed")
+    from tddp.plugins.executors import dask as dask_executor
+
+    waited = []
+
+    def client(address, timeout=None, **options):
+        waited.append(timeout)
+        raise OSError(f"Timed out trying to connect to {address} after {timeout} s")
+
+    monkeypatch.setattr(distributed, "Client", client)
+    path = tmp_path / "exp.yaml"
+    path.write_text(OFFLINE)
+    experiment = load_experiment(path)
+    for block, seconds in (
+        ({"plugin": "dask", "address": "tcp://127.0.0.1:1"}, dask_executor.CONNECT_TIMEOUT),
+        ({"plugin": "dask", "address": "tcp://127.0.0.1:1", "connect_timeout": 2}, 2),
+    ):
+        with pytest.raises(TddpError) as caught:
+            run_experiment(experiment, tmp_path / "out", block, progress=False)
+        assert str(caught.value).startswith(
+            f"dask: cannot reach the scheduler at 'tcp://127.0.0.1:1' within {seconds:g} s"
+        )
+        assert waited[-1] == seconds
+    assert dask_executor.CONNECT_TIMEOUT <= 10
+
+
+def test_the_revision_is_read_without_git_optional_locks(tmp_path, monkeypatch):
+    """``git status`` refreshes the index under .git/index.lock unless told not to; a
+    ``git`` first on PATH records how it is called and whether it may take the lock."""
+    import shutil
+
+    from tddp.experiments.run import git_revision
+
+    real = shutil.which("git")
+    if real is None:
+        pytest.skip("no git")
+    log = tmp_path / "calls.txt"
+    fake = tmp_path / "bin" / "git"
+    fake.parent.mkdir()
+    fake.write_text(
+        "#!/bin/sh\n"
+        f'echo "GIT_OPTIONAL_LOCKS=$GIT_OPTIONAL_LOCKS $*" >> "{log}"\n'
+        f'exec "{real}" "$@"\n'
+    )
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:{os.environ['PATH']}")
+    monkeypatch.delenv("GIT_OPTIONAL_LOCKS", raising=False)
+    git_revision()
+    calls = log.read_text().splitlines()
+    assert any(" status " in call for call in calls), calls
+    for call in calls:
+        assert call.startswith("GIT_OPTIONAL_LOCKS=0 --no-optional-locks "), call
+
+
+ALL_FAIL = """\
+name: all-fail
+task: {task}
+kind: online
+trials: 2
+seed: 7
+online: {{episodes: 3}}
+conditions:
+  A:
+"""
+
+
+def test_an_experiment_whose_every_episode_fails_exits_1_saying_why(tmp_path):
+    import yaml
+
+    spec = yaml.safe_load(TASK.read_text())
+    spec["environment"].update(plugin="flaky-simulated", fail_every=1)
+    task = tmp_path / "task.yaml"
+    task.write_text(yaml.safe_dump(spec))
+    path = tmp_path / "exp.yaml"
+    path.write_text(ALL_FAIL.format(task=task))
+    plugins = TASK.parent / "learn_plugins.py"
+    argv = ["experiment", str(path), "--out", str(tmp_path / "out"), "-q", "--no-plot"]
+    out = CliRunner().invoke(app, [*argv, "--workers", "1", "--plugins", str(plugins)])
+    assert out.exit_code == 1, out.output
+    assert "warning: condition 'A': every episode of its trials failed (the first: " in out.output
+    assert "simulated breakdown in episode seed" in out.output
+    assert "error: every episode of every trial failed" in out.output
