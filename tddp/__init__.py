@@ -8,6 +8,7 @@ on the first lookup of a plugin name that is not registered yet.
 
 import tddp.plugins  # noqa: F401  (the standard plugins register themselves on import)
 from tddp.core.database import Database
+from tddp.core.episode import EpisodeResult
 from tddp.core.errors import (
     DatabaseError,
     EpisodeFailure,
@@ -17,6 +18,8 @@ from tddp.core.errors import (
     TddpError,
     ValidationError,
 )
+from tddp.core.evaluation import BatchEvaluation, Criterion
+from tddp.core.graph import ACTION_TOLERANCE
 from tddp.core.learning import Result, learn
 from tddp.core.protocols import (
     Environment,
@@ -35,12 +38,15 @@ from tddp.core.registry import (
     planner,
     reward,
 )
+from tddp.core.runner import run_episodes
 from tddp.core.schema import Bifurcation, Process, Stage, TaskSpec
 from tddp.core.schema import Evaluation as EvaluationSpec
 from tddp.core.suites import suite
 from tddp.core.task import Evaluation, Plan, Problem, Task, load_task
+from tddp.plugins.executors.base import Executor, Outcome
 from tddp.plugins.models.function import function_model
 from tddp.plugins.rewards.function import function_reward
+from tddp.reporting import EpisodeCallback
 
 __version__ = "0.1.0"
 
@@ -58,17 +64,23 @@ def command_app(**options):
 
 
 __all__ = [
+    "ACTION_TOLERANCE",
+    "BatchEvaluation",
     "Bifurcation",
+    "Criterion",
     "command_app",
     "Database",
     "DatabaseError",
     "Environment",
     "environment",
+    "EpisodeCallback",
     "EpisodeFailure",
+    "EpisodeResult",
     "PluginFault",
     "Evaluation",
     "EvaluationSpec",
     "executor",
+    "Executor",
     "function_model",
     "function_reward",
     "GraphError",
@@ -77,6 +89,7 @@ __all__ = [
     "make",
     "Model",
     "model",
+    "Outcome",
     "Plan",
     "Planner",
     "planner",
@@ -88,6 +101,7 @@ __all__ = [
     "Result",
     "reward",
     "Reward",
+    "run_episodes",
     "Stage",
     "StageContext",
     "suite",

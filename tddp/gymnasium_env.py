@@ -42,7 +42,7 @@ try:
 except ImportError:
     raise MissingExtra("tddp.gymnasium_env", "gymnasium", "gymnasium") from None
 
-from tddp.core.branching import not_taken
+from tddp.core.cursor import EpisodeCursor
 from tddp.core.errors import EpisodeFailure, TddpError
 from tddp.core.task import Task, load_task
 
@@ -96,9 +96,7 @@ class TaskEnv(gymnasium.Env):
             }
         )
         self._env = None
-        self._states: dict[str, np.ndarray] = {}
-        self._acted: set[str] = set()
-        self._selected: dict[str, str] = {}
+        self._cursor = EpisodeCursor(graph, None)
         self._over = True
 
     def _space(self, stage: str) -> spaces.Space:
@@ -118,46 +116,38 @@ class TaskEnv(gymnasium.Env):
         super().reset(seed=seed)
         if self._env is None:
             self._env = self.task.environment(self._block)
+            self._cursor = EpisodeCursor(self.task.graph, self._env)
         env_seed = int(self.np_random.integers(0, 2**32 - 1))
-        self._states, self._acted, self._selected, self._over = {}, set(), {}, False
+        self._over = False
         try:
-            observed = self._checked(self._env.reset(env_seed), "reset")
+            self._cursor.reset(env_seed)
         except EpisodeFailure as failure:
             raise TddpError(f"the environment failed at reset: {failure.reason}") from failure
-        self._states.update(observed)
         return self._observation(), {"seed": env_seed, "stage_rewards": {}}
 
     def step(self, action):
         if self._over:
             raise TddpError("step() after the episode ended: call reset() first")
-        stage = self._next_stage()
+        cursor = self._cursor
+        stage = cursor.next_stage()
         vector, skill = self._action_of(stage, action)
-        self._acted.add(stage)
         info: dict[str, Any] = {"stage": stage}
         observed: dict[str, np.ndarray] = {}
         try:
             if vector is not None:
-                observed.update(self._checked(self._env.step(stage, vector), f"step({stage})"))
-                self._states.update(observed)
+                observed.update(cursor.act(stage, vector))
             if skill is not None:
                 info["skill"] = skill
-                self._selected[stage] = skill
-                selected = self._checked(self._select(stage, skill), f"select({stage})")
-                observed.update(selected)
+                observed.update(cursor.select(stage, skill))
+            rewards = cursor.rewards(observed)
+            info["stage_rewards"] = rewards
+            if cursor.next_stage() is None:
+                self._over = True
+                cursor.finish()
         except EpisodeFailure as failure:
             self._over = True
             info["failure"] = failure.reason
             return self._observation(), self.failure_reward, True, False, info
-        self._states.update(observed)
-        rewards = self._rewards(observed)
-        info["stage_rewards"] = rewards
-        if self._next_stage() is None:
-            self._over = True
-            skipped = not_taken(self.task.graph, self._states, self._selected)
-            missing = [s for s in self.stage_names if s not in self._states and s not in skipped]
-            if missing:
-                info["failure"] = f"the episode ended without observing {missing}"
-                return self._observation(), self.failure_reward, True, False, info
         return self._observation(), float(sum(rewards.values())), self._over, False, info
 
     def close(self) -> None:
@@ -166,18 +156,6 @@ class TaskEnv(gymnasium.Env):
             self._env = None
 
     # -- helpers ---------------------------------------------------------------------------
-    def _next_stage(self) -> str | None:
-        for name in self.action_stages:
-            if name in self._states and name not in self._acted:
-                return name
-        return None
-
-    def _select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
-        try:
-            return self._env.select(stage, skill)
-        except NotImplementedError as error:
-            raise TddpError(str(error)) from None
-
     def _action_of(self, stage: str, action) -> tuple[np.ndarray | None, str | None]:
         """The action vector and the skill of ``stage`` (each None where it has none)."""
         if isinstance(action, Mapping) and stage in action:
@@ -217,50 +195,17 @@ class TaskEnv(gymnasium.Env):
         )
 
     def _vector_of(self, stage: str, action, space: spaces.Box) -> np.ndarray:
-        vector = np.asarray(action, dtype=np.float64).reshape(-1)
-        if vector.shape != space.shape:
-            raise TddpError(
-                f"action of stage {stage!r}: expected {space.shape[0]} value(s) "
-                f"({', '.join(self.task.graph.stages[stage].action_names)}), got "
-                f"shape {np.shape(action)}"
-            )
-        if not np.all((vector >= space.low) & (vector <= space.high)):  # NaN fails too
-            raise TddpError(
-                f"action of stage {stage!r}: {vector.tolist()} is outside the action "
-                f"space [{space.low.tolist()}, {space.high.tolist()}]"
-            )
-        return vector
-
-    def _checked(self, observed, where: str) -> dict[str, np.ndarray]:
-        out = {}
-        graph = self.task.graph
-        for name, state in dict(observed).items():
-            info = graph.check_stage(name)
-            vector = np.asarray(state, dtype=np.float64).reshape(-1)
-            if vector.shape != (info.dim,) or not np.all(np.isfinite(vector)):
-                raise EpisodeFailure(
-                    f"{where} observed {vector.tolist()} at stage {name!r}, which needs "
-                    f"{info.dim} finite values"
-                )
-            out[name] = vector
-        return out
-
-    def _rewards(self, observed: Mapping[str, np.ndarray]) -> dict[str, float]:
-        out = {}
-        for name, state in observed.items():
-            reward = self.task.graph.stages[name].reward
-            if reward is not None:
-                out[name] = float(np.asarray(reward.value(state[None]), float).reshape(-1)[0])
-        return out
+        """The task's action check (`StageInfo.check_action`): the vector within bounds."""
+        return self.task.graph.stages[stage].check_action(action)
 
     def _observation(self) -> dict[str, Any]:
-        graph = self.task.graph
+        graph, states = self.task.graph, self._cursor.states
         out: dict[str, Any] = {
-            name: self._states.get(name, np.zeros(graph.stages[name].dim)).astype(np.float64)
+            name: states.get(name, np.zeros(graph.stages[name].dim)).astype(np.float64)
             for name in self.stage_names
         }
-        out["observed"] = np.array([name in self._states for name in self.stage_names], np.int8)
-        following = self._next_stage()
+        out["observed"] = np.array([name in states for name in self.stage_names], np.int8)
+        following = self._cursor.next_stage()
         out["next_stage"] = (
             len(self.action_stages) if following is None else self.action_stages.index(following)
         )

@@ -115,7 +115,7 @@ def _toy(environment: str):
     [
         ("test-drifting", "different states of 'start'"),
         ("test-careless", "raised IndexError"),
-        ("test-wrong-shape", r"state of 'middle' has shape \(2,\)"),
+        ("test-wrong-shape", r"2 values for stage 'middle', which has 1"),
     ],
 )
 def test_check_environment_fails_on_broken_environments(name, message):

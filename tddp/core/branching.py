@@ -3,16 +3,17 @@
 A *bifurcation* takes each of its branches with a probability a model predicts from the
 stage's state and action; a *selection* is a discrete action that chooses one branch (a
 skill). `build_branchings` checks a task's ``select`` and ``bifurcation`` blocks against
-the graph's processes; `unselected` gives the stages a choice of skills leaves out,
-`selection_choices` the choices a plan enumerates, and `not_taken` and
-`bifurcation_outcomes` what an episode's observations say of its branches.
+the graph's processes; `unselected` gives the stages a choice of skills leaves out and
+`not_taken` the stages an episode need not observe. The choices a plan enumerates are
+`tddp.core.graph.Graph.selection_choices`; the branches an episode took,
+`tddp.core.episode.bifurcation_outcomes`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -21,11 +22,9 @@ from tddp.core import layout
 from tddp.core.errors import TddpError
 from tddp.core.graph_checks import missing_stage
 from tddp.core.loader import LineMap
+from tddp.core.nodes import StageInfo
 from tddp.core.protocols import ProcessContext
 from tddp.core.schema import Stage
-
-if TYPE_CHECKING:
-    from tddp.core.graph import Graph, StageInfo
 
 MAX_SELECTIONS = 256
 """Most assignments of skills a plan enumerates (each is planned in full)."""
@@ -69,65 +68,21 @@ def unselected(
     return frozenset(out)
 
 
-def selection_choices(graph: Graph, stage: str) -> list[dict[str, str]]:
-    """Every distinct assignment of skills to the selecting stages from ``stage`` on.
-
-    A selecting stage inside a skill that was not chosen does not matter and is left
-    out, so nested selections count once per reachable combination. Raises
-    [`TddpError`][tddp.TddpError] beyond `MAX_SELECTIONS` assignments.
-    """
-    choices: list[dict[str, str]] = [{}]
-    for name in graph.selections_after(stage):
-        grown = []
-        for choice in choices:
-            if name in graph.unselected(choice):
-                grown.append(choice)
-                continue
-            grown.extend({**choice, name: b} for b in graph.branchings[name].branches)
-            if len(grown) > MAX_SELECTIONS:
-                raise TddpError(
-                    f"planning from {stage!r} enumerates more than {MAX_SELECTIONS} "
-                    "assignments of skills to the selecting stages "
-                    f"{graph.selections_after(stage)}; plan from a later stage "
-                    "or merge selections"
-                )
-        choices = grown
-    return choices
-
-
 def not_taken(
-    graph: Graph, states: Mapping[str, np.ndarray], selected: Mapping[str, str]
+    branchings: Mapping[str, BranchInfo],
+    states: Mapping[str, np.ndarray],
+    selected: Mapping[str, str],
 ) -> set[str]:
     """Stages an episode need not observe: those of skills not chosen and of branches
     that did not happen."""
     out: set[str] = set()
-    for name, info in graph.branchings.items():
+    for name, info in branchings.items():
         if name not in states:
             continue
         for branch in info.branches:
             chosen = selected.get(name) == branch if info.selection else branch in states
             if not chosen:
                 out |= info.subtrees[branch]
-    return out
-
-
-def bifurcation_outcomes(
-    graph: Graph,
-    states: Mapping[str, np.ndarray],
-    actions: Mapping[str, np.ndarray],
-    status: str,
-) -> dict[str, list[str]]:
-    """The branches each bifurcation reached in the episode took (possibly none); a
-    failed episode that reached none of them says nothing and is left out."""
-    out = {}
-    for name, info in graph.branchings.items():
-        if info.selection or name not in states:
-            continue
-        if graph.stages[name].action_dim and name not in actions:
-            continue
-        taken = [b for b in info.branches if b in states]
-        if taken or status == "done":
-            out[name] = taken
     return out
 
 

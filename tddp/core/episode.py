@@ -2,9 +2,12 @@
 
 Every episode's seeds derive from the run's root seed and the episode's index (numpy
 ``SeedSequence(seed, spawn_key=(index,))``, `episode_seeds`), so an episode run again
-gives what it gave the first time. `run_episode` writes a finished episode to the
-database in one transaction; an episode interrupted midway leaves nothing but its
-``running`` row, and is redone from its start.
+gives what it gave the first time. `run_episode` runs three named steps around an
+`EpisodeTrace`: `act` (plan and step the stages through an
+`tddp.core.cursor.EpisodeCursor`), `learn` (the learned models' ``update``) and, when
+the episode has a database row, `Recorder.write` (the episode in one transaction); an
+episode interrupted midway leaves nothing but its ``running`` row, and is redone from
+its start.
 """
 
 from __future__ import annotations
@@ -12,15 +15,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from tddp.core import layout
-from tddp.core.branching import bifurcation_outcomes, not_taken
+from tddp.core.cursor import EpisodeCursor
 from tddp.core.database import Database
-from tddp.core.errors import EpisodeFailure, PluginFault, TddpError
+from tddp.core.errors import EpisodeFailure
 from tddp.core.faults import blamed
+from tddp.core.graph import Graph
+from tddp.core.problem import Plan
 from tddp.core.task import Task
 
 
@@ -38,6 +43,28 @@ class EpisodeResult:
     plan_seconds: float = 0.0
 
 
+@dataclass
+class EpisodeTrace:
+    """An episode as it runs: the cursor (states, actions, skills), the rewards, the
+    branches its bifurcations took, the planner's carried state and how it ended."""
+
+    cursor: EpisodeCursor
+    status: str = "done"
+    reason: str | None = None
+    rewards: dict[str, float] = field(default_factory=dict)
+    outcomes: dict[str, list[str]] = field(default_factory=dict)
+    carried: dict[str, np.ndarray] | None = None
+    plan_seconds: float = 0.0
+
+    def fail(self, failure: EpisodeFailure) -> None:
+        self.status, self.reason = "failed", failure.reason
+
+    @property
+    def total(self) -> float | None:
+        """The total reward of a done episode; ``None`` for a failed one."""
+        return float(sum(self.rewards.values())) if self.status == "done" else None
+
+
 def episode_seeds(seed: int, index: int) -> tuple[int, np.random.SeedSequence]:
     """(environment seed, planner seed sequence) of episode ``index`` of a run."""
     sequence = np.random.SeedSequence(seed, spawn_key=(index,))
@@ -45,18 +72,53 @@ def episode_seeds(seed: int, index: int) -> tuple[int, np.random.SeedSequence]:
     return env_seed, sequence.spawn(1)[0]
 
 
-def _stage_rewards(task: Task, states: Mapping[str, np.ndarray]) -> dict[str, float]:
-    out = {}
-    for name, state in states.items():
-        reward = task.graph.stages[name].reward
-        if reward is not None:
-            with blamed("reward", reward, f"stage {name!r}"):
-                value = np.asarray(reward.value(state[None]), float).reshape(-1)
-                if value.shape != (1,) or not math.isfinite(value[0]):
-                    # SQLite would store a NaN total as NULL: a done episode without reward.
-                    raise ValueError(f"value() of one state returned {value.tolist()}")
-            out[name] = float(value[0])
-    return out
+class Recorder:
+    """Writes one episode to its database row: each plan as it is made, the rest at the end."""
+
+    def __init__(self, database: Database, episode_id: int):
+        self.database = database
+        self.episode_id = episode_id
+
+    def plan(self, stage: str, plan: Plan) -> None:
+        value = plan.value if math.isfinite(plan.value) else float("nan")
+        self.database.record_plan(
+            self.episode_id, stage, plan.planner or "?", value, plan.seconds, plan.iterations
+        )
+
+    def keep_planner_state(self, planner, trace: EpisodeTrace) -> None:
+        """The planner's ``state()`` into ``trace.carried``; one it cannot give fails the
+        episode. A planner that does not derive from `tddp.Planner` and has no
+        ``state`` carries nothing."""
+        if getattr(planner, "state", None) is None:
+            return
+        try:
+            with blamed("planner", planner, "state()"):
+                trace.carried = _state_arrays(planner.state())
+        except EpisodeFailure as failure:
+            trace.fail(failure)
+            trace.carried = None
+
+    def write(self, graph: Graph, trace: EpisodeTrace) -> None:
+        """The observations, actions, rewards, branches and carried state; then the end."""
+        database, episode_id, cursor = self.database, self.episode_id, trace.cursor
+        if trace.carried is not None:
+            database.record_state(episode_id, "planner", trace.carried)
+        for name in graph.order:
+            if name in cursor.states:
+                database.record_observation(
+                    episode_id,
+                    name,
+                    cursor.states[name],
+                    cursor.actions.get(name),
+                    trace.rewards.get(name),
+                )
+        for name, skill in cursor.selected.items():
+            database.record_branch(episode_id, name, "selection", [skill])
+        for name, taken in trace.outcomes.items():
+            database.record_branch(episode_id, name, "bifurcation", taken)
+        database.finish_episode(
+            episode_id, trace.status, reason=trace.reason, total_reward=trace.total
+        )
 
 
 def run_episode(
@@ -74,71 +136,80 @@ def run_episode(
     """One episode: at each stage with an action, plan from the observed states and act.
 
     The planner reads ``database``; the episode is written to ``record`` (default
-    ``database``). ``update=False`` leaves the models as they are (test episodes of an
-    off-line experiment, planned with models learned beforehand).
+    ``database``) under ``episode_id`` (none: not written). ``update=False`` leaves the
+    models as they are (test episodes of an off-line experiment, planned with models
+    learned beforehand).
     """
     record = database if record is None else record
+    recorder = (
+        Recorder(record, episode_id) if record is not None and episode_id is not None else None
+    )
     env_seed, planner_seed = episode_seeds(seed, index)
     rng = np.random.default_rng(planner_seed)
     began = time.perf_counter()
-    graph = task.graph
-    states: dict[str, np.ndarray] = {}
-    actions: dict[str, np.ndarray] = {}
-    plan_seconds = 0.0
-    status, reason = "done", None
-    selected: dict[str, str] = {}
-    selecting = {s for s, info in graph.branchings.items() if info.selection}
-    rewards: dict[str, float] = {}
-    carried = None
-    try:
-        with blamed("environment", env, "reset"):
-            observed = env.reset(env_seed)
-        states.update(_checked(observed, graph, "reset"))
-        while True:
-            pending = [
-                s
-                for s in graph.order
-                if s in states
-                and (
-                    (graph.stages[s].action_dim and s not in actions)
-                    or (s in selecting and s not in selected)
-                )
-            ]
-            if not pending:
-                break
-            stage = pending[0]
-            others = {s: v for s, v in states.items() if s != stage}
-            plan = task.plan(
-                stage, states[stage], database=database, observed=others, rng=rng, planner=planner
-            )
-            plan_seconds += plan.seconds
-            if record is not None and episode_id is not None:
-                value = plan.value if math.isfinite(plan.value) else float("nan")
-                record.record_plan(
-                    episode_id, stage, plan.planner or "?", value, plan.seconds, plan.iterations
-                )
-            if graph.stages[stage].action_dim:
-                action = task.action_vector(stage, plan.actions[stage])
-                actions[stage] = action
-                with blamed("environment", env, f"step({stage})"):
-                    observed = env.step(stage, action)
-                states.update(_checked(observed, graph, f"step({stage})"))
-            if stage in selecting:
-                selected[stage] = plan.selections[stage]
-                states.update(
-                    _checked(_select(env, stage, selected[stage]), graph, f"select({stage})")
-                )
-        skipped = not_taken(graph, states, selected)
-        missing = [s for s in graph.order if s not in states and s not in skipped]
-        if missing:
-            raise EpisodeFailure(f"the episode ended without observing {missing}")
-        rewards = _stage_rewards(task, states)
-    except EpisodeFailure as failure:
-        status, reason = "failed", failure.reason
-        # The rewards of what was observed are kept where they can be computed.
-        rewards = _safe_rewards(task, states)
+    trace = act(task, env, env_seed, rng, database, planner, recorder)
     # The models learn before the episode is recorded, so that an update a model refuses
     # is recorded as the episode's failure (a resumed run's warm start then meets it too).
+    learn(task.graph, trace, update)
+    if recorder is not None:
+        recorder.keep_planner_state(planner if planner is not None else task.planner(), trace)
+        recorder.write(task.graph, trace)
+    return EpisodeResult(
+        index,
+        env_seed,
+        trace.status,
+        trace.total,
+        trace.reason,
+        time.perf_counter() - began,
+        trace.plan_seconds,
+    )
+
+
+def act(
+    task: Task,
+    env,
+    env_seed: int,
+    rng: np.random.Generator,
+    database: Database | None,
+    planner=None,
+    recorder: Recorder | None = None,
+) -> EpisodeTrace:
+    """Reset, then plan and act (and select) at each stage whose turn it is, to the end.
+
+    A failure of the environment, a plugin or a missing stage ends the episode as
+    ``failed``; the rewards of what was observed are kept where they can be computed.
+    """
+    cursor = EpisodeCursor(task.graph, env)
+    trace = EpisodeTrace(cursor)
+    try:
+        cursor.reset(env_seed)
+        while (stage := cursor.next_stage()) is not None:
+            others = {s: v for s, v in cursor.states.items() if s != stage}
+            plan = task.plan(
+                stage, cursor.states[stage], database, observed=others, rng=rng, planner=planner
+            )
+            trace.plan_seconds += plan.seconds
+            if recorder is not None:
+                recorder.plan(stage, plan)
+            if task.graph.stages[stage].action_dim:
+                cursor.act(stage, task.action_vector(stage, plan.actions[stage]))
+            if stage in cursor.selecting:
+                cursor.select(stage, plan.selections[stage])
+        cursor.finish()
+        trace.rewards = cursor.rewards()
+    except EpisodeFailure as failure:
+        trace.fail(failure)
+        try:
+            trace.rewards = cursor.rewards()
+        except EpisodeFailure:
+            trace.rewards = {}
+    return trace
+
+
+def learn(graph: Graph, trace: EpisodeTrace, update: bool = True) -> None:
+    """The learned models' ``update`` from the episode's samples (``update=True``), and
+    the branches its bifurcations took (``trace.outcomes``); a refused update fails it."""
+    states, actions = trace.cursor.states, trace.cursor.actions
     for process in graph.processes:
         if (
             update
@@ -150,57 +221,43 @@ def run_episode(
             )
         ):
             x = process.assemble(states, actions, batch=1)
-            try:
-                with blamed("model", process.model, f"process {process.context.name} (update)"):
-                    process.model.update(x, states[process.output][None])
-            except EpisodeFailure as failure:
-                status, reason = "failed", failure.reason
-    outcomes = bifurcation_outcomes(graph, states, actions, status)
-    for name, taken in outcomes.items():
+            where = f"process {process.context.name} (update)"
+            _update(process.model, where, x, states[process.output][None], trace)
+    trace.outcomes = bifurcation_outcomes(graph, states, actions, trace.status)
+    for name, taken in trace.outcomes.items():
         info = graph.branchings[name]
         if update and getattr(info.model, "learned", False):
             x = layout.assemble(info.state_slices, info.action_slices, states, actions, 1)
-            try:
-                with blamed("model", info.model, f"bifurcation {name!r} (update)"):
-                    info.model.update(x, np.array([[float(b in taken) for b in info.branches]]))
-            except EpisodeFailure as failure:
-                status, reason = "failed", failure.reason
-    if record is not None and episode_id is not None:
-        active = planner if planner is not None else task.planner()
-        if getattr(active, "state", None) is not None:
-            try:
-                with blamed("planner", active, "state()"):
-                    carried = _state_arrays(active.state())
-            except EpisodeFailure as failure:
-                status, reason, carried = "failed", failure.reason, None
-    total = float(sum(rewards.values())) if status == "done" else None
-    if record is not None and episode_id is not None:
-        if carried is not None:
-            record.record_state(episode_id, "planner", carried)
-        for name in graph.order:
-            if name in states:
-                record.record_observation(
-                    episode_id, name, states[name], actions.get(name), rewards.get(name)
-                )
-        for name, skill in selected.items():
-            record.record_branch(episode_id, name, "selection", [skill])
-        for name, taken in outcomes.items():
-            record.record_branch(episode_id, name, "bifurcation", taken)
-        record.finish_episode(episode_id, status, reason=reason, total_reward=total)
-    return EpisodeResult(
-        index, env_seed, status, total, reason, time.perf_counter() - began, plan_seconds
-    )
+            y = np.array([[float(b in taken) for b in info.branches]])
+            _update(info.model, f"bifurcation {name!r} (update)", x, y, trace)
 
 
-def _select(env, stage: str, skill: str) -> dict[str, np.ndarray]:
+def bifurcation_outcomes(
+    graph: Graph,
+    states: Mapping[str, np.ndarray],
+    actions: Mapping[str, np.ndarray],
+    status: str,
+) -> dict[str, list[str]]:
+    """The branches each bifurcation reached in the episode took (possibly none); a
+    failed episode that reached none of them says nothing and is left out."""
+    out = {}
+    for name, info in graph.branchings.items():
+        if info.selection or name not in states:
+            continue
+        if graph.stages[name].action_dim and name not in actions:
+            continue
+        taken = [b for b in info.branches if b in states]
+        if taken or status == "done":
+            out[name] = taken
+    return out
+
+
+def _update(model, where: str, x: np.ndarray, y: np.ndarray, trace: EpisodeTrace) -> None:
     try:
-        with blamed("environment", env, f"select({stage})"):
-            return env.select(stage, skill)
-    except PluginFault as fault:
-        if isinstance(fault.__cause__, NotImplementedError):
-            # An environment without skills for a task with selections: the run's error.
-            raise TddpError(str(fault.__cause__)) from None
-        raise
+        with blamed("model", model, where):
+            model.update(x, y)
+    except EpisodeFailure as failure:
+        trace.fail(failure)
 
 
 def _state_arrays(state) -> dict[str, np.ndarray] | None:
@@ -214,41 +271,3 @@ def _state_arrays(state) -> dict[str, np.ndarray] | None:
         if array.dtype.kind not in "biuf":  # objects would need pickle, which tddp never uses
             raise TypeError(f"state() entry {key!r} is not numeric (dtype {array.dtype})")
     return arrays
-
-
-def _safe_rewards(task: Task, states: Mapping[str, np.ndarray]) -> dict[str, float]:
-    try:
-        return _stage_rewards(task, states)
-    except EpisodeFailure:
-        return {}
-
-
-def _checked(observed, graph, where: str) -> dict[str, np.ndarray]:
-    if not isinstance(observed, Mapping):
-        raise EpisodeFailure(
-            f"environment {where} returned {type(observed).__name__}, "
-            "not a mapping {stage: state}"
-        )
-    out = {}
-    for name, state in observed.items():
-        if not isinstance(name, str) or name not in graph.stages:
-            raise EpisodeFailure(f"environment {where} returned an unknown stage {name!r}")
-        info = graph.stages[name]
-        try:
-            vector = np.asarray(state, float).reshape(-1)
-        except (TypeError, ValueError):
-            raise EpisodeFailure(
-                f"environment {where} returned a state of stage {name!r} that is not a "
-                f"vector of numbers: {str(state)[:200]}"
-            ) from None
-        if vector.shape != (info.dim,):
-            raise EpisodeFailure(
-                f"{where} returned {vector.size} values for stage {name!r}, "
-                f"which has {info.dim} ({', '.join(info.context.state_names)})"
-            )
-        if not np.all(np.isfinite(vector)):
-            raise EpisodeFailure(
-                f"{where} observed a non-finite state of stage {name!r}: {vector.tolist()}"
-            )
-        out[name] = vector
-    return out

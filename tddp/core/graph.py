@@ -2,27 +2,33 @@
 
 Vectors follow the stages' declared order. A process's input vector is its input
 stages' states concatenated in the order of ``from``, followed by those stages'
-actions in the same order (docs/architecture.md).
+actions in the same order (`tddp.core.layout`). `build_graph` runs named steps: loops
+unrolled (`tddp.core.loop_unrolling`), the stages, the processes with their input
+layouts, cycles and branchings (`tddp.core.branching`), actions that feed nothing, and
+last the plugins (models, rewards, bifurcation models). The nodes, `StageInfo` and
+`ProcessInfo`, are in `tddp.core.nodes`.
 """
 
 from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import networkx as nx
 import numpy as np
 import pydantic
 
-from tddp.core import branching, layout, loops, registry
-from tddp.core.branching import BranchInfo
+from tddp.core import branching, layout, loop_unrolling, registry
+from tddp.core.branching import MAX_SELECTIONS, BranchInfo
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.graph_checks import cycle_problems, missing_stage
 from tddp.core.loader import LineMap, Location, pydantic_problems
+from tddp.core.nodes import ACTION_TOLERANCE, ProcessInfo, StageInfo
 from tddp.core.protocols import ProcessContext, StageContext
-from tddp.core.schema import MAX_DIMENSIONS, Stage, TaskSpec
+from tddp.core.schema import MAX_DIMENSIONS, Process, Stage, TaskSpec
+
+__all__ = ["ACTION_TOLERANCE", "Graph", "ProcessInfo", "StageInfo", "build_graph"]
 
 
 def _bounds_array(values: dict[str, Any] | None) -> np.ndarray:
@@ -33,49 +39,6 @@ def _bounds_array(values: dict[str, Any] | None) -> np.ndarray:
         [(np.nan, np.nan) if b is None else (float(b[0]), float(b[1])) for b in values.values()],
         dtype=float,
     ).reshape(-1, 2)
-
-
-@dataclass
-class StageInfo:
-    name: str
-    spec: Stage
-    context: StageContext
-    action_names: tuple[str, ...]
-    action_bounds: np.ndarray  # (A, 2)
-    reward: Any = None
-
-    @property
-    def dim(self) -> int:
-        return self.context.dim
-
-    @property
-    def action_dim(self) -> int:
-        return len(self.action_names)
-
-
-@dataclass
-class ProcessInfo:
-    index: int
-    inputs: tuple[str, ...]
-    output: str
-    context: ProcessContext
-    model: Any = None
-    # Where each input stage's state and action sit in the process's input vector.
-    state_slices: dict[str, slice] = field(default_factory=dict)
-    action_slices: dict[str, slice] = field(default_factory=dict)
-
-    def assemble(
-        self,
-        states: Mapping[str, np.ndarray],
-        actions: Mapping[str, np.ndarray],
-        batch: int | None = None,
-    ) -> np.ndarray:
-        """The input vectors (B, D_in): see `tddp.core.layout.assemble`."""
-        return layout.assemble(self.state_slices, self.action_slices, states, actions, batch)
-
-    def assemble_covariance(self, covs: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
-        """The block-diagonal input covariance (B, D_in, D_in) of the input stages' beliefs."""
-        return layout.assemble_covariance(self.state_slices, self.action_slices, covs, batch)
 
 
 class Graph:
@@ -156,6 +119,36 @@ class Graph:
         """The stages of the skills ``selections`` did not choose."""
         return branching.unselected(self.branchings, selections)
 
+    def selection_choices(self, stage: str) -> list[dict[str, str]]:
+        """Every distinct assignment of skills to the selecting stages from ``stage`` on.
+
+        A selecting stage inside a skill that was not chosen does not matter and is left
+        out, so nested selections count once per reachable combination. Raises
+        [`TddpError`][tddp.TddpError] beyond `tddp.core.branching.MAX_SELECTIONS`.
+        """
+        choices: list[dict[str, str]] = [{}]
+        for name in self.selections_after(stage):
+            grown = []
+            for choice in choices:
+                if name in self.unselected(choice):
+                    grown.append(choice)
+                    continue
+                grown.extend({**choice, name: b} for b in self.branchings[name].branches)
+                if len(grown) > MAX_SELECTIONS:
+                    raise TddpError(
+                        f"planning from {stage!r} enumerates more than {MAX_SELECTIONS} "
+                        "assignments of skills to the selecting stages "
+                        f"{self.selections_after(stage)}; plan from a later stage "
+                        "or merge selections"
+                    )
+            choices = grown
+        return choices
+
+    def not_taken(self, states: Mapping[str, np.ndarray], selected: Mapping[str, str]) -> set[str]:
+        """Stages an episode need not observe: those of skills not chosen and of branches
+        that did not happen."""
+        return branching.not_taken(self.branchings, states, selected)
+
     def check_stage(self, stage: str) -> StageInfo:
         if stage not in self.stages:
             close = difflib.get_close_matches(stage, list(self.stages), n=3, cutoff=0.5)
@@ -194,120 +187,188 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     """Check the graph and build every model and reward; raises [`GraphError`][tddp.GraphError]."""
     lines = lines or LineMap()
     problems: list[str] = []
-    stage_specs, process_specs, process_origin, stage_origin = loops.unroll(spec, lines, problems)
+    unrolled = loop_unrolling.unroll(spec, lines, problems)
+    stage_specs, process_specs, process_origin, stage_origin = unrolled
     if problems:
         raise GraphError(problems, lines.source)
-    stages: dict[str, StageInfo] = {}
-    for name, stage in stage_specs.items():
-        context = StageContext(name, tuple(stage.state), _bounds_array(stage.state))
-        stages[name] = StageInfo(
-            name, stage, context, tuple(stage.action or ()), _bounds_array(stage.action)
-        )
-
+    stages = _stages(stage_specs)
     digraph = nx.DiGraph()
     digraph.add_nodes_from(stage_specs)
-    producers: dict[str, int] = {}
-    processes: list[ProcessInfo] = []
-    for index, process in enumerate(process_specs):
-        loc = ("processes", process_origin[index])
-        ok = True
-        if len(set(process.inputs)) != len(process.inputs):
-            problems.append(lines.message(loc + ("from",), "an input stage is listed twice"))
-            ok = False
-        for j, name in enumerate(process.inputs):
-            if name not in stage_specs:
-                problems.append(lines.message(loc + ("from", j), missing_stage(name, stage_specs)))
-                ok = False
-        if process.output not in stage_specs:
-            problems.append(
-                lines.message(loc + ("to",), missing_stage(process.output, stage_specs))
-            )
-            ok = False
-        elif process.output in producers:
-            problems.append(
-                lines.message(
-                    loc + ("to",),
-                    f"stage {process.output!r} is produced by two processes "
-                    f"(processes[{process_origin[producers[process.output]]}] and "
-                    f"processes[{process_origin[index]}]); "
-                    "each stage has at most one producing process",
-                )
-            )
-            ok = False
-        else:
-            producers[process.output] = index
-        if not ok:
-            continue
-        for name in process.inputs:
-            digraph.add_edge(name, process.output)
-        state_slices, action_slices = layout.slices(
-            process.inputs,
-            {name: stages[name].dim for name in process.inputs},
-            {name: stages[name].action_dim for name in process.inputs},
-        )
-        state_names = [
-            f"{name}.{d}" for name in state_slices for d in stages[name].context.state_names
-        ]
-        action_names = [f"{name}.{a}" for name in action_slices for a in stages[name].action_names]
-        bounds = [stages[name].context.state_bounds for name in state_slices]
-        bounds += [stages[name].action_bounds for name in action_slices]
-        state_dim = sum(stages[name].dim for name in state_slices)
-        offset = state_dim + sum(stages[name].action_dim for name in action_slices)
-        if offset > MAX_DIMENSIONS:
-            problems.append(
-                lines.message(
-                    loc + ("from",),
-                    f"the process's input has {offset} dimensions (its stages' states and "
-                    f"actions); at most {MAX_DIMENSIONS} (see 'Limits' in docs/task-files.md)",
-                )
-            )
-            continue
-        out = stages[process.output]
-        context = ProcessContext(
-            name=f"{'+'.join(process.inputs)}->{process.output}",
-            inputs=tuple(process.inputs),
-            output=process.output,
-            input_names=tuple(state_names + action_names),
-            output_names=tuple(f"{process.output}.{d}" for d in out.context.state_names),
-            input_bounds=np.concatenate(bounds).reshape(-1, 2),
-            output_bounds=out.context.state_bounds,
-            state_dim=state_dim,
-            action_dim=offset - state_dim,
-        )
-        processes.append(
-            ProcessInfo(
-                index,
-                tuple(process.inputs),
-                process.output,
-                context,
-                state_slices=state_slices,
-                action_slices=action_slices,
-            )
-        )
-
+    processes = _processes(process_specs, process_origin, stages, digraph, lines, problems)
     problems.extend(cycle_problems(digraph, list(stage_specs), lines))
     branchings = {}
     if not problems:
         branchings = branching.build_branchings(
             stage_specs, stage_origin, stages, digraph, lines, problems
         )
-
-    fed = {name for p in processes for name in p.inputs}
-    for name, info in stages.items():
-        if info.action_dim and name not in fed:
-            problems.append(
-                lines.message(
-                    ("stages", stage_origin[name], "action"),
-                    f"stage {name!r} has an action but feeds no process, so the action "
-                    "could never matter; add a process from it or remove the action",
-                )
-            )
-
+    problems.extend(_idle_actions(stages, processes, stage_origin, lines))
     if problems:
         raise GraphError(list(dict.fromkeys(problems)), lines.source)
+    _build_plugins(
+        stages, processes, branchings, process_specs, process_origin, stage_origin, lines, problems
+    )
+    if problems:
+        raise GraphError(problems, lines.source)
+    return Graph(stages, processes, digraph, branchings, stage_origin)
 
-    # The copies of an unrolled loop share their original's plugins (one model learns
-    # from every visit); the originals come first in both lists.
+
+def _stages(stage_specs: Mapping[str, Stage]) -> dict[str, StageInfo]:
+    """Each stage's `StageInfo`: its state context, action names and bounds."""
+    stages = {}
+    for name, stage in stage_specs.items():
+        context = StageContext(name, tuple(stage.state), _bounds_array(stage.state))
+        stages[name] = StageInfo(
+            name, stage, context, tuple(stage.action or ()), _bounds_array(stage.action)
+        )
+    return stages
+
+
+def _processes(
+    process_specs: list[Process],
+    process_origin: list[int],
+    stages: Mapping[str, StageInfo],
+    digraph: nx.DiGraph,
+    lines: LineMap,
+    problems: list[str],
+) -> list[ProcessInfo]:
+    """The processes whose stages exist and whose output no other process produces, with
+    their edges added to ``digraph`` and their input layouts; the rest as problems."""
+    producers: dict[str, int] = {}
+    processes: list[ProcessInfo] = []
+    for index, process in enumerate(process_specs):
+        loc = ("processes", process_origin[index])
+        found = _process_problems(process, index, process_origin, stages, producers, lines)
+        if process.output in stages and process.output not in producers:
+            producers[process.output] = index  # even when its inputs are wrong
+        if found:
+            problems.extend(found)
+            continue
+        for name in process.inputs:
+            digraph.add_edge(name, process.output)
+        info = _process_info(index, process, stages, loc, lines, problems)
+        if info is not None:
+            processes.append(info)
+    return processes
+
+
+def _process_problems(
+    process: Process,
+    index: int,
+    process_origin: list[int],
+    stages: Mapping[str, StageInfo],
+    producers: Mapping[str, int],
+    lines: LineMap,
+) -> list[str]:
+    """What is wrong with a process's ``from`` and ``to``: a repeated or unknown input,
+    an unknown output, or an output another process already produces."""
+    loc = ("processes", process_origin[index])
+    out = []
+    if len(set(process.inputs)) != len(process.inputs):
+        out.append(lines.message(loc + ("from",), "an input stage is listed twice"))
+    for j, name in enumerate(process.inputs):
+        if name not in stages:
+            out.append(lines.message(loc + ("from", j), missing_stage(name, stages)))
+    if process.output not in stages:
+        out.append(lines.message(loc + ("to",), missing_stage(process.output, stages)))
+    elif process.output in producers:
+        out.append(
+            lines.message(
+                loc + ("to",),
+                f"stage {process.output!r} is produced by two processes "
+                f"(processes[{process_origin[producers[process.output]]}] and "
+                f"processes[{process_origin[index]}]); "
+                "each stage has at most one producing process",
+            )
+        )
+    return out
+
+
+def _process_info(
+    index: int,
+    process: Process,
+    stages: Mapping[str, StageInfo],
+    loc: Location,
+    lines: LineMap,
+    problems: list[str],
+) -> ProcessInfo | None:
+    """A process's input layout and `ProcessContext`; ``None`` (and a problem) when its
+    input has more than `MAX_DIMENSIONS` dimensions."""
+    state_slices, action_slices = layout.slices(
+        process.inputs,
+        {name: stages[name].dim for name in process.inputs},
+        {name: stages[name].action_dim for name in process.inputs},
+    )
+    state_names = [f"{name}.{d}" for name in state_slices for d in stages[name].context.state_names]
+    action_names = [f"{name}.{a}" for name in action_slices for a in stages[name].action_names]
+    bounds = [stages[name].context.state_bounds for name in state_slices]
+    bounds += [stages[name].action_bounds for name in action_slices]
+    state_dim = sum(stages[name].dim for name in state_slices)
+    offset = state_dim + sum(stages[name].action_dim for name in action_slices)
+    if offset > MAX_DIMENSIONS:
+        problems.append(
+            lines.message(
+                loc + ("from",),
+                f"the process's input has {offset} dimensions (its stages' states and "
+                f"actions); at most {MAX_DIMENSIONS} (see 'Limits' in docs/task-files.md)",
+            )
+        )
+        return None
+    out = stages[process.output]
+    context = ProcessContext(
+        name=f"{'+'.join(process.inputs)}->{process.output}",
+        inputs=tuple(process.inputs),
+        output=process.output,
+        input_names=tuple(state_names + action_names),
+        output_names=tuple(f"{process.output}.{d}" for d in out.context.state_names),
+        input_bounds=np.concatenate(bounds).reshape(-1, 2),
+        output_bounds=out.context.state_bounds,
+        state_dim=state_dim,
+        action_dim=offset - state_dim,
+    )
+    return ProcessInfo(
+        index,
+        tuple(process.inputs),
+        process.output,
+        context,
+        state_slices=state_slices,
+        action_slices=action_slices,
+    )
+
+
+def _idle_actions(
+    stages: Mapping[str, StageInfo],
+    processes: list[ProcessInfo],
+    stage_origin: Mapping[str, str],
+    lines: LineMap,
+) -> list[str]:
+    """A problem for each stage with an action that feeds no process."""
+    fed = {name for p in processes for name in p.inputs}
+    return [
+        lines.message(
+            ("stages", stage_origin[name], "action"),
+            f"stage {name!r} has an action but feeds no process, so the action "
+            "could never matter; add a process from it or remove the action",
+        )
+        for name, info in stages.items()
+        if info.action_dim and name not in fed
+    ]
+
+
+def _build_plugins(
+    stages: Mapping[str, StageInfo],
+    processes: list[ProcessInfo],
+    branchings: Mapping[str, BranchInfo],
+    process_specs: list[Process],
+    process_origin: list[int],
+    stage_origin: Mapping[str, str],
+    lines: LineMap,
+    problems: list[str],
+) -> None:
+    """Every process's model, bifurcation model and reward; problems for those that fail.
+
+    The copies of an unrolled loop share their original's plugins (one model learns from
+    every visit); the originals come first in both lists.
+    """
     for process in processes:
         origin = process_origin[process.index]
         if origin != process.index:
@@ -319,7 +380,7 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
     for name, info in branchings.items():
         if not info.selection and stage_origin[name] == name:
             loc = ("stages", name, "bifurcation", "model")
-            block = stage_specs[name].bifurcation.model
+            block = stages[name].spec.bifurcation.model
             info.model = _build_plugin("model", block, info.context, loc, lines, problems)
     for name, info in branchings.items():
         if not info.selection and stage_origin[name] != name:
@@ -332,6 +393,3 @@ def build_graph(spec: TaskSpec, lines: LineMap | None = None) -> Graph:
             info.reward = _build_plugin(
                 "reward", info.spec.reward, info.context, loc, lines, problems
             )
-    if problems:
-        raise GraphError(problems, lines.source)
-    return Graph(stages, processes, digraph, branchings, stage_origin)

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping
+from typing import Any
 
 import networkx as nx
 
 from tddp.core.loader import LineMap
-from tddp.core.schema import Stage
 
 
-def missing_stage(name: str, stages: dict[str, Stage]) -> str:
+def missing_stage(name: str, stages: Mapping[str, Any]) -> str:
+    """That stage ``name`` does not exist, with the closest names of ``stages``."""
     close = difflib.get_close_matches(name, list(stages), n=2, cutoff=0.5)
     hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
     return f"stage {name!r} does not exist{hint} (stages: {', '.join(stages)})"

@@ -14,16 +14,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tddp.core.evaluation import Criterion
 from tddp.core.faults import blamed
 from tddp.core.problem import Belief, Plan, Problem
 
 if TYPE_CHECKING:
     from tddp.core.database import Database
-    from tddp.core.task import Task
+    from tddp.core.graph import Graph
 
 
 def plan_selections(
-    task: Task,
+    graph: Graph,
+    criterion: Criterion,
     stage: str,
     belief: Belief,
     planner,
@@ -36,10 +38,10 @@ def plan_selections(
     planner queries no model). With several assignments, ``plan.info["selection_values"]``
     holds each one's predicted J.
     """
-    choices = task.selection_choices(stage)
+    choices = graph.selection_choices(stage)
     if (
         len(choices) > 1
-        and not all(task.problem(stage, belief, c).ready for c in choices)
+        and not all(Problem(graph, criterion, stage, belief, c).ready for c in choices)
         and not getattr(planner, "model_free", False)
     ):
         # A model cannot predict yet: the skills are chosen at random too.
@@ -47,7 +49,8 @@ def plan_selections(
     plan = None
     values = {}
     for choice in choices:
-        candidate = plan_problem(task.problem(stage, belief, choice), planner, database, rng)
+        problem = Problem(graph, criterion, stage, belief, choice)
+        candidate = plan_problem(problem, planner, database, rng)
         values[",".join(f"{s}={b}" for s, b in choice.items())] = candidate.value
         if plan is None or candidate.value > plan.value or np.isnan(plan.value):
             plan = candidate
@@ -76,7 +79,7 @@ def plan_problem(problem: Problem, planner, database: Database | None, rng) -> P
             fallback=f"{what} cannot predict yet (too few samples); the actions are uniform "
             "random within their bounds",
         )
-    task = problem.task
+    graph = problem.graph
     stage = problem.stage
     with blamed("planner", planner, f"stage {stage!r}"):
         plan = planner.plan(problem, database, rng)
@@ -84,10 +87,10 @@ def plan_problem(problem: Problem, planner, database: Database | None, rng) -> P
             raise TypeError(f"plan() returned {type(plan).__name__}, not a tddp.Plan")
         # An action missing, of the wrong size or not finite fails here, in the
         # planner's name, rather than later in the environment or the database.
-        if task.graph.stages[stage].action_dim and stage not in plan.actions:
+        if graph.stages[stage].action_dim and stage not in plan.actions:
             raise TypeError(f"the plan has no action for stage {stage!r}")
         for name, action in plan.actions.items():
-            if not np.all(np.isfinite(task.action_vector(name, action))):
+            if not np.all(np.isfinite(graph.check_stage(name).action_vector(action))):
                 raise ValueError(f"the action of stage {name!r} is not finite: {action}")
     plan.selections = dict(problem.selections)
     return plan

@@ -13,7 +13,7 @@ from tddp.core.evaluation import BatchEvaluation, Criterion, evaluate, forward
 
 if TYPE_CHECKING:
     from tddp.core.database import Database
-    from tddp.core.task import Task
+    from tddp.core.graph import Graph
 
 Belief = Mapping[str, tuple[np.ndarray, np.ndarray]]
 
@@ -47,17 +47,18 @@ class Problem:
 
     ``selections`` fixes the skill of every selecting stage at or after ``stage``
     ({stage: skill}); the actions of skills not chosen are not part of the problem.
+    Made by [`Task.problem`][tddp.Task.problem] from the task's graph and criterion.
     """
 
     def __init__(
         self,
-        task: Task,
+        graph: Graph,
+        criterion: Criterion,
         stage: str,
         belief: Belief,
         selections: Mapping[str, str] | None = None,
     ):
-        self.task = task
-        self.graph = task.graph
+        self.graph = graph
         self.stage = stage
         self.belief = dict(belief)
         self.selections = dict(selections or {})
@@ -75,7 +76,7 @@ class Problem:
             if self.plan_stages
             else np.zeros((0, 2))
         )
-        self.criterion = task.criterion
+        self.criterion = criterion
 
     @property
     def stages(self) -> list[str]:
@@ -106,6 +107,7 @@ class Problem:
         return waiting
 
     def split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """Flat action vectors (B, K) or (K,) as ``{stage: actions (B, A)}`` by `slices`."""
         flat = np.asarray(flat, float)
         flat = flat[None] if flat.ndim == 1 else flat
         if flat.ndim != 2 or flat.shape[1] != self.dim:
@@ -113,6 +115,8 @@ class Problem:
         return {name: flat[:, where] for name, where in self.slices.items()}
 
     def join(self, actions: Mapping[str, np.ndarray]) -> np.ndarray:
+        """``{stage: actions (B, A) or (A,)}`` of every planned stage as flat vectors (B, K);
+        the inverse of `split`."""
         parts = [
             np.asarray(actions[name], float).reshape(-1, self.graph.stages[name].action_dim)
             for name in self.plan_stages
@@ -120,6 +124,7 @@ class Problem:
         return np.concatenate(parts, axis=1) if parts else np.zeros((1, 0))
 
     def clip(self, flat: np.ndarray) -> np.ndarray:
+        """Flat action vectors (B, K) or (K,) clipped to the bounds (`bounds`, (K, 2))."""
         return np.clip(flat, self.bounds[:, 0], self.bounds[:, 1])
 
     def random(self, rng: np.random.Generator, count: int) -> np.ndarray:
@@ -129,6 +134,19 @@ class Problem:
     def evaluate(
         self, flat: np.ndarray, criterion: Criterion | None = None, gradient: bool = True
     ) -> BatchEvaluation:
+        """J of each of a batch of action sequences: the forward pass, the expected
+        rewards and, with ``gradient``, the backward pass for ∂J/∂a.
+
+        Args:
+            flat: action vectors (B, K) in `slices` order, or one (K,).
+            criterion: the criterion J is computed under (default the task's own).
+            gradient: whether to compute ∂J/∂a.
+
+        Returns:
+            A `BatchEvaluation`: ``value`` (B,), ``gradient`` ``{stage: (B, A)}`` (see
+            `flat_gradient`), ``expected`` and ``variance`` per rewarded stage (B,), and
+            the ``rollout`` (the beliefs of every predicted stage).
+        """
         actions = self.split(flat)
         rollout = forward(self.graph, self.stage, self.belief, actions, self.selections)
         result = evaluate(self.graph, rollout, criterion or self.criterion, gradient)
@@ -175,9 +193,15 @@ class Problem:
         return self.clip(np.array(rows))
 
     def flat_gradient(self, result: BatchEvaluation) -> np.ndarray:
+        """∂J/∂a of an `evaluate` result as flat vectors (B, K), in `slices` order."""
         return self.join(result.gradient)
 
     def to_plan(self, flat: np.ndarray, value: float, **info: Any) -> Plan:
+        """The [`Plan`][tddp.Plan] of one flat action vector (K,) with predicted J ``value``.
+
+        ``info`` sets further fields of the plan (``iterations``, ``random``,
+        ``fallback``, ``info``, ...); the plan's ``selections`` are the problem's.
+        """
         flat = np.asarray(flat, float).reshape(self.dim)
         actions = {
             name: dict(

@@ -2,7 +2,7 @@
 
 ``Plan`` and ``Problem`` are defined in `tddp.core.problem` and importable from here;
 `Task.plan` runs `tddp.core.planning`, which plans each choice of skills
-(`tddp.core.branching.selection_choices`, at most `MAX_SELECTIONS`) and keeps the best.
+(`tddp.core.graph.Graph.selection_choices`, at most `MAX_SELECTIONS`) and keeps the best.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 import pydantic
 
 from tddp.core import registry
-from tddp.core.branching import MAX_SELECTIONS, selection_choices
+from tddp.core.branching import MAX_SELECTIONS
 from tddp.core.errors import PluginError, TddpError, ValidationError
 from tddp.core.evaluation import (
     Criterion,
@@ -141,23 +141,20 @@ class Task:
         return out
 
     def action_vector(self, stage: str, action: Mapping[str, float] | np.ndarray) -> np.ndarray:
-        info = self.graph.check_stage(stage)
-        if not info.action_dim:
-            raise TddpError(f"stage {stage!r} has no action")
-        if isinstance(action, Mapping):
-            missing = [a for a in info.action_names if a not in action]
-            extra = [k for k in action if k not in info.action_names]
-            if missing or extra:
-                raise TddpError(
-                    f"action of stage {stage!r}: expected {list(info.action_names)}"
-                    + (f"; missing {missing}" if missing else "")
-                    + (f"; unknown {extra}" if extra else "")
-                )
-            return np.array([float(action[a]) for a in info.action_names])
-        vector = np.asarray(action, float).reshape(-1)
-        if vector.shape != (info.action_dim,):
-            raise TddpError(f"action of stage {stage!r}: expected {info.action_dim} values")
-        return vector
+        """``action`` of ``stage`` (``{action name: value}`` or a vector) as a vector (A,),
+        its size checked (`check_action` checks the bounds too)."""
+        return self.graph.check_stage(stage).action_vector(action)
+
+    def check_action(self, stage: str, action: Any) -> np.ndarray:
+        """``action`` of ``stage`` as a vector (A,) within the stage's bounds: the one
+        action check, which environments run on every ``step``.
+
+        A value past a bound by at most [`tddp.ACTION_TOLERANCE`][tddp.ACTION_TOLERANCE]
+        of the bound's range (rounding) is taken as the bound; a value further out, a NaN
+        or a vector of the wrong size raises a [`TddpError`][tddp.TddpError] naming the
+        stage and the action.
+        """
+        return self.graph.check_stage(stage).check_action(action)
 
     def belief(
         self,
@@ -186,7 +183,7 @@ class Task:
         self, stage: str, belief: Belief, selections: Mapping[str, str] | None = None
     ) -> Problem:
         self.graph.check_stage(stage)
-        return Problem(self, stage, belief, selections)
+        return Problem(self.graph, self.criterion, stage, belief, selections)
 
     def selection_choices(self, stage: str) -> list[dict[str, str]]:
         """Every distinct assignment of skills to the selecting stages from ``stage`` on.
@@ -195,7 +192,7 @@ class Task:
         out, so nested selections count once per reachable combination. Raises
         [`TddpError`][tddp.TddpError] beyond `MAX_SELECTIONS` assignments.
         """
-        return selection_choices(self.graph, stage)
+        return self.graph.selection_choices(stage)
 
     def evaluate(
         self,
@@ -299,7 +296,7 @@ class Task:
         planner = planner or self.planner()
         name = getattr(type(planner), "plugin_name", "")
         began = time.perf_counter()
-        plan = plan_selections(self, stage, belief, planner, database, rng)
+        plan = plan_selections(self.graph, self.criterion, stage, belief, planner, database, rng)
         plan.seconds = time.perf_counter() - began
         plan.planner = plan.planner or name
         return plan

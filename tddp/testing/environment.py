@@ -8,13 +8,14 @@ same episode, and a malformed action is refused with a [`TddpError`][tddp.TddpEr
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tddp.core.errors import TddpError
+from tddp.core.cursor import EpisodeCursor
+from tddp.core.errors import EpisodeFailure, TddpError
 
 if TYPE_CHECKING:
     from tddp.core.task import Task
@@ -34,46 +35,41 @@ def _fail(what: str) -> None:
     raise AssertionError(f"check_environment: {what}")
 
 
-def _observed(task, observed: Any, where: str, seen: dict[str, np.ndarray]) -> None:
-    if not isinstance(observed, dict):
-        _fail(f"{where} returned {type(observed).__name__}, expected a dict stage -> state")
-    for name, state in observed.items():
-        if name not in task.graph.stages:
-            _fail(f"{where} observed {name!r}, which is not a stage of task {task.name!r}")
-        if name in seen:
-            _fail(f"{where} observed stage {name!r} a second time in one episode")
-        info = task.graph.stages[name]
-        vector = np.asarray(state, dtype=float)
-        if vector.shape != (info.dim,):
-            _fail(
-                f"{where}: the state of {name!r} has shape {vector.shape}, expected ({info.dim},)"
-            )
-        if not np.all(np.isfinite(vector)):
-            _fail(f"{where}: the state of {name!r} is not finite: {vector.tolist()}")
-        seen[name] = vector.copy()
+def _observed(
+    cursor: EpisodeCursor, where: str, call: Callable[..., dict[str, np.ndarray]], *args: Any
+) -> None:
+    """Run one environment call through the cursor, which checks what it observed; fail
+    on anything malformed and on a stage observed a second time."""
+    before = set(cursor.states)
+    try:
+        observed = call(*args)
+    except EpisodeFailure as failure:
+        _fail(f"{where}: {failure.reason}")
+    again = sorted(before & set(observed))
+    if again:
+        _fail(f"{where} observed stage {again[0]!r} a second time in one episode")
 
 
 def _episode(task, env, seed: int, rng: np.random.Generator, report: EnvironmentReport):
-    """One episode with actions uniform within the bounds; {stage: state} and the actions."""
-    seen: dict[str, np.ndarray] = {}
-    _observed(task, env.reset(seed), f"reset({seed})", seen)
-    actions = {}
-    while True:
-        pending = [
-            s for s in task.graph.order if s in seen and task.graph.stages[s].action_dim
-            and s not in actions
-        ]  # fmt: skip
-        if not pending:
-            break
-        stage = pending[0]
-        bounds = task.graph.stages[stage].action_bounds
-        actions[stage] = rng.uniform(bounds[:, 0], bounds[:, 1])
-        _observed(task, env.step(stage, actions[stage].copy()), f"step({stage!r})", seen)
-        report.steps += 1
-    missing = [s for s in task.graph.order if s not in seen]
+    """One episode with actions uniform within the bounds and skills uniform among a
+    selecting stage's; {stage: state} and the actions."""
+    cursor = EpisodeCursor(task.graph, env)
+    _observed(cursor, f"reset({seed})", cursor.reset, seed)
+    while (stage := cursor.next_stage()) is not None:
+        info = task.graph.stages[stage]
+        if info.action_dim and stage not in cursor.actions:
+            action = rng.uniform(info.action_bounds[:, 0], info.action_bounds[:, 1])
+            _observed(cursor, f"step({stage!r})", cursor.act, stage, action.copy())
+            cursor.actions[stage] = action
+            report.steps += 1
+        else:
+            skills = task.graph.branchings[stage].branches
+            skill = skills[int(rng.integers(len(skills)))]
+            _observed(cursor, f"select({stage!r})", cursor.select, stage, skill)
+    missing = cursor.unobserved()
     if missing:
         _fail(f"the episode of seed {seed} ended without observing {missing}")
-    return seen, actions
+    return {s: v.copy() for s, v in cursor.states.items()}, dict(cursor.actions)
 
 
 def check_environment(
@@ -81,8 +77,10 @@ def check_environment(
 ) -> EnvironmentReport:
     """Check the task's environment; raise AssertionError on a failure.
 
-    Runs the episode of ``seed`` twice with the same actions (uniform within the bounds)
-    and requires identical observations; then sends an action of the wrong shape and one
+    Runs the episode of ``seed`` twice with the same actions (uniform within the bounds;
+    skills uniform among a selecting stage's) through the episode cursor
+    (`tddp.core.cursor`, the learning loop's checks of what is observed) and requires
+    identical observations; then sends an action of the wrong shape and one
     with a NaN, each right after a reset, and requires a TddpError.
 
     Args:
@@ -114,8 +112,8 @@ def check_environment(
                 ("of the wrong shape", np.zeros(dim + 1)),
                 ("with a NaN", np.full(dim, np.nan)),
             ):
-                seen: dict[str, np.ndarray] = {}
-                _observed(task, env.reset(seed), f"reset({seed})", seen)
+                cursor = EpisodeCursor(task.graph, env)
+                _observed(cursor, f"reset({seed})", cursor.reset, seed)
                 try:
                     env.step(stage, bad)
                 except TddpError:

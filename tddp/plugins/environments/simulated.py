@@ -26,25 +26,6 @@ from tddp.core.protocols import Environment, PluginConfig
 from tddp.core.registry import environment
 
 
-def check_action(info, action: np.ndarray) -> np.ndarray:
-    """The action as a vector, or a clear error when its shape or bounds are wrong."""
-    action = np.asarray(action, float).reshape(-1)
-    if action.shape != (info.action_dim,):
-        raise TddpError(
-            f"action of stage {info.name!r}: expected {info.action_dim} values "
-            f"({', '.join(info.action_names)}), got {action.size}"
-        )
-    low, high = info.action_bounds[:, 0], info.action_bounds[:, 1]
-    bad = np.flatnonzero(~((action >= low - 1e-12) & (action <= high + 1e-12)))
-    if bad.size:
-        j = int(bad[0])
-        raise TddpError(
-            f"action {info.name}.{info.action_names[j]} = {action[j]:g} is outside "
-            f"its bounds [{low[j]:g}, {high[j]:g}]"
-        )
-    return action
-
-
 def _located(task, block, context, where) -> Any:
     """The model a truth or branches block names; its mistakes as located problems
     (file, line and field inside the block), not one dump at the ``environment:`` line."""
@@ -183,7 +164,7 @@ class SimulatedEnvironment(Environment):
             )
         if stage in self.actions:
             raise TddpError(f"stage {stage!r} already acted on in this episode")
-        self.actions[stage] = check_action(info, action)
+        self.actions[stage] = info.check_action(action)
         return self._advance()
 
     def select(self, stage: str, skill: str) -> dict[str, np.ndarray]:
