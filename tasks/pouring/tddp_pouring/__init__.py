@@ -13,7 +13,6 @@ USER_GL = os.environ.get("MUJOCO_GL")
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 from tddp_pouring.stages import (  # noqa: E402
-    ACTION_BOUNDS,
     ACTION_NAMES,
     AMOUNT_PER_BALL,
     STAGE_DIMS,
@@ -45,7 +44,6 @@ else:
         _gymnasium_envs.register()
 
 __all__ = [
-    "ACTION_BOUNDS",
     "ACTION_NAMES",
     "AMOUNT_PER_BALL",
     "STAGE_DIMS",

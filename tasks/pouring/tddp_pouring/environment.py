@@ -2,7 +2,8 @@
 
 ``reset(seed) -> {"x0"}``; ``step("x0", [h_g]) -> {"x1"}``; ``step("x1", [pour_x, pour_z])``
 (world coordinates) runs the whole pour and returns the remaining stages (St5: x2, x3, x4;
-St4: x2, x3; St3: x2). Names and bounds: ``tddp_pouring.stages``.
+St4: x2, x3; St3: x2). Names: ``tddp_pouring.stages``; action bounds: the task's own
+(those of the decomposition's bundled task for an environment built without one).
 
 The ``skills`` decomposition (a skill graph, ``select: [tip, shake]`` at x2): ``step("x1")``
 only moves to the pouring point and returns ``{"x2"}``; ``select("x2", skill)`` returns
@@ -20,33 +21,21 @@ from pydantic import Field, model_validator
 
 from tddp_pouring import stages
 from tddp_pouring.state_machine import PouringEpisode, PouringFailure
+from tddp_pouring.suite import task_file
 
 ALL_ACTION_NAMES = stages.ACTION_NAMES | stages.SKILL_ACTION_NAMES
-ALL_ACTION_BOUNDS = stages.ACTION_BOUNDS | stages.SKILL_ACTION_BOUNDS
+#: The bundled task whose action bounds an environment built without a task checks.
+BUNDLED = {"st5": "st5", "st4": "st4", "st3": "st3", "skills": "st5-skills"}
 
 
-def check_action(stage: str, action) -> np.ndarray:
-    """``action`` as a vector within the bounds of ``stage``, or a clear TddpError.
-
-    A value past a bound by no more than rounding (`stages.within_bounds`) is taken as
-    the bound."""
-    names, bounds = ALL_ACTION_NAMES[stage], ALL_ACTION_BOUNDS[stage]
-    vector = np.asarray(action, float).reshape(-1)
-    if vector.shape != (len(names),):
-        raise tddp.TddpError(
-            f"pouring: the action at stage {stage!r} needs {len(names)} "
-            f"value(s) ({', '.join(names)}), got shape {np.shape(action)}"
-        )
-    inside = []
-    for name, value, (low, high) in zip(names, vector, bounds, strict=True):
-        bounded = stages.within_bounds(value, low, high)
-        if bounded is None:
-            raise tddp.TddpError(
-                f"pouring: action {stage}.{name} = {value:g} is outside its "
-                f"bounds [{low:g}, {high:g}]"
-            )
-        inside.append(bounded)
-    return np.array(inside)
+def check_action(task: tddp.Task, stage: str, action) -> np.ndarray:
+    """``action`` as a vector within the bounds ``task`` declares for ``stage``, or a clear
+    TddpError (`tddp.Task.check_action`: a value past a bound by no more than rounding,
+    `tddp.ACTION_TOLERANCE` of its range, is taken as the bound)."""
+    try:
+        return task.check_action(stage, action)
+    except tddp.TddpError as error:
+        raise tddp.TddpError(f"pouring: {error}") from None
 
 
 @tddp.environment("pouring")
@@ -94,12 +83,14 @@ class PouringEnvironment(tddp.Environment):
 
     stage_dims = stages.STAGE_DIMS
     action_names = ALL_ACTION_NAMES
-    action_bounds = ALL_ACTION_BOUNDS
 
     def __init__(self, config: Config, task=None):
         super().__init__(config, task)
         if task is not None:
             self._check_stages(task)
+        else:  # the action bounds are those of the decomposition's bundled task
+            task = tddp.load_task(task_file(BUNDLED[config.decomposition]))
+        self._declared = task
         self.episode = PouringEpisode(
             material=config.material,
             receiver=config.receiver,
@@ -172,7 +163,7 @@ class PouringEnvironment(tddp.Environment):
         if stage != self._next:
             expected = "reset(seed) first" if self._next is None else f"stage {self._next!r}"
             raise tddp.TddpError(f"pouring: step({stage!r}) out of order; expected {expected}")
-        vector = check_action(stage, action)
+        vector = check_action(self._declared, stage, action)
         skills = self.config.decomposition == "skills"
         try:
             if stage == "x0":

@@ -52,17 +52,22 @@ STAGE_DIMS: dict[str, dict[str, tuple[str, ...]]] = {
 }
 STAGES = STAGE_DIMS["st5"]
 ACTION_NAMES = {"x0": ("h_g",), "x1": ("pour_x", "pour_z")}
-# Task files write bounds rounded (pi/2 as 1.5708, 4e-6 past the true bound), and a
-# planner keeps each action inside the task's bounds, at them when the optimum is there.
-# An action this close past a bound (a fraction of the range) is rounding, taken as the
-# bound; anything further out is refused.
-BOUND_TOLERANCE = 1e-4
+# The action bounds are the task's: each task file declares them, and the environment
+# checks every action with tddp's one check (`tddp.Task.check_action`). The bundled files'
+# pour_x covers the receiver's whole range and both sides of it (the authors' later script
+# used [0.2, 1.2]); below pour_z 0.25 the tipped source meets the receiver's rim.
 
 
 def within_bounds(value: float, low: float, high: float) -> float | None:
     """``value`` clipped to [``low``, ``high``] when it lies inside or within
-    `BOUND_TOLERANCE` of the range past a bound; None when it is further out or NaN."""
-    slack = BOUND_TOLERANCE * (high - low)
+    ``tddp.ACTION_TOLERANCE`` of the range past a bound; None when it is further out or NaN.
+
+    The state machine's check of a skill's parameters against `SKILL_ACTION_BOUNDS`,
+    with the tolerance of tddp's action check.
+    """
+    from tddp import ACTION_TOLERANCE  # tddp's one tolerance (imported when first needed)
+
+    slack = ACTION_TOLERANCE * (high - low)
     value = float(value)
     if not (low - slack <= value <= high + slack):  # also rejects NaN
         return None
@@ -72,6 +77,10 @@ def within_bounds(value: float, low: float, high: float) -> float | None:
 # The skills' parameters, ranges of the authors' later script: tipping steps per tick
 # (rad; sm1's 0.7 and 0.2 dtheta_max are 0.014 and 0.004) and shake_A's speed (m/s) and
 # axis (amplitude m, direction rad from vertical: offset (A sin phi, A cos phi) in x, z).
+# These are the skills' own domains, which `PouringEpisode.tip` and `shake` clip to when
+# called without a task (plain Python): shake_angle's is exactly ±pi/2, which the task
+# files round to ±1.5708, so a plan at a task's bound runs the skill at pi/2. Through tddp,
+# the environment first checks every action against the task's own bounds.
 SKILL_ACTION_NAMES = {
     "tip": ("dtheta1", "dtheta2"),
     "shake": ("shake_speed", "shake_amp", "shake_angle"),
@@ -79,12 +88,6 @@ SKILL_ACTION_NAMES = {
 SKILL_ACTION_BOUNDS = {
     "tip": np.array([[0.01, 0.02], [0.002, 0.005]]),
     "shake": np.array([[0.7, 0.9], [0.05, 0.1], [-np.pi / 2, np.pi / 2]]),
-}
-# pour_x covers the receiver's whole range and both sides of it (the authors' later script
-# used [0.2, 1.2]); below pour_z 0.25 the tipped source meets the receiver's rim.
-ACTION_BOUNDS = {
-    "x0": np.array([[0.05, 0.45]]),
-    "x1": np.array([[0.2, 1.2], [0.25, 0.8]]),
 }
 # Default receiver randomisation: base centre uniform in these ranges (m). 0.4 m in x is
 # several widths of the band of pour_x that fills the receiver.

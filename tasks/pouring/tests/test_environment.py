@@ -11,7 +11,8 @@ import pytest
 import tddp
 
 import tddp_pouring
-from tddp_pouring import ACTION_BOUNDS, ACTION_NAMES, STAGE_DIMS, run_episode, scene, stages
+from tddp_pouring import ACTION_NAMES, STAGE_DIMS, run_episode, scene, stages
+from tddp_pouring.suite import task_file
 
 from .conftest import OVER
 
@@ -85,7 +86,7 @@ def test_receiver_terms_pass_through_arctan(push):
     [
         ("x0", [0.6], "x0.h_g = 0.6 is outside its bounds [0.05, 0.45]"),
         ("x0", [np.nan], "x0.h_g = nan is outside"),
-        ("x0", [0.3, 0.1], "needs 1 value(s) (h_g)"),
+        ("x0", [0.3, 0.1], "expected 1 value(s) (h_g)"),
     ],
 )
 def test_bad_actions_are_rejected(stage, action, message):
@@ -106,7 +107,7 @@ def test_bad_pouring_position_and_order_are_rejected():
     with pytest.raises(tddp.TddpError, match="out of order; expected stage 'x0'"):
         env.step("x1", [0.0, 0.4])
     env.step("x0", [0.3])
-    low, high = ACTION_BOUNDS["x1"][1]
+    low, high = tddp.load_task(task_file("st5")).graph.stages["x1"].action_bounds[1]
     with pytest.raises(tddp.TddpError, match=rf"x1.pour_z = 0.1 is outside its bounds \[{low:g}"):
         env.step("x1", [0.6, 0.1])
     with pytest.raises(tddp.TddpError, match=r"x1.pour_x = 0 is outside its bounds \[0.2, 1.2\]"):
@@ -133,6 +134,6 @@ def test_result_without_recording_has_empty_histories():
 
 def test_module_constants_agree():
     assert tddp_pouring.STAGES == STAGE_DIMS["st5"]
+    graph = tddp.load_task(task_file("st5")).graph
     for stage, names in ACTION_NAMES.items():
-        assert ACTION_BOUNDS[stage].shape == (len(names), 2)
-        assert np.all(ACTION_BOUNDS[stage][:, 0] < ACTION_BOUNDS[stage][:, 1])
+        assert graph.stages[stage].action_names == names
