@@ -38,8 +38,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 from _table import report  # noqa: E402
-from tddp_pouring import ACTION_BOUNDS, PouringEpisode, scene, stages  # noqa: E402
+from tddp_pouring import PouringEpisode, scene, stages  # noqa: E402
+from tddp_pouring.suite import task_file  # noqa: E402
 
+import tddp  # noqa: E402
 from tddp.experiments.statistics import paired_difference, wilson  # noqa: E402
 
 TARGET_WALL = {"rough": 5.0}  # s, median per episode; 1.5 s for the other materials
@@ -54,7 +56,8 @@ def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
     """(h_g, pour_x, pour_z) for one seed."""
     rng = np.random.default_rng(1000 + seed)
     if kind == "random":
-        bounds = np.concatenate([ACTION_BOUNDS["x0"], ACTION_BOUNDS["x1"]])
+        graph = tddp.load_task(task_file("st5")).graph  # the task's action bounds
+        bounds = np.concatenate([graph.stages[s].action_bounds for s in ("x0", "x1")])
         return rng.uniform(bounds[:, 0], bounds[:, 1])
     h_g, dx, pour_z = rng.uniform([0.25, -0.2, 0.3], [0.45, -0.14, 0.45])
     return np.array([h_g, receiver_x + dx, pour_z])
