@@ -29,8 +29,9 @@ Families (mutations drawn from ``--seed``):
   deep, huge or special JSON files; a dead loopback cluster address.
 
 Each case runs in a forked child (the parent imports tddp once) with ``RLIMIT_AS`` at
-3 GB; the parent kills it at 20 s. Outcomes: ``valid`` (exit 0), ``refused`` (exit 1 or 2
-with a message, no traceback), ``traceback``, ``over-limit`` (killed at 20 s, or a
+3 GB; the parent kills it at 20 s (``--seconds``: more on a loaded machine). Outcomes:
+``valid`` (exit 0), ``refused`` (exit 1 or 2 with a message, no traceback),
+``traceback``, ``over-limit`` (killed at the time limit, or a
 ``MemoryError`` at 3 GB) and ``signal`` (the child died of a signal). Non-clean cases are
 kept under bench/results/NAME-cases/ for replay; the counts go to bench/results/NAME.json
 (``--name``, default ``fuzz``).
@@ -511,9 +512,17 @@ def main() -> None:
     parser.add_argument("--numbers", type=int, default=150, help="Hostile numbers typed.")
     parser.add_argument("--paths", type=int, default=80, help="Special files as inputs.")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seconds", type=float, default=20.0, help="Wall-clock limit of one command."
+    )
     parser.add_argument("--name", default="fuzz", help="Results: bench/results/NAME.json.")
     args = parser.parse_args()
+    global SECONDS
+    SECONDS = args.seconds  # a loaded machine needs more than 20 s for a slow command
     os.environ.setdefault("_TYPER_STANDARD_TRACEBACK", "1")  # plain tracebacks, greppable
+    # Children run in the forked, warmed-up process (not started again pinned): the
+    # reproducible mode changes arithmetic, not what input a command accepts.
+    os.environ.setdefault("TDDP_REPRODUCIBLE", "0")
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     rng = np.random.default_rng(args.seed)
