@@ -71,72 +71,92 @@ def check_model(
         A [`ModelReport`][tddp.testing.ModelReport] of what was measured.
     """
     x = np.array(inputs, dtype=float)
+    name = getattr(model, "plugin_name", type(model).__name__)
+    covs = _input_covariances(model, name, x, cov)
+    batch, dim = x.shape
+    report = ModelReport(batch=batch, input_dim=dim, output_dim=-1)
+    results = [
+        _checked_prediction(model, name, x, c, label, psd_tol, report)
+        for label, c in zip(("zero input covariance", "given input covariance"), covs, strict=True)
+    ]
+    report.checks += ["shapes", "finite", "symmetric", "positive semi-definite"]
+    _check_repeatable(model, name, x, covs[1], results[1], batch_rtol, report)
+    if getattr(type(model), "exact_jacobian", False):
+        _check_jacobians(model, name, x, covs, results, step, jacobian_rtol, report)
+    return report
+
+
+def _input_covariances(model, name: str, x: np.ndarray, cov) -> list[np.ndarray]:
+    """The two input covariances predicted with: zero, and the given (or a default) one;
+    fails on inputs that are not a finite (B, D_in) array and on a model not ready."""
     if x.ndim != 2 or len(x) == 0:
         _fail(f"inputs must be a non-empty (B, D_in) array, got shape {x.shape}")
     if not np.isfinite(x).all():
         _fail("inputs must be finite")
     batch, dim = x.shape
-    name = getattr(model, "plugin_name", type(model).__name__)
     if getattr(model, "learned", False) and not getattr(model, "ready", True):
         _fail(f"{name} is a learned model that is not ready; give it samples first")
-    covs = [np.zeros((batch, dim, dim))]
     given = _default_cov(x) if cov is None else np.array(cov, dtype=float)
     if given.shape != (batch, dim, dim):
         _fail(f"cov must be ({batch}, {dim}, {dim}), got {given.shape}")
-    covs.append(given)
-    report = ModelReport(batch=batch, input_dim=dim, output_dim=-1)
+    return [np.zeros((batch, dim, dim)), given]
 
-    results = []
-    for label, c in zip(("zero input covariance", "given input covariance"), covs, strict=True):
-        x_before, c_before = x.copy(), c.copy()
-        result = _predict(model, name, x, c, label)
-        if not (np.array_equal(x, x_before) and np.array_equal(c, c_before)):
-            _fail(f"{name}.predict modified its arguments ({label})")
-        mean, out_cov, jac = result
-        out = mean.shape[1] if mean.ndim == 2 else -1
-        if mean.shape != (batch, out) or out < 1:
-            _fail(f"{name}: mean must be ({batch}, D_out), got {mean.shape} ({label})")
-        if report.output_dim not in (-1, out):
-            _fail(f"{name}: D_out changed between calls ({report.output_dim} then {out})")
-        report.output_dim = out
-        if out_cov.shape != (batch, out, out):
-            _fail(f"{name}: cov must be ({batch}, {out}, {out}), got {out_cov.shape} ({label})")
-        if jac.shape != (batch, out, dim):
-            _fail(f"{name}: jacobian must be ({batch}, {out}, {dim}), got {jac.shape} ({label})")
-        for what, array in (("mean", mean), ("cov", out_cov), ("jacobian", jac)):
-            if not np.isfinite(array).all():
-                rows = np.unique(np.argwhere(~np.isfinite(array))[:, 0])
-                _fail(f"{name}: non-finite {what} at batch rows {rows[:5].tolist()} ({label})")
-        _check_psd(name, out_cov, psd_tol, label, report)
-        results.append(result)
-    report.checks += ["shapes", "finite", "symmetric", "positive semi-definite"]
 
-    again = _predict(model, name, x, covs[1], "repeated call")
-    for a, b, what in zip(again, results[1], ("mean", "cov", "jacobian"), strict=True):
+def _checked_prediction(model, name, x, c, label, psd_tol, report):
+    """One prediction, its arguments left alone, of the right shapes, finite and with a
+    symmetric PSD covariance; sets ``report.output_dim``."""
+    batch, dim = x.shape
+    x_before, c_before = x.copy(), c.copy()
+    result = _predict(model, name, x, c, label)
+    if not (np.array_equal(x, x_before) and np.array_equal(c, c_before)):
+        _fail(f"{name}.predict modified its arguments ({label})")
+    mean, out_cov, jac = result
+    out = mean.shape[1] if mean.ndim == 2 else -1
+    if mean.shape != (batch, out) or out < 1:
+        _fail(f"{name}: mean must be ({batch}, D_out), got {mean.shape} ({label})")
+    if report.output_dim not in (-1, out):
+        _fail(f"{name}: D_out changed between calls ({report.output_dim} then {out})")
+    report.output_dim = out
+    if out_cov.shape != (batch, out, out):
+        _fail(f"{name}: cov must be ({batch}, {out}, {out}), got {out_cov.shape} ({label})")
+    if jac.shape != (batch, out, dim):
+        _fail(f"{name}: jacobian must be ({batch}, {out}, {dim}), got {jac.shape} ({label})")
+    for what, array in (("mean", mean), ("cov", out_cov), ("jacobian", jac)):
+        if not np.isfinite(array).all():
+            rows = np.unique(np.argwhere(~np.isfinite(array))[:, 0])
+            _fail(f"{name}: non-finite {what} at batch rows {rows[:5].tolist()} ({label})")
+    _check_psd(name, out_cov, psd_tol, label, report)
+    return result
+
+
+def _check_repeatable(model, name, x, c, result, batch_rtol, report) -> None:
+    """The same prediction again, and for the first and last rows alone."""
+    again = _predict(model, name, x, c, "repeated call")
+    for a, b, what in zip(again, result, ("mean", "cov", "jacobian"), strict=True):
         if not np.allclose(a, b, rtol=batch_rtol, atol=0.0):
             _fail(f"{name}: a repeated call gave a different {what}")
     report.checks.append("deterministic")
-
-    for row in sorted({0, batch - 1}):
-        single = _predict(model, name, x[row : row + 1], covs[1][row : row + 1], "one row")
-        for a, b, what in zip(single, results[1], ("mean", "cov", "jacobian"), strict=True):
+    for row in sorted({0, len(x) - 1}):
+        single = _predict(model, name, x[row : row + 1], c[row : row + 1], "one row")
+        for a, b, what in zip(single, result, ("mean", "cov", "jacobian"), strict=True):
             scale = np.abs(b[row]).max() + 1e-300
             if np.abs(a[0] - b[row]).max() > batch_rtol * scale + 1e-12:
                 _fail(f"{name}: row {row} predicted alone differs from the batch ({what})")
     report.checks.append("batch-consistent")
 
-    if getattr(type(model), "exact_jacobian", False):
-        for label, c, result in zip(("zero", "given"), covs, results, strict=True):
-            error = _jacobian_error(model, name, x, c, result[2], step)
-            report.jacobian_error = max(report.jacobian_error or 0.0, error)
-            if error > jacobian_rtol:
-                _fail(
-                    f"{name}: the Jacobian differs from central differences by {error:.3g} "
-                    f"(relative; tolerance {jacobian_rtol:g}) with {label} input covariance"
-                )
-        report.jacobian_compared = True
-        report.checks.append("jacobian vs central differences")
-    return report
+
+def _check_jacobians(model, name, x, covs, results, step, jacobian_rtol, report) -> None:
+    """The Jacobians of both predictions against central differences."""
+    for label, c, result in zip(("zero", "given"), covs, results, strict=True):
+        error = _jacobian_error(model, name, x, c, result[2], step)
+        report.jacobian_error = max(report.jacobian_error or 0.0, error)
+        if error > jacobian_rtol:
+            _fail(
+                f"{name}: the Jacobian differs from central differences by {error:.3g} "
+                f"(relative; tolerance {jacobian_rtol:g}) with {label} input covariance"
+            )
+    report.jacobian_compared = True
+    report.checks.append("jacobian vs central differences")
 
 
 def _predict(model, name, x, c, label):
