@@ -282,28 +282,38 @@ def test_plot_draws_the_trials_a_huge_range_names(tmp_path, monkeypatch):
 
 
 @pytest.fixture
-def fifo(tmp_path):
-    """A named pipe; a watchdog opens its writing end after 30 s, so that a command that
-    blocks on it (the old behaviour) fails its test instead of hanging the suite."""
-    path = tmp_path / "pipe.yaml"
-    os.mkfifo(path)
+def fifos():
+    """Makes named pipes; a watchdog opens their writing ends after 30 s, so that a
+    command that blocks on one (the old behaviour) fails its test instead of hanging."""
+    made: list[Path] = []
     stop = threading.Event()
 
     def unblock() -> None:
         if stop.wait(30):
             return
         while not stop.is_set():
-            try:
-                os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
-            except OSError:  # no reader (yet)
-                pass
+            for path in list(made):
+                try:
+                    os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
+                except OSError:  # no reader (yet)
+                    pass
             time.sleep(0.1)
+
+    def make(path: Path) -> Path:
+        os.mkfifo(path)
+        made.append(path)
+        return path
 
     watchdog = threading.Thread(target=unblock, daemon=True)
     watchdog.start()
-    yield path
+    yield make
     stop.set()
     watchdog.join()
+
+
+@pytest.fixture
+def fifo(tmp_path, fifos):
+    return fifos(tmp_path / "pipe.yaml")
 
 
 def test_task_and_experiment_files_that_are_fifos_are_refused(fifo, tmp_path):
@@ -326,7 +336,7 @@ def test_task_files_that_are_devices_or_proc_files_are_refused(path):
 
 @pytest.mark.parametrize("what", ["fifo", "device", "deep", "deep-object", "shallow-deep"])
 @pytest.mark.parametrize("command", ["compare", "plot"])
-def test_a_results_folder_with_special_or_deep_json_is_refused(tmp_path, fifo, what, command):
+def test_a_results_folder_with_special_or_deep_json_is_refused(tmp_path, fifos, what, command):
     folder = _collection(tmp_path / "c")
     if command == "plot":  # plot reads experiment.json and the trials' results
         (folder / "experiment.json").write_text(
@@ -336,7 +346,7 @@ def test_a_results_folder_with_special_or_deep_json_is_refused(tmp_path, fifo, w
     target = folder / "trials" / "Other" / "1" / "result.json"
     target.unlink()
     if what == "fifo":
-        os.rename(fifo, target)
+        fifos(target)
     elif what == "device":
         target.symlink_to("/dev/null")  # not /dev/zero: reading it fills memory
     elif what == "deep":
