@@ -12,7 +12,7 @@ guesses come from, exactly where fig7 used the whole database.
 A test episode is run as the fig7 offline trial runs it: the condition's resolved task
 (``result.json``), a fresh planner, the references trained on the model database with
 the trial's stream (``SeedSequence(seed, spawn_key=(2, 0))``, fig7's rounds and
-tolerance), then ``run_test_episodes`` of episodes 0…9 from the trial's seed without
+tolerance), then ``tddp.run_episodes`` of episodes 0…9 from the trial's seed without
 updating the models.
 
     python paper/why-lwrex/simulate.py --quick          # trial 0, 2 test episodes per cell
@@ -43,7 +43,7 @@ import lwrex_measures as measures
 import numpy as np
 
 import tddp
-from tddp.experiments import paired_difference, run_test_episodes, warm_start, wilson
+from tddp.experiments import paired_difference, warm_start, wilson
 
 HERE = Path(__file__).resolve().parent
 TESTS = 10
@@ -79,7 +79,15 @@ def run_cell(condition: str, trial: int, models_path: Path, record_path: Path, e
         record_path.parent.mkdir(parents=True, exist_ok=True)
         record = tddp.Database(record_path, task_name=task.name, task_hash=task.hash)
         try:
-            run_test_episodes(task, models, record, range(episodes), result["seed"], planner)
+            tddp.run_episodes(
+                task,
+                range(episodes),
+                result["seed"],
+                record,
+                planner=planner,
+                models=models,
+                update=False,
+            )
             for row in sorted(record.episodes(), key=lambda r: r.index):
                 obs = record.observations(row.id)
                 rows.append(

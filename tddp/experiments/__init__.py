@@ -4,18 +4,17 @@
 ``run_experiment(experiment, directory)`` runs the trials not complete yet;
 ``plot_results(directory)`` draws the figures of a results folder.
 
-The steps and statistics of a trial, for analyses that re-run or re-read trials (the
-scripts of ``paper/``): ``warm_start`` loads a model database into a task's models, as
-an off-line trial does first; ``run_test_episodes`` runs and records test episodes
-planned on those models without learning from them; ``mean_se``, ``wilson`` and
-``paired_difference`` are the statistics of ``comparison.csv`` and ``tddp compare``.
+For analyses that re-run or re-read trials (the scripts of ``paper/``): ``warm_start``
+loads a model database into a task's models, as an off-line trial does before its test
+episodes (which `tddp.run_episodes` then runs with ``models=`` and ``update=False``);
+``mean_se``, ``wilson`` and ``paired_difference`` are the statistics of
+``comparison.csv`` and ``tddp compare``.
 """
 
 from __future__ import annotations
 
 from tddp.core.database import Database
 from tddp.core.learning import warm_start as _warm_start
-from tddp.core.runner import run_episodes
 from tddp.core.task import Task
 from tddp.experiments.conditions import Experiment, load_experiment
 from tddp.experiments.run import Report, run_experiment
@@ -46,28 +45,6 @@ def warm_start(task: Task, models: Database) -> int:
     return _warm_start(task, models)
 
 
-def run_test_episodes(
-    task: Task,
-    models: Database,
-    record: Database,
-    episodes: range | list[int],
-    seed: int,
-    planner=None,
-) -> list:
-    """Test episodes as an off-line trial runs them: planned on ``models``, not learned from.
-
-    Each episode of ``episodes`` (its index gives its seeds, from ``seed``) is planned
-    by ``planner`` (default the task's own) reading ``models`` for its initial guesses,
-    run on the task's environment and recorded in ``record``. The task's models do not
-    learn from them, so every episode plans on the same models (load them first with
-    `warm_start`).
-
-    Returns:
-        One result per episode (reward, status, reason), in order.
-    """
-    return run_episodes(task, episodes, seed, record, planner=planner, models=models, update=False)
-
-
 __all__ = [
     "Experiment",
     "PairedDifference",
@@ -77,7 +54,6 @@ __all__ = [
     "paired_difference",
     "plot_results",
     "run_experiment",
-    "run_test_episodes",
     "warm_start",
     "wilson",
 ]

@@ -1,4 +1,4 @@
-"""The trial steps and statistics that ``tddp.experiments`` exposes for analyses (paper/)."""
+"""The trial step and statistics that ``tddp.experiments`` exposes for analyses (paper/)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def sample_counts(task) -> list[int]:
 
 
 def test_the_names_are_public():
-    for name in ("warm_start", "run_test_episodes", "mean_se", "wilson", "paired_difference"):
+    for name in ("warm_start", "mean_se", "wilson", "paired_difference"):
         assert name in experiments.__all__
         assert getattr(experiments, name).__doc__
 
@@ -59,13 +59,15 @@ def test_warm_start_refuses_the_database_of_another_task(models, tmp_path):
         experiments.warm_start(wider, db)
 
 
-def test_run_test_episodes_plans_on_the_models_without_learning(models, tmp_path):
+def test_warm_started_test_episodes_plan_on_the_models_without_learning(models, tmp_path):
+    """paper/why-lwrex/simulate.py's off-line trial: warm_start, then tddp.run_episodes
+    with models= and update=False."""
     task = tddp.load_task(TASK)
     with tddp.Database(models, readonly=True) as db:
         experiments.warm_start(task, db)
         record = tddp.Database(tmp_path / "tests.sqlite", task_name=task.name, task_hash=task.hash)
         with record:
-            results = experiments.run_test_episodes(task, db, record, range(3), seed=11)
+            results = tddp.run_episodes(task, range(3), 11, record, models=db, update=False)
             rows = sorted(record.episodes(), key=lambda r: r.index)
         assert len(db.episodes()) == 6  # the model database is only read
     assert sample_counts(task) == [6, 6]  # the models did not learn from the tests
@@ -78,7 +80,7 @@ def test_run_test_episodes_plans_on_the_models_without_learning(models, tmp_path
         with tddp.Database(
             tmp_path / "again.sqlite", task_name=task.name, task_hash=task.hash
         ) as r:
-            repeat = experiments.run_test_episodes(again, db, r, [2], seed=11)
+            repeat = tddp.run_episodes(again, [2], 11, r, models=db, update=False)
     assert repeat[0].total_reward == results[2].total_reward  # an index gives its episode
 
 
