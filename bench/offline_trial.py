@@ -159,7 +159,7 @@ def run_condition(item, model_set, position: int, tests: int, record_dir: Path) 
                 task,
                 models,
                 rng,
-                item.offline.reference_rounds,
+                item.offline.reference_passes,
                 item.offline.reference_tolerance,
             )
             out["training_s"] = time.perf_counter() - began

@@ -28,6 +28,7 @@ from tddp.core.errors import TddpError
 from tddp.core.expectation import Expansion, expand, moments
 from tddp.core.faults import blamed
 from tddp.core.graph import Graph, StageInfo
+from tddp.core.protocols import checked_prediction
 
 
 @dataclass
@@ -172,14 +173,13 @@ def forward(
         cov_in = process.assemble_covariance(covs, batch)
         with blamed("model", process.model, f"process {ctx.name}"):
             # A None, scalar or wrongly shaped return fails here, in the model's name.
-            mean_out, cov_out, jac = process.model.predict(mean_in, cov_in)
-            means[process.output] = np.asarray(mean_out, float).reshape(batch, ctx.output_dim)
-            covs[process.output] = np.asarray(cov_out, float).reshape(
-                batch, ctx.output_dim, ctx.output_dim
+            result = process.model.predict(mean_in, cov_in)
+            mean_out, cov_out, jac = checked_prediction(
+                result, batch, ctx.input_dim, ctx.output_dim
             )
-            rollout.jacobians[process.index] = np.asarray(jac, float).reshape(
-                batch, ctx.output_dim, ctx.input_dim
-            )
+        means[process.output] = mean_out
+        covs[process.output] = cov_out
+        rollout.jacobians[process.index] = jac
         rollout.processes.append(process.index)
         rollout.stages.append(process.output)
     _probabilities(graph, rollout, {start} | targets, batch)

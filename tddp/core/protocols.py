@@ -10,7 +10,7 @@ Shapes: a leading batch axis ``B`` everywhere; vectors in the stages' declared o
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import pydantic
@@ -100,6 +100,47 @@ class Model:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)``; analytic models ignore it."""
 
 
+def checked_prediction(result: Any, batch: int, input_dim: int, output_dim: int):
+    """A model's ``predict`` return as float arrays, refused unless it is the contract's
+    ``(mean (B, D_out), cov (B, D_out, D_out), jacobian (B, D_out, D_in))``.
+
+    Every caller of a model's ``predict`` in tddp passes its return through here, inside
+    the blame of that model (``tddp.core.faults.blamed``): a model that returns, say, a
+    mean of shape (B,) for one output fails in its own name, with the expected shape,
+    instead of in the planner that would use it. Raises ``ValueError``.
+    """
+    try:
+        mean, cov, jacobian = result
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"predict returned {type(result).__name__}; expected (mean, cov, jacobian)"
+        ) from None
+    out = []
+    expected = (
+        (batch, output_dim),
+        (batch, output_dim, output_dim),
+        (batch, output_dim, input_dim),
+    )
+    names = ("mean", "cov", "jacobian")
+    for name, value, shape in zip(names, (mean, cov, jacobian), expected, strict=True):
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"predict returned a {name} of type {type(value).__name__}; expected an "
+                f"array of shape {shape}"
+            ) from None
+        if array.shape != shape:
+            layout = {"mean": "(B, D_out)", "cov": "(B, D_out, D_out)"}.get(
+                name, "(B, D_out, D_in)"
+            )
+            raise ValueError(
+                f"predict returned a {name} of shape {array.shape}; expected {layout} = {shape}"
+            )
+        out.append(array)
+    return tuple(out)
+
+
 class Reward:
     """A reward R(x) on one stage's state.
 
@@ -182,3 +223,44 @@ class Planner:
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """Take back a `state`."""
+
+
+# -- optional planner abilities ------------------------------------------------------------
+# A planner need not derive from `Planner`. What the learning loop and the experiments ask
+# of it beyond `plan` is one of these protocols, checked with `isinstance` (which tests that
+# the methods exist, not their signatures): a planner without them still plans, and is
+# then simply not asked.
+
+
+@runtime_checkable
+class StatefulPlanner(Protocol):
+    """A planner that carries state from one plan to the next (gd's reference points).
+
+    ``state()`` is stored with every episode; a resumed run, or the next off-line test
+    episode of a resumed trial, hands it back with ``restore(state)`` so that it matches
+    an uninterrupted one. `Planner` implements both (no state).
+    """
+
+    def state(self) -> dict[str, np.ndarray]: ...
+
+    def restore(self, state: dict[str, np.ndarray]) -> None: ...
+
+
+@runtime_checkable
+class ReferenceTrainer(Protocol):
+    """A planner that trains its references on a database before an off-line trial.
+
+    ``train_references(task, database, rng, passes, tolerance)`` replays the database's
+    episodes through the on-line reference update, at most ``passes`` times and until a
+    pass moves no reference by ``tolerance`` of its box; it returns a report with
+    ``as_dict()``, or ``None`` when the planner has no references to train (then nothing
+    is trained). ``training_options()`` names the options the training reads: conditions
+    whose planners agree in them (and in the task's models) share one training, restored
+    through `StatefulPlanner`; ``None`` shares none.
+    """
+
+    def train_references(
+        self, task: Any, database: Any, rng: np.random.Generator, passes: int, tolerance: float
+    ) -> Any: ...
+
+    def training_options(self) -> dict[str, Any] | None: ...

@@ -57,7 +57,7 @@ class OfflinePlan(Item):
     random_planner: dict[str, Any]
     model_sets: list[ModelSet]
     train_references: bool = False
-    reference_rounds: int = 1
+    reference_passes: int = 1
     reference_tolerance: float = 0.0
 
     def public(self) -> dict[str, Any]:
@@ -70,7 +70,7 @@ class OfflinePlan(Item):
         }
         if self.train_references:
             out["reference_training"] = {
-                "rounds": self.reference_rounds,
+                "rounds": self.reference_passes,
                 "tolerance": self.reference_tolerance,
             }
         return out
@@ -165,7 +165,7 @@ def plan_items(
                     random_planner=spec.offline.random_planner,
                     model_sets=sets,
                     train_references=spec.offline.train_references,
-                    reference_rounds=spec.offline.reference_rounds,
+                    reference_passes=spec.offline.reference_passes,
                     reference_tolerance=spec.offline.reference_tolerance,
                 )
             fields = {

@@ -8,6 +8,7 @@ that task as a task file would be checked.
 from __future__ import annotations
 
 import re
+import warnings
 from typing import Annotated, Any, Literal
 
 import pydantic
@@ -26,7 +27,7 @@ MAX_CONDITIONS = 1_000
 """Most conditions (and model sets) of an experiment."""
 MAX_NAME = 200
 """Longest experiment, condition or model set name (characters)."""
-REFERENCE_ROUNDS = 10
+REFERENCE_PASSES = 10
 """Default cap on the off-line reference training's passes: the pouring St5 task's model
 sets of 30 and 90 random episodes settle in 3 (docs/planning.md)."""
 REFERENCE_TOLERANCE = 0.01
@@ -86,11 +87,12 @@ class Offline(Strict):
         description="Before the test episodes, train a planner's reference states on the "
         "model set's episodes as the on-line loop would (planners with references: gd).",
     )
-    reference_rounds: int = Field(
-        default=REFERENCE_ROUNDS,
+    reference_passes: int = Field(
+        default=REFERENCE_PASSES,
         ge=1,
         le=1000,
-        description="Most passes of the reference training over the model set's episodes.",
+        description="Most passes of the reference training over the model set's episodes "
+        "(formerly reference_rounds, which gd's StepGDRef sweeps are called).",
     )
     reference_tolerance: float = Field(
         default=REFERENCE_TOLERANCE,
@@ -98,6 +100,28 @@ class Offline(Strict):
         description="The reference training stops after a pass that moves no best "
         "reference point by this fraction of its box.",
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: Any) -> Any:
+        # `reference_rounds` was this field's name until it was renamed so as not to mean
+        # two things (gd's `reference_rounds` are StepGDRef sweeps per plan).
+        if not isinstance(data, dict) or "reference_rounds" not in data:
+            return data
+        if "reference_passes" in data:
+            raise ValueError(
+                "offline: reference_rounds is the old name of reference_passes; give only "
+                "reference_passes"
+            )
+        warnings.warn(
+            "offline.reference_rounds is deprecated: it is now called reference_passes "
+            "(the old name is read until a later release)",
+            FutureWarning,
+            stacklevel=2,
+        )
+        data = dict(data)
+        data["reference_passes"] = data.pop("reference_rounds")
+        return data
 
     @field_validator("model_sets")
     @classmethod

@@ -26,6 +26,7 @@ from tddp.core.database import Database
 from tddp.core.errors import TddpError
 from tddp.core.files import atomic_open
 from tddp.core.learning import learn, open_database, warm_start
+from tddp.core.protocols import ReferenceTrainer, StatefulPlanner
 from tddp.core.runner import run_episodes
 from tddp.core.task import load_task
 from tddp.experiments.items import ModelSetItem, TrialItem
@@ -258,7 +259,7 @@ def _offline_trial(item: TrialItem, path: Path) -> dict[str, Any]:
                 todo = [t for t in range(tests) if position * tests + t not in done]
                 if len(todo) < tests:  # resumed: the planner as after the last test episode
                     carried = record.latest_state("planner")  # the sets run in order
-                    if carried is not None and hasattr(planner, "restore"):
+                    if carried is not None and isinstance(planner, StatefulPlanner):
                         planner.restore(carried)
                 run_episodes(
                     task,
@@ -296,8 +297,7 @@ def _train_references(item: TrialItem, planner, task, models: Database, position
     the others restore them instead of replaying the episodes again.
     """
     offline = item.offline
-    train = getattr(planner, "train_references", None)
-    if not offline.train_references or train is None:
+    if not offline.train_references or not isinstance(planner, ReferenceTrainer):
         return None
     path = _shared_training(item, planner, models, position)
     if path is not None:
@@ -305,7 +305,9 @@ def _train_references(item: TrialItem, planner, task, models: Database, position
         if stored is not None:
             return stored
     rng = np.random.default_rng(np.random.SeedSequence(item.seed, spawn_key=(2, position)))
-    report = train(task, models, rng, offline.reference_rounds, offline.reference_tolerance)
+    report = planner.train_references(
+        task, models, rng, offline.reference_passes, offline.reference_tolerance
+    )
     if report is None:
         return None
     if path is not None:
@@ -319,20 +321,20 @@ def _shared_training(item: TrialItem, planner, models: Database, position: int) 
     None when they are not shared: a planner that does not name its training options, or a
     checkout whose revision is unknown or has uncommitted changes (the code may differ
     from one trial to the next)."""
-    options = getattr(planner, "training_options", None)
-    if options is None or not hasattr(planner, "restore") or not hasattr(planner, "state"):
+    options = planner.training_options()
+    if options is None or not isinstance(planner, StatefulPlanner):
         return None
     if item.git is None or item.git.endswith("+dirty"):
         return None
     offline = item.offline
     definition = {
         "task": {k: v for k, v in item.task.items() if k != "planner"},
-        "planner": {"plugin": item.task.get("planner", {}).get("plugin"), **options()},
+        "planner": {"plugin": item.task.get("planner", {}).get("plugin"), **options},
         "plugins": list(item.plugins),
         "database": os.path.basename(str(models.path)),
         "seed": item.seed,
         "position": position,
-        "rounds": offline.reference_rounds,
+        "rounds": offline.reference_passes,
         "tolerance": offline.reference_tolerance,
         "git": item.git,
         "versions": versions(item.task),

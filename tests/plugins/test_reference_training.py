@@ -101,7 +101,7 @@ offline:
   model_sets: {{Model-1: 10}}
   test_episodes: 1
   train_references: {str(train).lower()}
-  reference_rounds: 4
+  reference_passes: 4
 conditions:
   Grad: {{planner: {{plugin: gd, max_iterations: 5}}}}
   Random:
@@ -135,6 +135,21 @@ def test_the_experiment_option_switches_the_training(tmp_path):
     assert results[True]["Grad"]["key"] != results[False]["Grad"]["key"]
 
 
+def test_the_old_name_of_reference_passes_is_read_with_a_warning(tmp_path):
+    text = experiment_file(tmp_path, True).read_text()
+    old = tmp_path / "old.yaml"
+    old.write_text(text.replace("reference_passes: 4", "reference_rounds: 4"))
+    with pytest.warns(FutureWarning, match="offline.reference_rounds is deprecated: it is now"):
+        experiment = load_experiment(old)
+    assert experiment.spec.offline.reference_passes == 4
+    both = tmp_path / "both.yaml"
+    both.write_text(
+        text.replace("reference_passes: 4", "reference_passes: 4\n  reference_rounds: 3")
+    )
+    with pytest.raises(TddpError, match="reference_rounds is the old name of reference_passes"):
+        load_experiment(both)
+
+
 def sharing_experiment(tmp_path: Path) -> Path:
     text = f"""
 name: share
@@ -145,7 +160,7 @@ seed: 4
 offline:
   model_sets: {{Model-1: 10}}
   test_episodes: 2
-  reference_rounds: 4
+  reference_passes: 4
 defaults:
   planner: {{plugin: gd, max_iterations: 5}}
 conditions:

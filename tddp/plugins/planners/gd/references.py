@@ -29,7 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tddp.core.expectation import expand
+from tddp.core.faults import blamed
 from tddp.core.graph import Graph
+from tddp.core.protocols import checked_prediction
 from tddp.plugins.planners.gd.value_functions import OneStepReferenceCriterion, ReferenceCriterion
 
 __all__ = [
@@ -259,7 +261,10 @@ class ReferenceSearch:
         for process in self._consumers(name):
             inputs = self._process_input(process, name, states, actions)
             zero = np.zeros((count, inputs.shape[1], inputs.shape[1]))
-            mean, _, jacobian = process.model.predict(inputs, zero)
+            ctx = process.context
+            with blamed("model", process.model, f"process {ctx.name}"):
+                result = process.model.predict(inputs, zero)
+                mean, _, jacobian = checked_prediction(result, count, ctx.input_dim, ctx.output_dim)
             error = self.points[process.output].states[0] - mean  # (M, D_out)
             we = error @ self.weight_matrix(process.output)
             value = value - np.einsum("mi,mi->m", error, we)
