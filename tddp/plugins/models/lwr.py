@@ -23,10 +23,11 @@ trees (one per band of kernel widths) or, where the trees' balls would hold many
 with one compiled pass over all samples (see ``lwr_search``). The kernels' exponents and
 the local fit run as compiled loops (``lwr_kernels``, ``lwr_fit``).
 
-Size: about 440 lines, the model class alone: its option table (``Config``, a quarter
-of the lines, each option with its description), the sample store, the derived state and
-``predict``; the numerics live in ``lwr_fit``, ``lwr_kernels``, ``lwr_numerics`` and
-``lwr_search``; sample checks and files in ``learned``.
+The module is the model class alone: its option table (``Config``, a quarter of the
+lines, each option with its description), the derived state and ``predict``; the
+numerics live in ``lwr_fit``, ``lwr_kernels``, ``lwr_numerics`` and ``lwr_search``; the
+samples in a ``SampleStore`` (``sample_store``), dims, update prologue and files in
+``learned.LearnedModel``.
 """
 
 from __future__ import annotations

@@ -22,9 +22,9 @@ round draws comes from ``seed`` and n alone, so the model is a function of the s
 sequence: M samples given at once give bit-for-bit the model that M single updates give
 (a learning run resumed from its database is identical to an uninterrupted one).
 
-The module (about 420 lines) is the model class alone — its option table, sample store,
-training schedule, prediction and files; the JAX networks live in ``nn_networks``, the
-scaling in ``nn_scaling``.
+The module is the model class alone — its option table, training schedule, prediction
+and files; the JAX networks live in ``nn_networks``, the scaling in ``nn_scaling``, the
+samples in a ``SampleStore`` and what lwr shares in ``learned.LearnedModel``.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from pydantic import Field
 from tddp.core.protocols import Planner, PluginConfig
 from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
+from tddp.plugins.planners.batches import check_budget, scores
 
 
 @planner("cma")
@@ -52,6 +53,10 @@ class CMAPlanner(Planner):
             default=1e-8, ge=0, description="pycma tolfun: stop when J varies less."
         )
 
+    def __init__(self, config: PluginConfig, task=None):
+        super().__init__(config, task)
+        check_budget(task, "cma")
+
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         config = self.config
         low, side = problem.bounds[:, 0], np.diff(problem.bounds, axis=1)[:, 0]
@@ -60,7 +65,7 @@ class CMAPlanner(Planner):
         if config.database_init:
             past = problem.past_actions(database, config.init_episodes, config.init_min_reward)
             if len(past):
-                values = problem.evaluate(past, gradient=False).value
+                values, _ = scores(problem, past)
                 start, from_database = past[[int(np.argmax(values))]], True
         # pycma's handling of 1-D problems with bounds fails; a 2nd, ignored coordinate
         # keeps the same search.
@@ -84,7 +89,7 @@ class CMAPlanner(Planner):
             while not search.stop() and evaluations + search.popsize <= config.budget:
                 asked = search.ask()
                 population = np.clip(np.array(asked)[:, : problem.dim], 0.0, 1.0)
-                values = problem.evaluate(low + population * side, gradient=False).value
+                values, _ = scores(problem, low + population * side)
                 search.tell(asked, list(-values))  # pycma minimises
                 evaluations += len(population)
                 iterations += 1

@@ -31,6 +31,7 @@ from pydantic import Field
 from tddp.core.protocols import Planner, PluginConfig
 from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
+from tddp.plugins.planners.batches import check_budget, scores
 from tddp.plugins.planners.ilqr_boxqp import box_qp
 from tddp.plugins.planners.ilqr_expansion import gauss_newton
 
@@ -88,6 +89,10 @@ class GaussNewtonPlanner(Planner):
             description="Iterate from this many of the best scored sequences; keep the best.",
         )
 
+    def __init__(self, config: PluginConfig, task=None):
+        super().__init__(config, task)
+        check_budget(task, "ilqr")
+
     def plan(self, problem: Problem, database, rng: np.random.Generator) -> Plan:
         best = None
         for start, from_database in self.starts(problem, database, rng):
@@ -110,7 +115,7 @@ class GaussNewtonPlanner(Planner):
         if config.database_init:
             past = problem.past_actions(database, config.init_episodes, config.init_min_reward)
         candidates = np.concatenate([past, problem.random(rng, config.init_samples)])
-        values = problem.evaluate(candidates, gradient=False).value
+        values, _ = scores(problem, candidates)
         order = np.argsort(-values, kind="stable")[: config.starts]
         return [(candidates[i].copy(), bool(i < len(past))) for i in order]
 
@@ -150,7 +155,7 @@ class GaussNewtonPlanner(Planner):
                 stop = "converged"
                 break
             candidates = problem.clip(actions + alphas[:, None] * (step * side))
-            values = problem.evaluate(candidates, gradient=False).value
+            values, _ = scores(problem, candidates)
             evaluations += len(candidates)
             gain = values - quadratic.value
             good = np.flatnonzero((gain > 0) & (gain >= config.accept_ratio * predicted))

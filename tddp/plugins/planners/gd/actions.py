@@ -12,6 +12,7 @@ import numpy as np
 
 from tddp.core.errors import TddpError
 from tddp.core.task import Problem
+from tddp.plugins.planners.batches import scores
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.plan import initial_guess, make_criteria, plan_gd
 from tddp.plugins.planners.gd.references import (
@@ -37,9 +38,9 @@ def update_references(
     samples, observed = database_samples(
         database, problem.graph, stages, keep=options.database_points, min_reward=None
     )
-    rollout = problem.evaluate(probe, gradient=False).rollout
+    _, means = scores(problem, probe, means=True)
     for name in problem.stages:
-        predicted = rollout.means[name]
+        predicted = means[name]
         if name in observed:
             predicted = np.concatenate([observed[name], predicted], axis=0)
         observed[name] = predicted

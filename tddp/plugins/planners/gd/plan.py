@@ -21,6 +21,7 @@ import numpy as np
 
 from tddp.core.evaluation import Criterion, ExpectedReward
 from tddp.core.task import Problem
+from tddp.plugins.planners.batches import scores
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.joint import joint_step_gd
 from tddp.plugins.planners.gd.references import ReferenceSearch
@@ -159,7 +160,7 @@ def initial_guess(
     have = sum(len(p) for p in parts)
     parts.append(problem.random(rng, max(samples - have, 1)))
     candidates = np.concatenate(parts, axis=0)
-    values = problem.evaluate(candidates, criterion, gradient=False).value
+    values, _ = scores(problem, candidates, criterion)
     best = int(np.argmax(values))
     return candidates[best].copy(), {
         "database_candidates": len(from_db),

@@ -7,9 +7,10 @@ import numpy as np
 from tddp.core.protocols import Planner
 from tddp.core.registry import planner
 from tddp.core.task import Plan, Problem
+from tddp.plugins.planners.batches import check_budget
+from tddp.plugins.planners.gd.actions import choose_actions
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.references import ReferenceSearch
-from tddp.plugins.planners.gd.actions import choose_actions
 from tddp.plugins.planners.gd.training import ReferenceTraining, train_references
 
 
@@ -24,6 +25,7 @@ class GradientPlanner(Planner):
 
     def __init__(self, config: GradientConfig, task=None):
         super().__init__(config, task)
+        check_budget(task, "gd")
         self.search: ReferenceSearch | None = None
         if config.references and task is not None:
             self.search = self._new_search(task.graph)

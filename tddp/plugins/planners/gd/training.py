@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tddp.core.errors import TddpError
+from tddp.plugins.planners.gd.actions import update_references
 from tddp.plugins.planners.gd.config import GradientConfig
 from tddp.plugins.planners.gd.references import MIN_BOX_SIDE, ReferenceSearch
-from tddp.plugins.planners.gd.actions import update_references
 
 
 @dataclass
