@@ -1,8 +1,8 @@
 """Wall time and outcomes of pouring episodes (tddp-pouring), over seeds.
 
     python bench/pouring.py [--seeds 20] [--actions random|reasonable] [--material bouncy]
-                            [--receiver default] [--source default] [--name pouring]
-                            [--skills]
+                            [--receiver default] [--source default] [--scenes v1 v2]
+                            [--name pouring] [--skills]
 
 Each seed draws its actions from ``numpy.random.default_rng(1000 + seed)``:
 
@@ -11,12 +11,16 @@ Each seed draws its actions from ``numpy.random.default_rng(1000 + seed)``:
   mouth over the receiver's near half), pour_z in [0.3, 0.45];
 
 and runs reset -> grasp -> pour without recording the per-tick history (as the tddp
-environment does). Reports, per episode and as median / min / max: the end reason, a_rcv,
--a_spill, the receiver's displacement at x2 and at the end of the episode, simulated time,
-wall time and its split between mj_step (physics) and everything else (Python: the state
-machine, per-tick sensing, dm_control's step wrapper). Target: median <= 1.5 s per episode,
-and <= 5 s for the rough material (``--material rough --source narrow_mouth``), whose slow
-flow makes an episode about 2.5 times as long in simulated time.
+environment does), once per scene version (``--scenes``, the old ``v1`` and the new ``v2``
+by default), the versions in turn for each seed so that a change of load on the shared
+machine hits both alike. Reports per episode the end reason, a_rcv, -a_spill, the
+receiver's displacement at x2, simulated time, wall time and its split between mj_step
+(physics) and everything else (Python: the state machine, per-tick sensing, dm_control's
+step wrapper), and per version the median wall time, its ratio to the first version,
+physics and Python milliseconds per physics step (and Python per 0.025 s tick), steps per
+episode and the end reasons. Targets (issue 26, quiet machine): a median of at most
+0.45 s per episode for the bouncy material, 2.5 s for the rough one in the narrow-mouthed
+source (``--material rough --source narrow_mouth --actions reasonable``).
 
 ``--skills`` compares the two skills instead: per seed, the same (h_g, pour_x, pour_z) and
 move to the pouring point, then once tipping and once shaking, each with parameters drawn
@@ -29,6 +33,8 @@ tip − shake with its bootstrap 95 % interval.
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,20 +50,26 @@ from tddp_pouring.suite import task_file  # noqa: E402
 import tddp  # noqa: E402
 from tddp.experiments.statistics import paired_difference, wilson  # noqa: E402
 
-TARGET_WALL = {"rough": 5.0}  # s, median per episode; 1.5 s for the other materials
+TARGET_WALL = {"rough": 2.5}  # s, median per episode; 0.45 s for the other materials
 
 
 def target_wall(material: str) -> float:
     """The benchmark's target median wall time per episode for ``material``."""
-    return TARGET_WALL.get(material, 1.5)
+    return TARGET_WALL.get(material, 0.45)
+
+
+@functools.cache
+def st5_action_bounds() -> np.ndarray:
+    """(3, 2) bounds of (h_g, pour_x, pour_z): the St5 task's."""
+    graph = tddp.load_task(task_file("st5")).graph
+    return np.concatenate([graph.stages[s].action_bounds for s in ("x0", "x1")])
 
 
 def draw_actions(kind: str, seed: int, receiver_x: float) -> np.ndarray:
     """(h_g, pour_x, pour_z) for one seed."""
     rng = np.random.default_rng(1000 + seed)
     if kind == "random":
-        graph = tddp.load_task(task_file("st5")).graph  # the task's action bounds
-        bounds = np.concatenate([graph.stages[s].action_bounds for s in ("x0", "x1")])
+        bounds = st5_action_bounds()
         return rng.uniform(bounds[:, 0], bounds[:, 1])
     h_g, dx, pour_z = rng.uniform([0.25, -0.2, 0.3], [0.45, -0.14, 0.45])
     return np.array([h_g, receiver_x + dx, pour_z])
@@ -127,6 +139,78 @@ def compare_skills(args) -> None:
     )
 
 
+def run_scene(args, version: str, seeds) -> dict:
+    """One scene version's episodes over ``seeds``: per-episode rows and the totals."""
+    start = time.perf_counter()
+    episode = PouringEpisode(
+        material=args.material,
+        receiver=args.receiver,
+        source=args.source,
+        record=False,
+        version=version,
+    )
+    if episode.physics.version.settled_start:
+        episode.settled()  # the reference settling, once per scene: part of the build
+    return {"episode": episode, "build": time.perf_counter() - start, "rows": []}
+
+
+def one_episode(args, run: dict, seed: int) -> None:
+    episode = run["episode"]
+    start = time.perf_counter()
+    x0 = episode.reset(seed)["x0"]
+    h_g, pour_x, pour_z = draw_actions(args.actions, seed, float(x0[0]))
+    x1 = episode.grasp(h_g)["x1"]
+    x = episode.pour(pour_x, pour_z)
+    wall = time.perf_counter() - start
+    physics = episode.physics
+    steps = int(round(physics.data.time / physics.version.timestep))
+    raw = episode._raw
+    run["rows"].append(
+        {
+            "seed": seed,
+            "h_g": h_g,
+            "pour_x": pour_x,
+            "pour_z": pour_z,
+            "end": episode._end_reason,
+            "a_rcv": float(x["x4"][0]),
+            "neg_a_spill": float(x["x4"][1]),
+            "moved_x2": float(np.hypot(raw["d_rcv_x"], raw["d_rcv_y"])),
+            "moved_end": float(np.hypot(*(physics.receiver_position()[:2] - x1[:2]))),
+            "sim": float(physics.data.time),
+            "wall": wall,
+            "physics": physics.step_seconds,
+            "steps": steps,
+            "ended_early": bool(episode._settled_early),
+        }
+    )
+
+
+def summarise(run: dict) -> dict:
+    rows = run["rows"]
+    walls = np.array([r["wall"] for r in rows])
+    physics = np.array([r["physics"] for r in rows])
+    steps = np.array([r["steps"] for r in rows])
+    ticks = np.array([r["sim"] for r in rows]) / scene.CONTROL_TIMESTEP
+    ends = [r["end"] for r in rows]
+    return {
+        "episodes": len(rows),
+        "build_seconds": run["build"],
+        "median_wall": float(np.median(walls)),
+        "min_wall": float(walls.min()),
+        "max_wall": float(walls.max()),
+        "median_sim": float(np.median([r["sim"] for r in rows])),
+        "physics_ms_per_step": float(1e3 * physics.sum() / steps.sum()),
+        "python_ms_per_step": float(1e3 * (walls - physics).sum() / steps.sum()),
+        "python_ms_per_tick": float(1e3 * (walls - physics).sum() / ticks.sum()),
+        "steps_per_episode": float(np.median(steps)),
+        "physics_fraction": float(physics.sum() / walls.sum()),
+        "mean_reward": float(np.mean([r["a_rcv"] + r["neg_a_spill"] for r in rows])),
+        "end_reasons": {reason: ends.count(reason) for reason in sorted(set(ends))},
+        "ended_early": int(sum(r["ended_early"] for r in rows)),
+        "moved_x2_over_1cm": int(sum(r["moved_x2"] > 0.01 for r in rows)),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=20)
@@ -134,6 +218,10 @@ def main() -> None:
     parser.add_argument("--material", default="bouncy")
     parser.add_argument("--receiver", default="default")
     parser.add_argument("--source", default="default", help="source shape: default, narrow_mouth")
+    parser.add_argument(
+        "--scenes", nargs="+", default=["v1", "v2"], choices=sorted(scene.SCENES),
+        help="scene versions, run seed by seed in turn (default: v1 v2)",
+    )  # fmt: skip
     parser.add_argument("--name", default="pouring", help="results file bench/results/NAME.json")
     parser.add_argument("--skills", action="store_true", help="tip against shake per seed")
     args = parser.parse_args()
@@ -141,124 +229,40 @@ def main() -> None:
         compare_skills(args)
         return
 
-    start = time.perf_counter()
-    episode = PouringEpisode(
-        material=args.material, receiver=args.receiver, source=args.source, record=False
-    )
-    build = time.perf_counter() - start
-    rows, walls, physics, sims, moved_x2, moved_end, amounts, ends = ([] for _ in range(8))
-    for seed in range(args.seeds):
-        start = time.perf_counter()
-        x0 = episode.reset(seed)["x0"]
-        h_g, pour_x, pour_z = draw_actions(args.actions, seed, float(x0[0]))
-        x1 = episode.grasp(h_g)["x1"]
-        x = episode.pour(pour_x, pour_z)
-        wall = time.perf_counter() - start
-        phys = episode.physics.step_seconds
-        sim = float(episode.physics.data.time)
-        raw = episode._raw
-        at_x2 = float(np.hypot(raw["d_rcv_x"], raw["d_rcv_y"]))
-        at_end = float(np.hypot(*(episode.physics.receiver_position()[:2] - x1[:2])))
-        walls.append(wall)
-        physics.append(phys)
-        sims.append(sim)
-        moved_x2.append(at_x2)
-        moved_end.append(at_end)
-        amounts.append(float(x["x4"][0]))
-        ends.append(episode._end_reason)
-        rows.append(
-            [
-                seed,
-                round(h_g, 3),
-                round(pour_x, 3),
-                round(pour_z, 3),
-                episode._end_reason,
-                round(float(x["x4"][0]), 4),
-                round(float(x["x4"][1]), 4),
-                round(at_x2, 4),
-                round(at_end, 4),
-                sim,
-                wall,
-                phys,
-                wall - phys,
-                sim / wall,
-            ]
+    runs = {version: run_scene(args, version, range(args.seeds)) for version in args.scenes}
+    for seed in range(args.seeds):  # interleaved: a load change hits every version alike
+        for run in runs.values():
+            one_episode(args, run, seed)
+    columns = ["scene", "seed", "h_g", "pour_x", "pour_z", "end", "a_rcv", "-a_spill"]
+    columns += ["moved x2 m", "sim s", "wall s", "physics s", "python s", "steps"]
+    rows = []
+    for version, run in runs.items():
+        for r in run["rows"]:
+            rows.append(
+                [version, r["seed"], round(r["h_g"], 3), round(r["pour_x"], 3),
+                 round(r["pour_z"], 3), r["end"], round(r["a_rcv"], 4),
+                 round(r["neg_a_spill"], 4), round(r["moved_x2"], 4), r["sim"], r["wall"],
+                 r["physics"], r["wall"] - r["physics"], r["steps"]]
+            )  # fmt: skip
+    summaries = {version: summarise(run) for version, run in runs.items()}
+    first = args.scenes[0]
+    for summary in summaries.values():
+        summary["wall_ratio_to_" + first] = summary["median_wall"] / summaries[first]["median_wall"]
+    print()
+    report(args.name, columns, rows, extra={"summary": summaries, "load": os.getloadavg()})
+    target = target_wall(args.material)
+    print(f"\nload average {os.getloadavg()[0]:.1f}; target median <= {target:g} s per episode")
+    head = ["scene", "median wall s", "ratio", "physics ms/step", "python ms/step",
+            "python ms/tick", "steps/episode", "median sim s", "mean reward", "ends"]  # fmt: skip
+    print(" | ".join(head))
+    for version, sm in summaries.items():
+        ratio = sm["wall_ratio_to_" + first]
+        print(
+            f"{version} | {sm['median_wall']:.3f} | {ratio:.3f} | "
+            f"{sm['physics_ms_per_step']:.4f} | {sm['python_ms_per_step']:.4f} | "
+            f"{sm['python_ms_per_tick']:.4f} | {sm['steps_per_episode']:.0f} | "
+            f"{sm['median_sim']:.2f} | {sm['mean_reward']:+.4f} | {sm['end_reasons']}"
         )
-    walls, physics, sims = map(np.array, (walls, physics, sims))
-    moved_x2, moved_end, amounts = map(np.array, (moved_x2, moved_end, amounts))
-    for name, f in (("median", np.median), ("min", np.min), ("max", np.max)):
-        rows.append(
-            [
-                name,
-                *[""] * 4,
-                round(float(f(amounts)), 4),
-                "",
-                round(float(f(moved_x2)), 4),
-                round(float(f(moved_end)), 4),
-                f(sims),
-                f(walls),
-                f(physics),
-                f(walls - physics),
-                f(sims / walls),
-            ]
-        )
-    columns = [
-        "seed",
-        "h_g",
-        "pour_x",
-        "pour_z",
-        "end",
-        "a_rcv",
-        "-a_spill",
-        "moved x2 m",
-        "moved end m",
-        "sim s",
-        "wall s",
-        "physics s",
-        "python s",
-        "sim/wall",
-    ]
-    poured = amounts[np.array(ends) == "poured"]
-    summary = {
-        "actions": args.actions,
-        "material": args.material,
-        "receiver": args.receiver,
-        "source": args.source,
-        "solver": scene.SOLVER.get(args.material, "Newton"),
-        "episodes": args.seeds,
-        "build_seconds": build,
-        "median_wall": float(np.median(walls)),
-        "min_wall": float(walls.min()),
-        "max_wall": float(walls.max()),
-        "median_sim": float(np.median(sims)),
-        "sim_per_wall": float(sims.sum() / walls.sum()),
-        "physics_fraction": float(physics.sum() / walls.sum()),
-        "target_wall": target_wall(args.material),
-        "end_reasons": {reason: ends.count(reason) for reason in sorted(set(ends))},
-        "a_rcv_poured_quantiles": (
-            np.quantile(poured, [0.0, 0.1, 0.5, 0.9, 1.0]).tolist() if len(poured) else []
-        ),
-        "moved_x2_over_1cm": int(np.count_nonzero(moved_x2 > 0.01)),
-        "moved_end_over_1cm": int(np.count_nonzero(moved_end > 0.01)),
-        "moved_x2_quantiles": np.quantile(moved_x2, [0.5, 0.75, 0.9, 1.0]).tolist(),
-        "moved_end_quantiles": np.quantile(moved_end, [0.5, 0.75, 0.9, 1.0]).tolist(),
-    }
-    report(args.name, columns, rows, extra={"summary": summary})
-    median, target = summary["median_wall"], summary["target_wall"]
-    print(
-        f"scene build {build:.2f} s; median {median:.2f} s per episode "
-        f"(min {summary['min_wall']:.2f}, max {summary['max_wall']:.2f}); sim/wall "
-        f"{summary['sim_per_wall']:.1f}; physics {100 * summary['physics_fraction']:.0f} % "
-        f"of wall; target median <= {target:g} s: {'met' if median <= target else 'NOT met'}"
-    )
-    print(
-        f"ends {summary['end_reasons']}; receiver moved > 1 cm: "
-        f"{summary['moved_x2_over_1cm']} of {args.seeds} at x2, "
-        f"{summary['moved_end_over_1cm']} at the end"
-    )
-    if len(poured):
-        q = np.round(summary["a_rcv_poured_quantiles"], 3)
-        print(f"a_rcv of the {len(poured)} poured episodes: min/10/50/90 %/max {q.tolist()}")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Importing the package registers the ``pouring`` environment and, where Gymnasium is
 installed, the Gymnasium ids ``tddp_pouring/St5-v0`` etc. (``tddp_pouring.gymnasium_envs``).
-Without tddp installed, ``run_episode`` (plain Python) still works.
+Without tddp installed, ``simulate_pour`` (plain Python) still works.
 """
 
 import os
@@ -19,11 +19,11 @@ from tddp_pouring.stages import (  # noqa: E402
     STAGES,
 )
 from tddp_pouring.state_machine import (  # noqa: E402
-    EpisodeResult,
     PouringEpisode,
     PouringFailure,
+    PourResult,
     Skill,
-    run_episode,
+    simulate_pour,
 )
 
 try:
@@ -48,9 +48,9 @@ __all__ = [
     "AMOUNT_PER_BALL",
     "STAGE_DIMS",
     "STAGES",
-    "EpisodeResult",
+    "PourResult",
     "PouringEpisode",
     "PouringFailure",
     "Skill",
-    "run_episode",
+    "simulate_pour",
 ]

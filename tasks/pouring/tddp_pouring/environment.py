@@ -61,6 +61,12 @@ class PouringEnvironment(tddp.Environment):
             description="Source mouth: the ODE scene's 0.03 m lips (a 0.24 m opening) or "
             "0.06 m lips, a funnel neck with a 0.18 m opening (narrow_mouth).",
         )
+        scene: Literal["v1", "v2"] = Field(
+            "v1",
+            description="Scene version: v1, the scene of every result before the change "
+            "(tasks/pouring/README.md, 'Scene versions'), or v2, about twice as fast with "
+            "outcomes equivalent in distribution (the bundled task files' choice).",
+        )
         receiver_x_range: tuple[float, float] = Field(
             stages.RECEIVER_X_RANGE, description="Receiver base x, uniform per episode (m)."
         )
@@ -95,6 +101,7 @@ class PouringEnvironment(tddp.Environment):
             material=config.material,
             receiver=config.receiver,
             source=config.source,
+            version=config.scene,
             receiver_x_range=config.receiver_x_range,
             receiver_y_range=config.receiver_y_range,
             record=False,

@@ -15,6 +15,12 @@ import time
 import numpy as np
 
 from tddp_pouring import scene, stages
+from tddp_pouring.physics import RCV, SPILL, SRC
+
+# The early end of the final settling (scene v2, `FlowControl.at_rest`).
+REST_SPEED = 0.01  # m/s
+REST_TICKS = 3  # consecutive ticks; 0.075 s
+SOURCE_REACH = 0.6  # m, farther than any point of the source from its hinge
 
 
 def _bounded(name: str, value: float) -> float:
@@ -135,6 +141,31 @@ class FlowControl:
             self._tick()
         return self._finish(reason)
 
+    def at_rest(self) -> bool:
+        """Whether nothing can change the outcome any more: the rule that ends the final
+        settling early (scene v2) once it holds for ``REST_TICKS`` ticks in a row.
+
+        The outcome x4 counts the balls in the receiver and the spilled ones; a spilled
+        ball stays spilled. The rule holds when every ball is spilled, or lies in the
+        receiver or the upright source with a speed of at most ``REST_SPEED`` (none in
+        flight or on a rim), the receiver and every point of the source move no faster
+        than that, and the source does not touch the receiver. Held over three ticks
+        (0.075 s), it excludes a ball at the top of a bounce, whose vertical speed changes
+        by g x 0.025 s = 0.025 m/s per tick, and a servo still moving (it would accelerate
+        from rest). Nothing then moves: no ball can reach a rim, so no class, and so no
+        count, can change in the remaining settling time, which is skipped."""
+        physics, classes = self.physics, self.task.classes
+        kept = classes != SPILL
+        if not np.all((classes[kept] == RCV) | (classes[kept] == SRC)):
+            return False
+        if np.any(physics.ball_speeds()[kept] > REST_SPEED):
+            return False
+        if physics.receiver_speed() > REST_SPEED or physics.pour_point_speed() > REST_SPEED:
+            return False
+        if physics.tip_speed() * SOURCE_REACH > REST_SPEED:
+            return False
+        return not physics.holder_touches_receiver()
+
     def _finish(self, reason: str) -> dict[str, np.ndarray]:
         """Observe x3, tip back while lifting, let the balls land, observe x4."""
         sk, physics, task = self.skill, self.physics, self.task
@@ -161,8 +192,14 @@ class FlowControl:
             self._targets[2] = max(0.0, self._targets[2] - sk.dtheta_max)
             self._targets[1] = min(self._targets[1] + lift, max(pre_z, scene.PIVOT_START[1]))
             self._tick()
+        rest = 0
         for _ in range(self._ticks(sk.settle_end)):
             self._tick()
+            if physics.version.early_end:
+                rest = rest + 1 if self.at_rest() else 0
+                if rest >= REST_TICKS:
+                    break
+        self._settled_early = rest >= REST_TICKS
         counts = task.counts()
         x4 = np.array([counts["rcv"], -counts["spill"]], float) * stages.AMOUNT_PER_BALL
         self._end_reason, self._counts = reason, counts

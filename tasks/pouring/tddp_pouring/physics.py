@@ -23,10 +23,15 @@ class PouringPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_scene(
-        cls, material: str = "bouncy", receiver: str = "default", source: str = "default"
+        cls,
+        material: str = "bouncy",
+        receiver: str = "default",
+        source: str = "default",
+        version: str = scene.DEFAULT_SCENE,
     ) -> PouringPhysics:
-        physics = cls.from_xml_string(scene.scene_xml(material, receiver, source))
+        physics = cls.from_xml_string(scene.scene_xml(material, receiver, source, version))
         physics.legacy_step = False  # one C mj_step(nstep) per tick
+        physics.version = scene.SCENES[version]
         physics.receiver_size = scene.RECEIVERS[receiver]
         physics.source_shape = scene.SOURCES[source]
         physics._index()
@@ -38,6 +43,7 @@ class PouringPhysics(dm_mujoco.Physics):
         self._slide_x = int(named.jnt_qposadr["slide_x"])
         self._slide_z = int(named.jnt_qposadr["slide_z"])
         self._tip = int(named.jnt_qposadr["tip"])
+        self._tip_dof = int(named.jnt_dofadr["tip"])
         self._slide_x_dof = int(named.jnt_dofadr["slide_x"])
         self._slide_z_dof = int(named.jnt_dofadr["slide_z"])
         self._rcv_qpos = int(named.jnt_qposadr["receiver"])
@@ -72,6 +78,10 @@ class PouringPhysics(dm_mujoco.Physics):
         """Speed of the pouring point in the x-z plane (m/s)."""
         v = self.data.qvel
         return float(np.hypot(v[self._slide_x_dof], v[self._slide_z_dof]))
+
+    def tip_speed(self) -> float:
+        """Angular speed of the source about its hinge (rad/s)."""
+        return float(abs(self.data.qvel[self._tip_dof]))
 
     def tip_angle(self) -> float:
         """Rotation of the source about +y (rad); positive tips the mouth towards +x."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from tddp_pouring import scene, stages
 from tddp_pouring.physics import CLASS_NAMES
-from tddp_pouring.state_machine import EpisodeResult, PouringEpisode
+from tddp_pouring.state_machine import PouringEpisode, PourResult
 
 COLOURS = {1: "tab:blue", 2: "tab:green", 3: "tab:orange", 4: "tab:red", 5: "tab:purple"}
 #: What each class means, for the legend.
@@ -35,7 +35,7 @@ def _box(ax, x, y, width, depth, **style):
     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], **style)
 
 
-def receiver_positions(result: EpisodeResult) -> dict[str, tuple[float, float]]:
+def receiver_positions(result: PourResult) -> dict[str, tuple[float, float]]:
     """The receiver base's (x, y) at the start, when the pour began (x2) and at the end.
 
     The end is read from the episode's last recorded ``qpos`` when it has one (the
@@ -61,7 +61,7 @@ def _receiver_qpos() -> int:
 _RECEIVER_QPOS: int | None = None
 
 
-def paths_figure(result: EpisodeResult, receiver: str = "default", material: str = "bouncy"):
+def paths_figure(result: PourResult, receiver: str = "default", material: str = "bouncy"):
     """The top and side views of the sphere paths, as a matplotlib Figure."""
     import matplotlib
 
@@ -161,7 +161,7 @@ def _limit(top, side, result, where, size) -> None:
 
 
 def plot_paths(
-    result: EpisodeResult, path: Path, receiver: str = "default", material: str = "bouncy"
+    result: PourResult, path: Path, receiver: str = "default", material: str = "bouncy"
 ) -> None:
     """Write `paths_figure` to ``path`` (PNG)."""
     import matplotlib.pyplot as plt
@@ -172,7 +172,7 @@ def plot_paths(
 
 
 def write_frames(
-    result: EpisodeResult,
+    result: PourResult,
     out: Path,
     every: int,
     size=(480, 640),

@@ -9,7 +9,8 @@
   <!-- Elliptic friction cones: with the pyramidal default, a box on the floor at friction
        0.001 jitters and hops (measured: the resting receiver rose 5 cm within 1 s). -->
   <option timestep="{timestep}" gravity="0 0 -1" integrator="implicitfast" cone="elliptic"
-          iterations="50" tolerance="1e-6"{solver}/>
+          iterations="50" tolerance="1e-6"{solver}>{flags}
+  </option>
   <visual>
     <global offwidth="640" offheight="480"/>
     <quality shadowsize="1024"/>

@@ -27,7 +27,7 @@ import tddp_pouring
 from tddp_pouring import scene
 from tddp_pouring.environment import PouringEnvironment
 from tddp_pouring.pictures import paths_figure, plot_paths, receiver_positions, write_frames
-from tddp_pouring.state_machine import PouringEpisode, run_episode
+from tddp_pouring.state_machine import PouringEpisode, simulate_pour
 
 #: The environment options that decide what a seed and actions do.
 SCENE_KEYS = ("material", "receiver", "source", "receiver_x_range", "receiver_y_range")
@@ -219,7 +219,7 @@ def render(
         )
         print(f"scene: {note}")
     out.mkdir(parents=True, exist_ok=True)
-    result = run_episode(seed, h_g, pour_x, pour_z, episode=PouringEpisode(**options))
+    result = simulate_pour(seed, h_g, pour_x, pour_z, episode=PouringEpisode(**options))
     kind = {"receiver": options["receiver"], "material": options["material"]}
     if frames_only:
         n = write_frames(result, out, every, **kind)

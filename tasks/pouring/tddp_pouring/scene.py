@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-TIMESTEP = 0.005  # s; sqrt(k) * dt = 0.5 keeps the restitution of the direct solref exact
+TIMESTEP = 0.005  # s, scene v1; sqrt(k) * dt = 0.5 keeps the direct solref's restitution exact
 CONTROL_TIMESTEP = 0.025  # s; one state-machine tick, as in the ODE simulator
 WALL = 0.02  # m, wall thickness of both containers
 BALL_RADIUS = 0.025
@@ -55,6 +55,48 @@ BALL_FRICTION = {"rough": ROUGH_FRICTION}
 # from the same mid-pour states; the README's "Speed of the rough variant"), with at most a
 # few steps in a thousand at the iteration cap.
 SOLVER = {"rough": "CG"}
+
+
+@dataclass(frozen=True)
+class SceneVersion:
+    """How a scene version simulates the same geometry, materials and state machine.
+
+    ``v1`` is the scene as it was up to the revision named in the README (every committed
+    result before it was simulated on it); ``v2`` is the faster one, equivalent on the
+    distribution of outcomes (bench/pouring_equivalence.py):
+
+    * ``substeps`` physics steps per 0.025 s tick. The balls' direct solref is scaled so
+      that sqrt(k) dt and the damping ratio stay those of v1 (k by (substeps / 5)^2, b by
+      substeps / 5): the same restitution, a contact that lasts the same number of steps
+      (softer contacts over longer steps: at v2's 3 substeps k = 3600, so a ball meeting a
+      wall at 1.3 m/s, a fall of 0.85 m in this g = 1 world, sinks 22 mm into it, against
+      13 mm in v1, and one tunnels through a 2 cm wall above 2.1 m/s, against 3.5 m/s);
+    * ``solver``: MuJoCo's constraint solver for every material (None: ``SOLVER``);
+    * ``midphase``: MuJoCo's per-body bounding-volume pruning of geom pairs; off in v2,
+      where it cost more than it pruned (the same contacts either way);
+    * ``settled_start``: start every episode from the settled pile of a reference episode
+      (the first ``settle_start`` seconds do not depend on the receiver, which is placed
+      from the seed as before) instead of simulating that second each time;
+    * ``early_end``: end the final settling once nothing can change the outcome
+      (`tddp_pouring.flow_control.FlowControl.at_rest`).
+    """
+
+    substeps: int = 5
+    solver: str | None = None
+    midphase: bool = True
+    settled_start: bool = False
+    early_end: bool = False
+
+    @property
+    def timestep(self) -> float:
+        return CONTROL_TIMESTEP / self.substeps
+
+
+SCENES = {
+    "v1": SceneVersion(),
+    "v2": SceneVersion(substeps=3, solver="CG", midphase=False, settled_start=True, early_end=True),
+}
+DEFAULT_SCENE = "v1"  # of the Python API; the task files choose theirs (scene: v2)
 
 
 @dataclass(frozen=True)
@@ -118,9 +160,18 @@ def _ball_contact(material: str) -> str:
     return f'condim="3" friction="{_vec(BALL_FRICTION[material], 0.005, 0.0001)}"'
 
 
-def _solver(material: str) -> str:
+def _solver(material: str, version: SceneVersion = SCENES["v1"]) -> str:
     """The ``<option>`` attribute choosing the material's solver ("" keeps Newton)."""
-    return f' solver="{SOLVER[material]}"' if material in SOLVER else ""
+    solver = version.solver or SOLVER.get(material)
+    return f' solver="{solver}"' if solver else ""
+
+
+def ball_solref(material: str, version: SceneVersion = SCENES["v1"]) -> tuple[float, float]:
+    """The balls' direct solref (-k, -b) at the version's timestep: sqrt(k) dt and the
+    damping ratio b / (2 sqrt(k)) kept at v1's, so the restitution is the same."""
+    k, b = MATERIALS[material]
+    scale = version.substeps / SCENES["v1"].substeps  # = v1's timestep / this one's
+    return (k * scale**2, b * scale)
 
 
 def _vec(*values: float) -> str:
@@ -173,8 +224,14 @@ def ball_start_positions() -> np.ndarray:
     return grid[:N_BALLS]
 
 
-def scene_xml(material: str = "bouncy", receiver: str = "default", source: str = "default") -> str:
-    """The MJCF of the scene for one material, receiver size and source shape."""
+def scene_xml(
+    material: str = "bouncy",
+    receiver: str = "default",
+    source: str = "default",
+    scene: str = DEFAULT_SCENE,
+) -> str:
+    """The MJCF of the scene for one material, receiver size, source shape and version."""
+    version = SCENES[scene]
     rcv = RECEIVERS[receiver]
     w, d, h, t = SOURCE_WIDTH, SOURCE_DEPTH, SOURCE_HEIGHT, WALL
     x_mid = -t - w / 2  # inner centre of the source, relative to the pouring point
@@ -182,11 +239,12 @@ def scene_xml(material: str = "bouncy", receiver: str = "default", source: str =
     rcv_com_z = rh / 2
     inertia = [rcv.mass * (b**2 + c**2) / 12 for b, c in ((rd, rh), (rw, rh), (rw, rd))]
     fields = dict(
-        timestep=TIMESTEP,
-        solver=_solver(material),
+        timestep=version.timestep,
+        solver=_solver(material, version),
+        flags="" if version.midphase else '\n    <flag midphase="disable"/>',
         ball_radius=BALL_RADIUS,
         ball_mass=BALL_MASS,
-        ball_solref=_vec(*MATERIALS[material]),
+        ball_solref=_vec(*ball_solref(material, version)),
         ball_contact=_ball_contact(material),
         gripper_gap=GRIPPER_GAP,
         friction=FRICTION,

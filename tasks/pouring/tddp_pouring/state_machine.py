@@ -4,7 +4,8 @@ the pictures command.
 
 Phases, one control tick = 0.025 s in the g = 1 m/s^2 world, rates as in the ODE client:
 
-1. ``reset``: the balls settle in the upright source; observe x0.
+1. ``reset``: the balls settle in the upright source (scene v2: the settled pile of a
+   reference episode, `PouringEpisode.settled`); observe x0.
 2. ``grasp``: the gripper blocks move to the grasp height h_g; observe x1.
 3. ``approach``: interpolate the pouring point to the pre-pour point (a1 + 0.2 m up) while
    tipping to 45 deg; then ``shift`` down at 0.1 m/s, stopping when the source or gripper
@@ -71,7 +72,7 @@ class Skill:
 
 
 @dataclass
-class EpisodeResult:
+class PourResult:
     """Everything one episode observed. ``classes`` (T, N) and ``positions`` (T, N, 3) are
     per tick (empty unless recorded), as are ``times`` and ``qpos``; ``phases`` maps each
     phase name to its first tick index."""
@@ -91,7 +92,11 @@ class EpisodeResult:
     sim_time: float
     wall_time: float
     physics_time: float
+    ended_early: bool = False  # the final settling ended by `FlowControl.at_rest` (v2)
     class_names: dict[int, str] = field(default_factory=lambda: dict(CLASS_NAMES))
+
+
+SETTLE_RECEIVER = (0.7, 0.0)  # m, the receiver's base (x, y) in the reference settling
 
 
 def _smoothstep(s: float) -> float:
@@ -110,6 +115,7 @@ class PouringEpisode(FlowControl):
         skill: Skill = Skill(),
         record: bool = True,
         source: str = "default",
+        version: str = scene.DEFAULT_SCENE,
     ):
         if material not in scene.MATERIALS:
             raise ValueError(
@@ -123,7 +129,11 @@ class PouringEpisode(FlowControl):
             raise ValueError(
                 f"unknown source shape {source!r}; expected one of {', '.join(scene.SOURCES)}"
             )
-        self.physics = PouringPhysics.from_scene(material, receiver, source)
+        if version not in scene.SCENES:
+            raise ValueError(
+                f"unknown scene version {version!r}; expected one of {', '.join(scene.SCENES)}"
+            )
+        self.physics = PouringPhysics.from_scene(material, receiver, source, version)
         self.task = PouringTask(receiver_x_range, receiver_y_range, record=record)
         self.env = control.Environment(
             self.physics,
@@ -133,6 +143,7 @@ class PouringEpisode(FlowControl):
         )
         self.skill = skill
         self.stage = None  # the next expected call: None -> reset, "x0" -> grasp, "x1" -> pour
+        self._settled: dict[str, np.ndarray | float] | None = None
 
     # --- ticks ---------------------------------------------------------------------
     def _tick(self) -> None:
@@ -168,13 +179,54 @@ class PouringEpisode(FlowControl):
         self._observations: dict[str, np.ndarray] = {}
         self._targets = np.array([scene.PIVOT_START[0], scene.PIVOT_START[1], 0.0])
         self._mark("settle")
-        for _ in range(self._ticks(self.skill.settle_start)):
-            self._tick()
+        if self.physics.version.settled_start:
+            self._start_settled()
+        else:
+            for _ in range(self._ticks(self.skill.settle_start)):
+                self._tick()
         self._rcv0 = self.physics.receiver_position()
         x0 = self._finite("x0", self._rcv0[:2].copy())
         self._observations["x0"] = x0
         self.stage = "x0"
         return {"x0": x0}
+
+    def settled(self) -> dict[str, np.ndarray | float]:
+        """The world after ``settle_start`` seconds from the start, simulated once with the
+        receiver at ``SETTLE_RECEIVER`` (then cached): the pile in the upright source and
+        the receiver at rest. The first second does not depend on the receiver's place
+        (the source and its balls never reach it), so every episode can start here."""
+        if self._settled is None:
+            physics = self.physics
+            with physics.reset_context():
+                physics.set_grasp_height(scene.SOURCE_HEIGHT / 2)
+                physics.set_receiver(*SETTLE_RECEIVER)
+                physics.set_targets(scene.PIVOT_START[0], scene.PIVOT_START[1], 0.0)
+            substeps = physics.version.substeps
+            for _ in range(self._ticks(self.skill.settle_start)):
+                physics.step(substeps)
+            data = physics.data
+            self._settled = {
+                "qpos": data.qpos.copy(),
+                "qvel": data.qvel.copy(),
+                "act": data.act.copy(),
+                "qacc_warmstart": data.qacc_warmstart.copy(),
+                "time": float(data.time),
+            }
+        return self._settled
+
+    def _start_settled(self) -> None:
+        """Put the world in the settled state, the receiver where the seed placed it
+        (moved by as much as the reference receiver moved while settling)."""
+        physics = self.physics
+        drawn = physics.receiver_position()[:2]
+        state = self.settled()
+        physics.step_seconds = 0.0
+        data, q = physics.data, physics._rcv_qpos
+        for name in ("qpos", "qvel", "act", "qacc_warmstart"):
+            getattr(data, name)[:] = state[name]
+        data.qpos[q : q + 2] += drawn - np.asarray(SETTLE_RECEIVER)
+        data.time = state["time"]
+        physics.forward()
 
     def grasp(self, h_g: float) -> dict[str, np.ndarray]:
         """Grasp at ``h_g``; returns ``{"x1": (rcv_x, rcv_y, h_g achieved)}``."""
@@ -262,7 +314,7 @@ class PouringEpisode(FlowControl):
             raise ValueError(f"stage {stage!r} has not been observed in this episode")
         return self._observations[stage].copy()
 
-    def result(self) -> EpisodeResult:
+    def result(self) -> PourResult:
         """The finished episode's observations and diagnostics."""
         if self.stage != "done":
             raise ValueError("result() needs a finished episode (reset, grasp, pour)")
@@ -271,7 +323,7 @@ class PouringEpisode(FlowControl):
         ticks = len(task.history_time)  # 0 unless the episode was recorded
         classes = np.array(task.history_classes, np.int8).reshape(ticks, n)
         positions = np.array(task.history_positions, np.float32).reshape(ticks, n, 3)
-        return EpisodeResult(
+        return PourResult(
             seed=self.seed,
             actions=dict(self._actions),
             observations={k: v.copy() for k, v in self._observations.items()},
@@ -287,17 +339,18 @@ class PouringEpisode(FlowControl):
             sim_time=float(self.physics.data.time),
             wall_time=self._wall_time,
             physics_time=self.physics.step_seconds,
+            ended_early=self._settled_early,
         )
 
 
-def run_episode(
+def simulate_pour(
     seed: int,
     h_g: float,
     pour_x: float,
     pour_z: float,
     episode: PouringEpisode | None = None,
     **options,
-) -> EpisodeResult:
+) -> PourResult:
     """Run one episode with the given actions (no tddp needed); ``options`` go to
     ``PouringEpisode`` when ``episode`` is not given."""
     episode = episode or PouringEpisode(**options)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tddp_pouring import PouringEpisode, run_episode
+from tddp_pouring import PouringEpisode, simulate_pour
 
 # Actions (h_g, pour_x, pour_z) for the physics checks, at seed 0 (receiver base at x 0.72).
 OVER = (0.3, 0.55, 0.35)  # mouth over the receiver's near half, 0.13 m above its rim
@@ -19,14 +19,14 @@ def episode() -> PouringEpisode:
 
 @pytest.fixture(scope="session")
 def over(episode):
-    return run_episode(0, *OVER, episode=episode)
+    return simulate_pour(0, *OVER, episode=episode)
 
 
 @pytest.fixture(scope="session")
 def beside(episode):
-    return run_episode(0, *BESIDE, episode=episode)
+    return simulate_pour(0, *BESIDE, episode=episode)
 
 
 @pytest.fixture(scope="session")
 def push(episode):
-    return run_episode(0, *PUSH, episode=episode)
+    return simulate_pour(0, *PUSH, episode=episode)

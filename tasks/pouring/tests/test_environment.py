@@ -11,7 +11,7 @@ import pytest
 import tddp
 
 import tddp_pouring
-from tddp_pouring import ACTION_NAMES, STAGE_DIMS, run_episode, scene, stages
+from tddp_pouring import ACTION_NAMES, STAGE_DIMS, scene, simulate_pour, stages
 from tddp_pouring.suite import task_file
 
 from .conftest import OVER
@@ -27,7 +27,7 @@ def test_entry_point_names_the_package():
 
 
 def test_same_seed_gives_identical_observations(episode, over):
-    again = run_episode(0, *OVER, episode=episode)
+    again = simulate_pour(0, *OVER, episode=episode)
     for stage, state in over.observations.items():
         assert np.array_equal(state, again.observations[stage]), stage
     assert np.array_equal(over.positions, again.positions)
@@ -124,7 +124,7 @@ def test_config_is_validated():
 
 
 def test_result_without_recording_has_empty_histories():
-    result = run_episode(2, *OVER, record=False)
+    result = simulate_pour(2, *OVER, record=False)
     n = scene.N_BALLS
     assert result.classes.shape == (0, n) and result.positions.shape == (0, n, 3)
     assert result.qpos.shape[0] == 0 and len(result.times) == 0

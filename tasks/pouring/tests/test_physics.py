@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tddp_pouring import AMOUNT_PER_BALL, PouringEpisode, run_episode, scene
+from tddp_pouring import AMOUNT_PER_BALL, PouringEpisode, scene, simulate_pour
 from tddp_pouring.physics import SRC
 from tddp_pouring.task import PouringTask
 
@@ -25,7 +25,7 @@ def test_flow_control_stops_close_to_the_target(over):
 def test_pour_x_is_absolute_so_the_best_one_depends_on_the_receiver(episode, over):
     # the same world pour_x over a receiver 0.17 m further away (seed 4, base at 0.887 m)
     # misses it, although it fills seed 0's receiver
-    far = run_episode(4, *OVER, episode=episode)
+    far = simulate_pour(4, *OVER, episode=episode)
     assert far.observations["x1"][0] > over.observations["x1"][0] + 0.15
     assert far.counts["rcv"] <= 5 < far.counts["spill"], far.counts
 
@@ -193,3 +193,80 @@ def test_the_wall_check_detects_a_ball_shot_through_a_wall(episode):
         episode.env.step(np.array([scene.PIVOT_START[0], scene.PIVOT_START[1], 0.0]))
     episode.stage = None
     assert episode.task.tunnelled >= 1
+
+
+# --- scene versions (v1, the old scene; v2, the faster one) ------------------------------
+def test_scene_v2_keeps_the_restitution_at_its_longer_timestep():
+    """The balls' solref is scaled with the timestep: a drop test gives v1's restitution."""
+    for material in ("bouncy", "less_bouncy"):
+        drops = []
+        for name in ("v1", "v2"):
+            version = scene.SCENES[name]
+            k, b = scene.ball_solref(material, version)
+            assert np.sqrt(-k) * version.timestep == pytest.approx(0.5)
+            drops.append(_drop_restitution(k, b, version.timestep))
+        assert drops[1] == pytest.approx(drops[0], abs=0.02), (material, drops)
+
+
+def _drop_restitution(k: float, b: float, dt: float) -> float:
+    import mujoco
+
+    xml = f"""<mujoco><option timestep="{dt}" gravity="0 0 -1" integrator="implicitfast"/>
+      <worldbody><geom type="plane" size="1 1 .1"/><body pos="0 0 0.5">
+      <joint type="slide" axis="0 0 1"/><geom type="sphere" size="0.025" mass="0.005"
+      condim="1" priority="1" solref="{k} {b}" solimp="0.9 0.95 0.001"/></body></worldbody>
+      </mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    touching, v_in = False, None
+    for _ in range(int(3 / dt)):
+        v = float(data.qvel[0])
+        mujoco.mj_step(model, data)
+        if data.ncon and not touching:
+            v_in = v
+        if touching and not data.ncon:
+            return -float(data.qvel[0]) / v_in
+        touching = data.ncon > 0
+    raise AssertionError("the ball did not bounce")
+
+
+def test_scene_v2_starts_from_the_settled_pile_with_the_seeds_receiver():
+    old, new = PouringEpisode(record=False), PouringEpisode(record=False, version="v2")
+    for seed in (0, 3):
+        x0_old, x0_new = old.reset(seed)["x0"], new.reset(seed)["x0"]
+        # the receiver where v1's settling leaves it, to well under a millimetre
+        assert np.allclose(x0_new, x0_old, atol=1e-4), (seed, x0_old, x0_new)
+        assert new.physics.data.time == pytest.approx(new.skill.settle_start)
+        # the pile at rest in the upright source, every ball classed src
+        assert np.all(new.task.classes == SRC)
+        inside = new.physics.inside_source(
+            new.physics.in_source_frame(new.physics.ball_positions())
+        )
+        assert inside.all()
+    with pytest.raises(ValueError, match="unknown scene version 'v3'"):
+        PouringEpisode(version="v3")
+
+
+def test_the_at_rest_rule_needs_every_ball_still_and_in_a_container_or_spilled():
+    from tddp_pouring.flow_control import REST_SPEED
+    from tddp_pouring.physics import BOUNCE, SPILL
+
+    episode = PouringEpisode(record=False, version="v2")
+    episode.reset(0)
+    physics = episode.physics
+    physics.data.qvel[:] = 0.0  # the settled pile, stopped
+    physics.forward()
+    assert episode.at_rest()
+    ball = physics._ball_dofs.start
+    physics.data.qvel[ball + 2] = 2 * REST_SPEED  # one ball moving
+    assert not episode.at_rest()
+    episode.task.classes[0] = SPILL  # ... but spilled: its motion changes no count
+    assert episode.at_rest()
+    episode.task.classes[1] = BOUNCE  # a ball outside both containers, not spilled
+    assert not episode.at_rest()
+    episode.task.classes[1] = SRC
+    physics.data.qvel[physics._rcv_dof] = 2 * REST_SPEED  # the receiver sliding
+    assert not episode.at_rest()
+    physics.data.qvel[physics._rcv_dof] = 0.0
+    physics.data.qvel[physics._tip_dof] = 2 * REST_SPEED  # the source turning
+    assert not episode.at_rest()

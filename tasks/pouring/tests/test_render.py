@@ -10,7 +10,7 @@ import pytest
 import tddp
 
 import tddp_pouring
-from tddp_pouring import PouringEpisode, run_episode
+from tddp_pouring import PouringEpisode, simulate_pour
 from tddp_pouring.pictures import paths_figure, plot_paths, receiver_positions
 from tddp_pouring.render import from_database, main
 from tddp_pouring.suite import pouring_suite
@@ -62,7 +62,7 @@ def test_one_sphere_flying_off_does_not_stretch_the_axes(over):
 
 def test_the_receiver_end_is_where_the_physics_left_it():
     episode = PouringEpisode()
-    result = run_episode(0, *OVER, episode=episode)
+    result = simulate_pour(0, *OVER, episode=episode)
     assert np.allclose(receiver_positions(result)["end"], episode.physics.receiver_position()[:2])
 
 
