@@ -16,6 +16,11 @@ newly observed.
   is observed), ``observed`` (MultiBinary, one flag per stage in graph order) and
   ``next_stage`` (Discrete: the index of the next stage in ``TaskEnv.action_stages``, or
   its length once the episode is over).
+* Dimension names and units: a ``Box`` carries neither, so
+  ``env.metadata["observation_dimensions"]`` (also ``info["dimensions"]`` from
+  ``reset``) gives, per stage, the ``names`` of its Box's entries and their ``units``
+  (the task file's ``stages.*.units``; ``""`` where it declares none);
+  ``metadata["action_dimensions"]`` does the same for the action Boxes.
 * Reward: the sum of the task's rewards R_n(x_n) over the stages observed by the step —
   the paper's rewards, so an episode's return is the total reward [`tddp.learn`][tddp.learn]
   records.
@@ -95,6 +100,20 @@ class TaskEnv(gymnasium.Env):
                 "next_stage": spaces.Discrete(len(self.action_stages) + 1),
             }
         )
+        #: Stage -> its observation Box's entries: ``names`` and ``units`` ("" where none).
+        self.observation_dimensions = {
+            name: _dimensions(graph.stages[name], graph.stages[name].context.state_names)
+            for name in self.stage_names
+        }
+        self.metadata = {
+            **type(self).metadata,
+            "observation_dimensions": self.observation_dimensions,
+            "action_dimensions": {
+                name: _dimensions(graph.stages[name], graph.stages[name].action_names)
+                for name in self.action_stages
+                if graph.stages[name].action_dim
+            },
+        }
         self._env = None
         self._cursor = EpisodeCursor(graph, None)
         self._over = True
@@ -123,7 +142,9 @@ class TaskEnv(gymnasium.Env):
             self._cursor.reset(env_seed)
         except EpisodeFailure as failure:
             raise TddpError(f"the environment failed at reset: {failure.reason}") from failure
-        return self._observation(), {"seed": env_seed, "stage_rewards": {}}
+        dimensions = {stage: dict(entry) for stage, entry in self.observation_dimensions.items()}
+        info = {"seed": env_seed, "stage_rewards": {}, "dimensions": dimensions}  # new each time
+        return self._observation(), info
 
     def step(self, action):
         if self._over:
@@ -210,3 +231,9 @@ class TaskEnv(gymnasium.Env):
             len(self.action_stages) if following is None else self.action_stages.index(following)
         )
         return out
+
+
+def _dimensions(info, names: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    """A stage's Box entries ``names`` and their ``units`` (the task's ``units:``, or "")."""
+    units = getattr(info.spec, "units", None) or {}
+    return {"names": tuple(names), "units": tuple(units.get(n, "") for n in names)}

@@ -280,3 +280,31 @@ def test_a_branch_that_did_not_happen_is_not_waited_for():
     obs, _, terminated, _, info = env.step([0.0, 0.0])
     assert terminated and "failure" not in info, info
     assert obs["observed"].tolist() == [1, 1, 1, 0]
+
+
+def test_observation_boxes_are_described_by_name_and_unit():
+    task = copy.deepcopy(TWO_ACTIONS)
+    task["stages"]["b"]["units"] = {"q": "m", "v": "m/s"}
+    env = TaskEnv(task)
+    dimensions = env.metadata["observation_dimensions"]
+    assert list(dimensions) == ["a", "b", "c"]
+    assert dimensions["b"] == {"names": ("q",), "units": ("m",)}
+    assert dimensions["c"] == {"names": ("r",), "units": ("",)}  # none declared
+    for stage, entry in dimensions.items():  # one name and one unit per entry of the Box
+        assert len(entry["names"]) == len(entry["units"]) == env.observation_space[stage].shape[0]
+    assert env.metadata["action_dimensions"]["b"] == {"names": ("v", "w"), "units": ("m/s", "")}
+    assert env.metadata["render_modes"] == [] and "observation_dimensions" not in TaskEnv.metadata
+    _, info = env.reset(seed=0)
+    assert info["dimensions"] == dimensions
+    check_env(env, skip_render_check=True)
+
+
+def test_the_pouring_boxes_carry_the_task_files_units():
+    pytest.importorskip("tddp_pouring")
+    from tddp_pouring.gymnasium_envs import make
+
+    env = make("st5")
+    x1 = env.metadata["observation_dimensions"]["x1"]
+    assert x1 == {"names": ("rcv_x", "rcv_y", "h_g"), "units": ("m", "m", "m")}
+    assert env.metadata["action_dimensions"]["x1"]["names"] == ("pour_x", "pour_z")
+    env.close()

@@ -7,7 +7,8 @@ imports the package for you). Each environment is ``tddp.gymnasium_env.TaskEnv``
 task of the bundled suite: one step per action stage (St5: ``x0`` grasp height, then
 ``x1`` pouring position), Dict observations of the stage states, the paper's rewards.
 St5Skills adds the skill selection at ``x2`` (a ``Discrete(2)`` step: 0 tip, 1 shake),
-then the chosen skill's parameters.
+then the chosen skill's parameters. ``env.metadata["observation_dimensions"]`` names each
+Box entry with the unit the task files declare (x1: ``rcv_x``, ``rcv_y``, ``h_g`` in m).
 """
 
 from __future__ import annotations
