@@ -140,10 +140,51 @@ def _resolved(experiment: Experiment) -> dict[str, Any]:
         "plots": spec.plots.model_dump(),
         "source": str(experiment.path),
         "conditions": [
-            {"name": c.name, "folder": c.folder, "task_file": c.task_file}
+            {
+                "name": c.name,
+                "folder": c.folder,
+                "task_file": c.task_file,
+                "description": describe_condition(experiment, c.name),
+            }
             for c in experiment.conditions
         ],
     }
+
+
+def describe_condition(experiment: Experiment, name: str) -> str:
+    """What a condition changes, for a figure's legend: its overrides as ``key = value``
+    (``the task as written`` without any) and the comment on its line of the experiment
+    file, e.g. ``planner.plugin = ilqr; beyond the paper: Gauss-Newton steps, no noise``."""
+    condition = experiment.spec.conditions.get(name)
+    changes = []
+    if condition is not None:
+        data = condition.model_dump(exclude_none=True)
+        if "task" in data:
+            changes.append(f"task {data.pop('task')}")
+        changes += [f"{key} = {value}" for key, value in _flat(data)]
+    parts = [", ".join(changes) or "the task as written"]
+    line = experiment.lines.line(("conditions", name))
+    text = experiment.text.splitlines()
+    if line is not None and 1 <= line <= len(text):
+        code, hash_mark, comment = text[line - 1].partition(" #")
+        if hash_mark and code.count('"') % 2 == 0 and code.count("'") % 2 == 0:
+            parts.append(comment.strip())
+    return "; ".join(p for p in parts if p)
+
+
+def _flat(data: Any, prefix: str = "") -> list[tuple[str, str]]:
+    """A nested mapping's leaves as ``(dotted.key, value as YAML writes it)``, in order."""
+    if isinstance(data, Mapping):
+        return [kv for k, v in data.items() for kv in _flat(v, f"{prefix}.{k}" if prefix else k)]
+    return [(prefix, _yaml_text(data))]
+
+
+def _yaml_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_yaml_text(v) for v in value) + "]"
+    return str(value)
 
 
 def schedule(

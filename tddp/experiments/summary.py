@@ -101,3 +101,15 @@ def best_reward(results: list[Mapping[str, Any]]) -> float | None:
     """The best possible total reward the conditions' tasks declare, when they all agree."""
     declared = {(r.get("configuration", {}).get("task") or {}).get("best_reward") for r in results}
     return declared.pop() if len(declared) == 1 else None
+
+
+def reachable_reward(results: list[Mapping[str, Any]]) -> float | None:
+    """The total reward reachable in practice that the conditions' tasks declare
+    (``reward_reference.reachable``), when they all agree; None where none declares it."""
+    declared = {
+        ((r.get("configuration", {}).get("task") or {}).get("reward_reference") or {}).get(
+            "reachable"
+        )
+        for r in results
+    }
+    return declared.pop() if len(declared) == 1 else None

@@ -155,8 +155,13 @@ def test_surface_panels_share_one_colour_scale_and_state_what_is_held(results):
         assert len({round(a.get_position().x0, 3) for a in panels}) == 2
     legend = figure.legends[0].get_texts()[0].get_text()
     assert "observed samples" in legend
-    text = figure.get_suptitle() + " ".join(a.get_title(loc="left") for a in panels)
-    assert "held at the samples' medians" in text or "nothing else held fixed" in text
+    # What is held has its own place: below the panels (or each panel), not in a title.
+    notes = figure.get_supxlabel() + " ".join(t.get_text() for a in panels for t in a.texts)
+    assert "held at the samples' medians" in notes or "nothing else held fixed" in notes
+    titles = figure.get_suptitle() + " ".join(
+        a.get_title(loc=where) for a in panels for where in ("left", "center", "right")
+    )
+    assert "held" not in titles
 
 
 def test_curves_mark_the_early_windows_and_can_draw_every_trial(results):
@@ -253,3 +258,111 @@ def test_cli_plot_refuses_malformed_trials(results, tmp_path):
     kind, directory = results
     outcome = CliRunner().invoke(app, ["plot", str(directory), "--trials", "0,x"])
     assert outcome.exit_code == 1 and "--trials must be all or numbers" in outcome.output
+
+
+def test_held_values_wrap_between_terms_never_inside_one():
+    from tddp.experiments.plots.surface import _held
+
+    fixed = {f"x1.dimension_{k}": -0.000642 * (k + 1) for k in range(9)}
+    units = {"x1.dimension_3": "m²"}
+    text = _held(fixed, units, 60)
+    lines = text.splitlines()
+    assert len(lines) > 2 and lines[0].startswith("held at the samples' medians: x1.")
+    lines[0] = lines[0].removeprefix("held at the samples' medians:")
+    terms = [t.strip() for line in lines for t in line.rstrip(",").split(",")]
+    expected = [f"{k} = {v:.3g}" + (f" {units[k]}" if k in units else "") for k, v in fixed.items()]
+    assert terms == expected  # every line ends between two terms
+    assert all(len(line) <= 60 for line in lines)
+
+
+@pytest.fixture(scope="module")
+def sum_and_ucb(tmp_path_factory):
+    """One trial of a Sum and a UCB condition of the analytic task, with a surface."""
+    directory = tmp_path_factory.mktemp("ucb")
+    path = directory / "ucb.yaml"
+    path.write_text(
+        f"name: sum-and-ucb\ntask: {TASK}\nkind: online\ntrials: 1\nseed: 7\n"
+        "online: {episodes: 6}\nconditions:\n  Sum/Random:\n"
+        "  UCB/Random: {evaluation: {kind: ucb, f_ucb: 1.0}}  # the upper confidence bound\n"
+        "plots:\n  surface: {stage: start, x: p, y: u, grid: 7}\n"
+    )
+    report = run_experiment(
+        load_experiment(path), directory / "out", {"plugin": "local", "workers": 0}, progress=False
+    )
+    assert not report.failed
+    return directory / "out"
+
+
+def test_a_ucb_panel_gets_its_own_labelled_colour_scale_with_round_ticks(sum_and_ucb):
+    figure = draw(sum_and_ucb)["surface"]
+    panels = {a.get_title(): a for a in figure.axes if a.get_label() != "<colorbar>"}
+    bars = [a for a in figure.axes if a.get_label() == "<colorbar>"]
+    assert len(bars) == 2  # one per quantity: Σ E[R] and the UCB
+    labels = sorted(bar.get_ylabel() for bar in bars)
+    assert "Σ E[R] (sum, Eq. 1)" in labels[0] + labels[1]
+    assert any("UCB, Eq. 2" in label and "f_UCB" not in label for label in labels)
+    assert all(label.startswith("J at start = ") and "total reward" in label for label in labels)
+    sums, ucb = panels["Sum/Random (trial 0)"], panels["UCB/Random (trial 0)"]
+    assert sums.collections[0].norm is not ucb.collections[0].norm  # separate scales
+    for bar in bars:
+        low, high = bar.get_ylim()
+        ticks = [t for t in bar.get_yticks() if low - 1e-12 <= t <= high + 1e-12]
+        assert len(ticks) >= 3
+        step = np.diff(ticks)
+        assert np.allclose(step, step[0])  # evenly spaced ...
+        mantissa = step[0] / 10 ** np.floor(np.log10(step[0]))
+        assert any(np.isclose(mantissa, m) for m in (1, 2, 2.5, 5))  # ... at round values
+        assert np.allclose(np.round(np.asarray(ticks) / step[0]), np.asarray(ticks) / step[0])
+
+
+def test_one_quantity_keeps_one_colour_bar_over_every_panel(results):
+    kind, directory = results
+    figure = draw(directory)["surface"]
+    bars = [a for a in figure.axes if a.get_label() == "<colorbar>"]
+    assert len(bars) == 1 and "one scale for all panels" in bars[0].get_ylabel()
+
+
+def test_curves_explain_each_condition_and_mark_the_declared_rewards(sum_and_ucb):
+    import json
+
+    from tddp.experiments.plots import curves_figure, load_results
+
+    experiment, runs = load_results(sum_and_ucb)
+    described = {c["name"]: c["description"] for c in experiment["conditions"]}
+    assert described == {
+        "Sum/Random": "the task as written",
+        "UCB/Random": "evaluation.kind = ucb, evaluation.f_ucb = 1.0; the upper confidence bound",
+    }
+    plain = curves_figure(experiment, runs)
+    legend = [t.get_text() for t in plain.legends[0].get_texts()]
+    assert any(t.startswith("UCB/Random (1 trials): evaluation.kind = ucb") for t in legend)
+    assert not any("reward" in t for t in legend)  # the task declares no reward levels
+    for run in runs:
+        task = run["configuration"]["task"]
+        task["best_reward"] = 0.55
+        task["reward_reference"] = {"reachable": 0.35}
+    marked = curves_figure(experiment, runs)
+    levels = {
+        line.get_label(): line.get_ydata()[0]
+        for line in marked.axes[0].get_lines()
+        if "reward" in line.get_label()
+    }
+    assert levels == {
+        "reachable reward 0.35 (the task's reward_reference)": 0.35,
+        "best possible reward 0.55 (the task's best_reward)": 0.55,
+    }
+    del runs[0]["configuration"]["task"]["reward_reference"]  # the tasks disagree: no line
+    lines = [line.get_label() for line in curves_figure(experiment, runs).axes[0].get_lines()]
+    assert not any("reachable" in label for label in lines)
+    assert json.loads((sum_and_ucb / "experiment.json").read_text())["conditions"][0]["description"]
+
+
+def test_the_pouring_conditions_are_described_from_the_experiment_file():
+    from tddp.experiments.run import describe_condition
+
+    fig8 = load_experiment(DATA.parents[2] / "tasks/pouring/experiments/fig8.yaml")
+    assert describe_condition(fig8, "Sum/Grad/NoNoise") == "planner.noise = false"
+    assert describe_condition(fig8, "Sum/iLQR") == (
+        "planner.plugin = ilqr; beyond the paper: Gauss-Newton steps, no noise"
+    )
+    assert describe_condition(fig8, "UCB/Grad") == "evaluation.kind = ucb, evaluation.f_ucb = 1.0"

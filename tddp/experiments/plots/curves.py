@@ -1,11 +1,21 @@
-"""Fig. 8 / 9: learning curves of an on-line experiment."""
+"""Fig. 8 / 9: learning curves of an on-line experiment.
+
+Below the axes, a legend names each condition with what it changes (the experiment
+file's overrides and the comment on its line, recorded in experiment.json as the
+condition's ``description``). Dashed lines mark the reward levels the task declares: the
+reward reachable in practice (``reward_reference.reachable``) and the best possible one
+(``best_reward``), where every condition's task agrees on them.
+"""
 
 from __future__ import annotations
+
+import textwrap
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from tddp.experiments.plots.results import conditions_of
+from tddp.experiments.summary import best_reward, reachable_reward
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -65,7 +75,8 @@ def curves_figure(
     if per_trial is None:
         per_trial = bool(experiment.get("plots", {}).get("per_trial", False))
     curves = learning_curves(experiment, results, window)
-    figure, axis = plt.subplots(figsize=(7.5, 4.8))
+    described = {c["name"]: c.get("description") or "" for c in experiment["conditions"]}
+    figure, axis = plt.subplots(figsize=(7.5, 4.8 + 0.25 * len(curves)), layout="constrained")
     for number, (condition, curve) in enumerate(curves.items()):
         style, marker = _STYLES[number % len(_STYLES)]
         every = max(len(curves), len(curve["episode"]) // 8)  # distinct marker offsets
@@ -76,7 +87,7 @@ def curves_figure(
             marker=marker,
             markevery=(number % every, every),
             markersize=4,
-            label=f"{condition} ({int(curve['trials'])} trials)",
+            label=_label(condition, int(curve["trials"]), described.get(condition, "")),
         )
         if per_trial:
             for run in curve["runs"]:
@@ -95,10 +106,27 @@ def curves_figure(
             color="0.85", alpha=0.5, lw=0,
             label=f"episodes 1-{window - 1}: averaged over fewer than {window}",
         )  # fmt: skip
+    _reward_levels(axis, results)
     axis.set_xlabel("episode")
     axis.set_ylabel(f"total reward (moving average over {window} episodes)")
     axis.set_title(f"{experiment['name']}: mean over trials ± one standard error")
     axis.grid(alpha=0.3)
-    axis.legend(fontsize="small")
-    figure.tight_layout()
+    figure.legend(loc="outside lower left", fontsize="small")
     return figure
+
+
+def _label(condition: str, trials: int, description: str) -> str:
+    """A condition's legend entry: its name, trials and what it changes, wrapped."""
+    text = f"{condition} ({trials} trials)" + (f": {description}" if description else "")
+    return "\n    ".join(textwrap.wrap(text, 95, break_on_hyphens=False))
+
+
+def _reward_levels(axis, results) -> None:
+    """Dashed lines at the reachable and the best possible reward, where declared."""
+    reachable, best = reachable_reward(results), best_reward(results)
+    if reachable is not None:
+        label = f"reachable reward {reachable:g} (the task's reward_reference)"
+        axis.axhline(reachable, color="0.25", linestyle="--", linewidth=1, label=label)
+    if best is not None and best != reachable:
+        label = f"best possible reward {best:g} (the task's best_reward)"
+        axis.axhline(best, color="0.55", linestyle=(0, (1, 2)), linewidth=1, label=label)
