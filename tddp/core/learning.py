@@ -80,6 +80,8 @@ def open_database(
     path = Path(database)
     if must_exist and not path.exists():
         raise TddpError(f"{path}: no such database")
+    if must_exist:  # a database only read from (plan --db, --warm-start) is never written
+        return Database(path, task_name=task.name, task_hash=task.hash, reuse=reuse, readonly=True)
     if not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
     return Database(path, task_name=task.name, task_hash=task.hash, reuse=reuse)

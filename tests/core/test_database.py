@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import signal
 import sqlite3
+import threading
 import time
 from pathlib import Path
 
@@ -611,3 +612,39 @@ def test_record_state_is_written_with_the_episode_and_latest_state_reads_the_las
         np.testing.assert_array_equal(
             db.latest_state("planner")["a|x0|states"], np.full((2, 2), 1.0)
         )
+
+
+def test_the_switch_to_wal_waits_for_a_writer_of_another_connection(tmp_path):
+    # The switch upgrades a read lock to a write lock, for which SQLite does not call its
+    # busy handler: before, it failed at once with "locked (waited 30 s)" while another
+    # connection (another process creating the schema or beginning an episode) wrote.
+    path = tmp_path / "journal.sqlite"
+    with Database(path, TASK, HASH) as db:
+        _episode(db, 0, 1.0)
+    with sqlite3.connect(path) as connection:
+        connection.execute("PRAGMA journal_mode = DELETE")
+    connection.close()
+    holding, release = threading.Event(), threading.Event()
+
+    def hold_the_write_lock():
+        holder = sqlite3.connect(path, isolation_level=None)
+        holder.execute("BEGIN IMMEDIATE")
+        holding.set()
+        release.wait(60)
+        time.sleep(0.3)  # the switch below is already waiting (or failed, before)
+        holder.execute("COMMIT")
+        holder.close()
+
+    thread = threading.Thread(target=hold_the_write_lock)
+    thread.start()
+    try:
+        assert holding.wait(60)
+        with Database(path, TASK, HASH, timeout=60) as db:  # reads: no lock needed
+            release.set()
+            _episode(db, 1, 2.0)  # its first write switches to WAL
+            assert db.connection.query("PRAGMA journal_mode") == [("wal",)]
+    finally:
+        release.set()
+        thread.join(60)
+    with Database(path, readonly=True) as db:
+        assert [row.index for row in db.episodes()] == [0, 1]

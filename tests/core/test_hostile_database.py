@@ -5,7 +5,11 @@ rollback-journal file leaves its bytes as they were."""
 
 from __future__ import annotations
 
+import os
 import sqlite3
+import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -254,3 +258,265 @@ def test_a_stage_name_that_is_not_text_is_refused_on_open_for_writing(learned, t
     assert path.read_bytes() == before
     with tddp.Database(path, readonly=True) as db:  # a reader still gets what is readable
         assert len(db.episodes()) == 4
+
+
+# -- data safety: the database, devices and the files beside it ----------------------------
+
+
+@pytest.fixture(autouse=True)
+def dev_null_stays_a_device():
+    """No test here may leave /dev/null broken, or a /dev/null-journal beside it."""
+    journal = Path("/dev/null-journal")
+    existed = journal.exists()  # another program may have left one
+    yield
+    if Path("/dev/null").exists():
+        assert stat.S_ISCHR(os.stat("/dev/null").st_mode), "/dev/null is not a device any more"
+        assert existed or not journal.exists()
+
+
+def special_file(directory: Path, kind: str) -> Path:
+    """A named pipe, or (as root) a device node like /dev/null, made inside ``directory``."""
+    path = directory / kind
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        if os.geteuid() != 0:
+            pytest.skip("making a device node needs root")
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))  # what /dev/null is
+    return path
+
+
+def is_special(path: Path) -> bool:
+    mode = os.lstat(path).st_mode
+    return stat.S_ISFIFO(mode) or stat.S_ISCHR(mode)
+
+
+def export(*args: str):
+    return CliRunner().invoke(app, ["export", *args])
+
+
+def journal_mode(path: Path, mode: str) -> Path:
+    with sqlite3.connect(path) as connection:
+        connection.execute(f"PRAGMA journal_mode = {mode}")
+    connection.close()
+    return path
+
+
+@pytest.mark.parametrize(
+    "target", ["same", "relative", "symlink", "hard link", "-wal", "-shm", "-journal"]
+)
+def test_an_export_never_writes_over_its_own_database(learned, tmp_path, monkeypatch, target):
+    path = journal_mode(copy(learned, tmp_path / "d.sqlite"), "DELETE")
+    monkeypatch.chdir(tmp_path)
+    output = {"same": str(path), "relative": "./d.sqlite"}.get(target, f"d.sqlite{target}")
+    if target == "symlink":
+        output = "link.json"
+        os.symlink(path, output)
+    elif target == "hard link":
+        output = "copy.sqlite"
+        os.link(path, output)
+    before = path.read_bytes()
+    result = export(str(path), "--json", output)
+    assert result.exit_code == 1, result.output
+    assert "which the export would replace" in result.output, result.output
+    assert path.read_bytes() == before
+    if target.startswith("-"):
+        assert not Path(f"d.sqlite{target}").exists()
+    with pytest.raises(tddp.DatabaseError, match="the database itself"):
+        with tddp.Database(path, readonly=True) as db:
+            db.export_json(tmp_path / "." / "d.sqlite")
+
+
+def test_a_csv_export_never_writes_over_a_database_named_like_its_files(learned, tmp_path):
+    path = journal_mode(copy(learned, tmp_path / "episodes.csv"), "DELETE")
+    before = path.read_bytes()
+    result = export(str(path), "--csv", str(tmp_path))
+    assert result.exit_code == 1 and "the database itself" in result.output, result.output
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episodes.csv"]
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_an_export_never_replaces_a_special_file(learned, tmp_path, kind):
+    special = special_file(tmp_path, kind)
+    result = export(str(learned), "--json", str(special))
+    assert result.exit_code == 1 and "not a regular file" in result.output, result.output
+    assert is_special(special)
+    csv_folder = tmp_path / "csv"
+    csv_folder.mkdir()
+    os.mkfifo(csv_folder / "plans.csv")
+    result = export(str(learned), "--csv", str(csv_folder))
+    assert result.exit_code == 1 and "not a regular file" in result.output, result.output
+    assert is_special(csv_folder / "plans.csv")
+    assert sorted(p.name for p in csv_folder.iterdir()) == ["plans.csv"]  # nothing written
+
+
+def test_an_export_to_dev_null_does_not_rename_anything_over_it(learned, monkeypatch):
+    # os.replace is stubbed, so the old behaviour (a regular file renamed over /dev/null)
+    # shows as a call instead of breaking the machine.
+    replaced = []
+    monkeypatch.setattr(os, "replace", lambda source, target: replaced.append(str(target)))
+    result = export(str(learned), "--json", "/dev/null")
+    assert replaced == []
+    assert result.exit_code == 1 and "/dev/null" in result.output, result.output
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_atomic_writes_refuse_a_special_file(tmp_path, kind):
+    from tddp.core.files import atomic_open
+
+    special = special_file(tmp_path, kind)
+    with pytest.raises(tddp.TddpError, match="not a regular file"):
+        with atomic_open(special) as handle:
+            handle.write("x")
+    assert is_special(special)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [kind]
+
+
+@pytest.mark.parametrize("readonly", [False, True])
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_a_database_on_a_special_file_is_refused_before_sqlite_opens_it(tmp_path, kind, readonly):
+    special = special_file(tmp_path, kind)
+    with pytest.raises(tddp.DatabaseError, match="not a regular file"):
+        tddp.Database(special, task_name="x", readonly=readonly)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [kind]  # no -journal beside it
+    assert is_special(special)
+
+
+def test_a_database_truncated_by_one_byte_is_refused_before_learn_writes(
+    learned, gd_task, tmp_path
+):
+    path = journal_mode(copy(learned, tmp_path / "cut.sqlite"), "DELETE")
+    with open(path, "r+b") as file:
+        file.truncate(path.stat().st_size - 1)
+    before = path.read_bytes()
+    with pytest.raises(tddp.DatabaseError, match="not a whole number of its 4096-byte pages"):
+        tddp.learn(tddp.load_task(gd_task), 6, path, progress=False)
+    assert path.read_bytes() == before
+    with tddp.Database(path, readonly=True) as db:  # a reader still gets what is readable
+        assert len(db.episodes()) == 4
+
+
+def test_a_changed_byte_that_only_integrity_check_sees_is_refused(learned, gd_task, tmp_path):
+    """A byte of an index changed: quick_check passes, integrity_check does not."""
+    path = journal_mode(copy(learned, tmp_path / "index.sqlite"), "DELETE")
+    with sqlite3.connect(path) as connection:
+        (root,) = connection.execute(
+            "SELECT rootpage FROM sqlite_master WHERE name = 'episodes_by_reward'"
+        ).fetchone()
+    connection.close()
+    original = path.read_bytes()
+    for offset in range(root * 4096 - 1, root * 4096 - 200, -1):  # the page's last cells
+        data = bytearray(original)
+        data[offset] ^= 0x01
+        path.write_bytes(bytes(data))
+        with sqlite3.connect(path) as connection:
+            quick = connection.execute("PRAGMA quick_check").fetchall()
+            full = connection.execute("PRAGMA integrity_check").fetchall()
+        connection.close()
+        if quick == [("ok",)] and full != [("ok",)]:
+            break
+    else:
+        pytest.fail("no byte of the index that integrity_check alone notices")
+    before = path.read_bytes()
+    with pytest.raises(tddp.DatabaseError, match="integrity_check"):
+        tddp.learn(tddp.load_task(gd_task), 6, path, progress=False)
+    assert path.read_bytes() == before
+
+
+def hot_journal(path: Path) -> None:
+    """Leave ``path`` with the journal of a write that a killed process did not finish."""
+    child = os.fork()
+    if child == 0:  # pragma: no cover - the child exits without cleaning up
+        connection = sqlite3.connect(path, isolation_level=None)
+        connection.execute("PRAGMA cache_size = 1")
+        connection.execute("BEGIN")
+        for _ in range(200):
+            connection.execute(
+                "INSERT INTO meta (key, value) VALUES (randomblob(8), ?)", ("x" * 500,)
+            )
+        os._exit(0)
+    os.waitpid(child, 0)
+    assert Path(f"{path}-journal").stat().st_size > 0
+
+
+READS = ["plan --db", "learn --warm-start"]
+CASES = ["empty file", "null task_hash", "stray journal", "stray wal", "hot journal"]
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("reader", READS)
+def test_a_command_that_reads_a_database_never_writes_it(learned, gd_task, tmp_path, reader, case):
+    folder = tmp_path / "read"
+    folder.mkdir()
+    path = folder / "r.sqlite"
+    if case == "empty file":
+        path.touch()
+    else:
+        copy(learned, path)
+        journal_mode(path, "WAL" if case == "stray wal" else "DELETE")
+    if case == "null task_hash":
+        with sqlite3.connect(path) as connection:
+            connection.execute("UPDATE meta SET value = NULL WHERE key = 'task_hash'")
+        connection.close()
+    elif case == "stray journal":
+        Path(f"{path}-journal").write_bytes(b"")  # not hot: a writer would delete it
+    elif case == "stray wal":
+        Path(f"{path}-wal").write_bytes(b"")  # a writer would delete it when it closes
+    elif case == "hot journal":
+        hot_journal(path)
+    files = {p.name: p.read_bytes() for p in folder.iterdir()}
+    args = {
+        "plan --db": ["plan", str(gd_task), "-s", "start", "--state", "[0.1]", "--db", str(path)],
+        "learn --warm-start": ["learn", str(gd_task), "-n", "1", "-q", "--db",
+                               str(tmp_path / "run.sqlite"), "--warm-start", str(path)],
+    }[reader]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    after = {p.name: p.read_bytes() for p in folder.iterdir()}
+    after.pop("r.sqlite-shm", None)  # SQLite's shared-memory index of a WAL file: no data
+    assert after == files, (case, result.output)
+    assert isinstance(result.exception, SystemExit | None), result.output
+    if case in ("empty file", "hot journal"):
+        assert result.exit_code == 1, result.output
+        assert ("not a tddp database" if case == "empty file" else "hot journal") in (result.output)
+    else:
+        assert result.exit_code == 0, result.output
+
+
+def test_every_reader_refuses_a_meta_value_that_is_not_text(learned, gd_task, tmp_path):
+    path = copy(learned, tmp_path / "meta.sqlite")
+    with sqlite3.connect(path) as connection:
+        connection.execute("UPDATE meta SET value = x'00ff' WHERE key = 'task_name'")
+    connection.close()
+    runner = CliRunner()
+    for args in (
+        ["export", str(path), "--json", str(tmp_path / "e.json")],
+        ["plan", str(gd_task), "-s", "start", "--state", "[0.1]", "--db", str(path)],
+        ["learn", str(gd_task), "-n", "5", "-q", "--db", str(path)],
+    ):
+        result = runner.invoke(app, args)
+        assert isinstance(result.exception, SystemExit | None), (args, result.exception)
+        assert result.exit_code == 1, (args, result.output)
+        assert "table 'meta', key 'task_name'" in result.output, (args, result.output)
+        assert "damaged" in result.output, (args, result.output)
+
+
+@pytest.mark.parametrize("stdout", ["a file", "a pipe"])
+def test_learn_refuses_its_own_standard_output_as_the_database(gd_task, tmp_path, stdout):
+    # Redirected to a file, /dev/stdout is a regular file, which the run wrote its
+    # database into, the summary line then overwrote, and the final table's re-read
+    # failed with a traceback.
+    command = [sys.executable, "-m", "tddp.cli", "learn", str(gd_task), "-n", "1", "-q"]
+    output = tmp_path / "out.txt"
+    with open(output, "wb") as handle:
+        result = subprocess.run(
+            [*command, "--db", "/dev/stdout"],
+            stdout=handle if stdout == "a file" else subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            timeout=300,
+        )
+    errors = result.stderr.decode()
+    assert result.returncode == 1, errors
+    assert "Traceback" not in errors and len(errors.strip().splitlines()) == 1, errors
+    assert "/dev/stdout" in errors
+    assert not output.read_bytes().startswith(b"SQLite format 3")
