@@ -9,6 +9,7 @@ with the first configuration's. It also gives each run's wall time (the mode's c
 
     python bench/reproducible.py                                   # pouring St5, 12 episodes
     python bench/reproducible.py --task examples/tutorial-1/slide.yaml -n 20
+    python bench/reproducible.py --cost 3 -n 6       # the mode's cost: on/off alternated
 
 The first run of a numba target compiles the LWR kernels (10-30 s, once per target); run
 it twice to time warm runs. tests/cli/test_reproducible.py checks a short case.
@@ -78,6 +79,36 @@ def run(task: str, episodes: int, machine: dict, mode: bool, folder: Path) -> tu
     return rewards(db), seconds
 
 
+def episode_seconds(db: Path) -> list[float]:
+    """Every episode's wall seconds (ended - started), from the database."""
+    import sqlite3
+
+    with sqlite3.connect(db) as connection:
+        rows = connection.execute("SELECT ended - started FROM episodes ORDER BY episode_index")
+        return [row[0] for row in rows]
+
+
+def cost(task: str, episodes: int, repeats: int, folder: Path) -> None:
+    """Episode time on this machine with the mode off and on, runs alternated."""
+    times: dict[str, list[float]] = {"off": [], "on": []}
+    for _ in range(repeats):
+        for mode in (False, True):
+            before = set(folder.glob("*.sqlite"))
+            run(task, episodes, {}, mode, folder)
+            (db,) = set(folder.glob("*.sqlite")) - before
+            times["on" if mode else "off"] += episode_seconds(db)
+    rows = [
+        [mode, len(values), sum(values) / len(values), sorted(values)[len(values) // 2]]
+        for mode, values in times.items()
+    ]
+    report(
+        "reproducible-cost",
+        ["mode", "episodes", "mean s", "median s"],
+        rows,
+        {"task": task, "episodes": episodes, "repeats": repeats, "seconds": times},
+    )
+
+
 def rewards(db: Path) -> list:
     """Every episode's total reward, in order (None for a failed one)."""
     import sqlite3
@@ -92,7 +123,12 @@ def main() -> None:
     parser.add_argument("--task", default=str(ROOT / "tasks" / "pouring" / "st5.yaml"))
     parser.add_argument("-n", "--episodes", type=int, default=12)
     parser.add_argument("--machines", nargs="*", default=list(MACHINES))
+    parser.add_argument("--cost", type=int, metavar="REPEATS", help="time the mode instead")
     args = parser.parse_args()
+    if args.cost:
+        with tempfile.TemporaryDirectory() as folder:
+            cost(args.task, args.episodes, args.cost, Path(folder))
+        return
     rows, runs = [], {}
     with tempfile.TemporaryDirectory() as folder:
         for mode in (False, True):

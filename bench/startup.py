@@ -2,9 +2,12 @@
 
     python bench/startup.py            # 7 runs of each
     python bench/startup.py --runs 3
+    git archive e31c5de tddp | tar -x -C /tmp/old && python bench/startup.py --cwd /tmp/old \
+        --name startup-e31c5de     # the same at an older revision
 
-Prints a table (minimum and median wall time of fresh processes; the minimum is the figure
-least disturbed by other load on a shared machine), the ten slowest top-level imports of
+Prints a table (minimum and median wall time of fresh processes, the minimum being the
+figure least disturbed by other load on a shared machine, and the minimum CPU time, which
+load changes much less), the ten slowest top-level imports of
 ``import tddp`` by ``python -X importtime`` (cumulative microseconds), and writes
 bench/results/startup.json. The targets of docs/performance.md: ``import tddp`` <= 0.4 s,
 ``tddp validate`` of a three-stage file <= 0.8 s.
@@ -13,6 +16,8 @@ bench/results/startup.json. The targets of docs/performance.md: ``import tddp`` 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -39,24 +44,30 @@ COMMANDS = {
 TARGETS = {"import tddp": 0.4, "tddp validate toy-chain": 0.8}
 
 
-def wall(command: list[str], runs: int) -> list[float]:
-    """Seconds of ``runs`` fresh processes of ``command``."""
-    times = []
+def wall(command: list[str], runs: int, cwd: Path = ROOT) -> tuple[list[float], list[float]]:
+    """Wall and CPU (user + system) seconds of ``runs`` fresh processes of ``command``.
+
+    On a loaded machine the wall time grows with the load, the CPU time much less.
+    """
+    times, cpu = [], []
     for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
-        subprocess.run(command, check=True, capture_output=True, cwd=ROOT)
+        subprocess.run(command, check=True, capture_output=True, cwd=cwd)
         times.append(time.perf_counter() - start)
-    return times
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return times, cpu
 
 
-def import_times(statement: str) -> list[tuple[str, int, int]]:
+def import_times(statement: str, cwd: Path = ROOT) -> list[tuple[str, int, int]]:
     """(module, self µs, cumulative µs) of every import ``statement`` makes, by -X importtime."""
     done = subprocess.run(
         [sys.executable, "-X", "importtime", "-c", statement],
         check=True,
         capture_output=True,
         text=True,
-        cwd=ROOT,
+        cwd=cwd,
     )
     rows = []
     for line in done.stderr.splitlines():
@@ -70,21 +81,30 @@ def import_times(statement: str) -> list[tuple[str, int, int]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument(
+        "--cwd",
+        type=Path,
+        default=ROOT,
+        help="run from this folder: another checkout's tddp (e.g. an older revision "
+        "unpacked with git archive) is then imported instead (default: this one)",
+    )
+    parser.add_argument("--name", default="startup", help="bench/results/NAME.json")
     args = parser.parse_args()
     rows = []
     for name, command in COMMANDS.items():
-        times = wall(command, args.runs)
+        times, cpu = wall(command, args.runs, args.cwd)
         target = TARGETS.get(name)
         rows.append(
             [
                 name,
                 round(min(times), 3),
                 round(statistics.median(times), 3),
+                round(min(cpu), 3),
                 target,
                 None if target is None else ("yes" if min(times) <= target else "no"),
             ]
         )
-    imports = import_times("import tddp")
+    imports = import_times("import tddp", args.cwd)
     top = [(n.strip(), own, total) for n, own, total in imports if not n.startswith("  ")]
     top.sort(key=lambda row: -row[2])
     heavy = {"cma", "scipy", "scipy.stats", "numba", "matplotlib", "jax", "mujoco"}
@@ -94,11 +114,13 @@ def main() -> None:
         print(f"  {total / 1e3:8.1f} ms  {name}")
     print(f"heavy libraries imported by `import tddp`: {', '.join(loaded) or 'none'}\n")
     report(
-        "startup",
-        ["command", "min s", "median s", "target s", "met"],
+        args.name,
+        ["command", "min s", "median s", "min CPU s", "target s", "met (wall)"],
         rows,
         {
             "runs": args.runs,
+            "cwd": str(args.cwd),
+            "load_average": os.getloadavg(),
             "import_tddp_top": [
                 {"module": n, "cumulative_us": t, "self_us": s} for n, s, t in top[:20]
             ],

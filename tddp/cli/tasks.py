@@ -233,24 +233,23 @@ def verdict(rewards: list[float], spec) -> list[str]:
     low, high = wilson(failed, len(last))
     lines = [
         f"last {len(last)} episodes ({first}-{len(rewards)}): mean reward "
-        f"{RewardSummary.of(last).mean:+.4g}; {failed} of {len(last)} failed (reward < 0; "
-        f"95 % Wilson {low:.0%}-{high:.0%})"
+        f"{RewardSummary.of(last).mean:+.4g}, {failed} of {len(last)} failed (reward < 0; "
+        f"95 % Wilson interval {low * 100:.0f}-{high * 100:.0f} %)"
     ]
     reference = spec.reward_reference
     against = []
     if spec.best_reward is not None:
-        against.append(f"best possible {spec.best_reward:.4g}")
+        against.append(f"best possible: {spec.best_reward:.4g}")
     if reference is not None and reference.reachable is not None:
         note = f" ({reference.reachable_note})" if reference.reachable_note else ""
-        against.append(f"about {reference.reachable:.4g} reachable{note}")
+        against.append(f"reachable: about {reference.reachable:.4g}{note}")
     if reference is not None and reference.learned is not None:
-        failures = (
-            f", {reference.learned_failures:.0%} failed"
-            if reference.learned_failures is not None
-            else ""
-        )
+        failures = reference.learned_failures
+        failed_part = f", {failures * 100:.0f} % failed" if failures is not None else ""
         note = f" ({reference.learned_note})" if reference.learned_note else ""
-        against.append(f"a learned run: {reference.learned:+.4g} over its last 10{failures}{note}")
+        against.append(
+            f"a learned run: {reference.learned:+.4g} over its last 10 episodes{failed_part}{note}"
+        )
     if against:
-        lines.append("compare with: " + "; ".join(against))
+        lines += ["compare with:", *(f"  {line}" for line in against)]
     return lines

@@ -33,21 +33,21 @@ def test_the_verdict_judges_the_last_ten_and_names_what_the_task_declares():
         "learned_note": "docs/results.md",
     }
     lines = verdict(rewards, spec_with(best_reward=0.55, reward_reference=reference))
-    assert lines[0] == (
-        "last 10 episodes (6-15): mean reward +0.035; 3 of 10 failed (reward < 0; "
-        "95 % Wilson 11%-60%)"
-    )
-    assert lines[1] == (
-        "compare with: best possible 0.55; about 0.35 reachable (flow control stops at 0.3); "
-        "a learned run: +0.063 over its last 10, 49% failed (docs/results.md)"
-    )
+    assert lines == [
+        "last 10 episodes (6-15): mean reward +0.035, 3 of 10 failed (reward < 0; "
+        "95 % Wilson interval 11-60 %)",
+        "compare with:",
+        "  best possible: 0.55",
+        "  reachable: about 0.35 (flow control stops at 0.3)",
+        "  a learned run: +0.063 over its last 10 episodes, 49 % failed (docs/results.md)",
+    ]
 
 
 def test_a_task_that_declares_nothing_gets_no_comparison_line():
     lines = verdict([0.1, -0.1, 0.2], spec_with())
     assert lines == [
-        "last 3 episodes (1-3): mean reward +0.06667; 1 of 3 failed (reward < 0; "
-        "95 % Wilson 6%-79%)"
+        "last 3 episodes (1-3): mean reward +0.06667, 1 of 3 failed (reward < 0; "
+        "95 % Wilson interval 6-79 %)"
     ]
 
 
