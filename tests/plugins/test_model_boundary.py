@@ -97,3 +97,42 @@ def test_checked_prediction_passes_a_right_return_unchanged():
     mean, cov, jac = np.ones((4, 2)), np.ones((4, 2, 2)), np.ones((4, 2, 3))
     out = checked_prediction((mean, cov, jac), 4, 3, 2)
     assert all(a is b for a, b in zip(out, (mean, cov, jac), strict=True))
+
+
+def test_in_a_learning_run_the_failed_episode_names_the_model(tmp_path):
+    spec = {
+        "name": "flat-run",
+        "stages": {
+            "start": {"state": {"p": [-1, 1]}, "action": {"u": [-1, 1]}},
+            "end": {
+                "state": {"p": [-2, 2]},
+                "reward": {"plugin": "quadratic", "target": {"p": 0.0}, "weight": {"p": 1.0}},
+            },
+        },
+        "processes": [
+            {
+                "from": ["start"],
+                "to": "end",
+                "model": {"plugin": "test-flat-mean", "A": [[1.0]], "B": [[1.0]]},
+            }
+        ],
+        "planner": {"plugin": "gd", "init_samples": 8, "max_iterations": 2},
+        "environment": {
+            "plugin": "simulated",
+            "truth": {"end": {"plugin": "linear", "A": [[1.0]], "B": [[1.0]]}},
+        },
+    }
+    result = tddp.learn(
+        tddp.load_task(spec), episodes=2, database=str(tmp_path / "r.sqlite"), seed=0,
+        max_failures=None, progress=False,
+    )  # fmt: skip
+    with tddp.Database(str(tmp_path / "r.sqlite")) as db:
+        rows = db.episodes()
+    assert [r.status for r in rows] == ["failed", "failed"]
+    assert result is not None
+    for row in rows:
+        assert row.reason.startswith(
+            "model plugin 'test-flat-mean' at process start->end: ValueError: predict "
+            "returned a mean of shape ("
+        ), row.reason
+        assert "expected (B, D_out) = (" in row.reason
