@@ -27,11 +27,12 @@ def export(
     try:
         if not db.exists():
             raise TddpError(f"{db}: no such database")
-        # Output paths first: a refused export does not even open the database.
+        # Output paths first: a refused export (an output that is the database or a file
+        # beside it, or not a regular file) does not even open the database.
         if csv is not None:
-            check_csv_directory(csv)
+            check_csv_directory(csv, db)
         if json_path is not None:
-            check_json_path(json_path)
+            check_json_path(json_path, db)
         with Database(db, readonly=True) as database:
             written = []
             if csv is not None:
