@@ -15,12 +15,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from tddp.core import layout
 from tddp.core.errors import TddpError
 from tddp.core.graph_checks import missing_stage
+from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap
 from tddp.core.nodes import StageInfo
 from tddp.core.protocols import ProcessContext

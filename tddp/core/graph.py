@@ -15,7 +15,6 @@ import difflib
 from collections.abc import Mapping
 from typing import Any
 
-import networkx as nx
 import numpy as np
 import pydantic
 
@@ -23,6 +22,7 @@ from tddp.core import branching, layout, loop_unrolling, registry
 from tddp.core.branching import MAX_SELECTIONS, BranchInfo
 from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.graph_checks import cycle_problems, missing_stage
+from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap, Location, pydantic_problems
 from tddp.core.nodes import ACTION_TOLERANCE, ProcessInfo, StageInfo
 from tddp.core.protocols import ProcessContext, StageContext

@@ -6,8 +6,7 @@ import difflib
 from collections.abc import Mapping
 from typing import Any
 
-import networkx as nx
-
+from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap
 
 

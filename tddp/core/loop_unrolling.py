@@ -10,8 +10,7 @@ rewards of every visit, weighted by the probabilities of the branches that lead 
 
 from __future__ import annotations
 
-import networkx as nx
-
+from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap
 from tddp.core.schema import Process, Stage, TaskSpec
 
