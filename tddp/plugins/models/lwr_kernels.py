@@ -246,9 +246,6 @@ def pruned_sums(
     query_var = np.ascontiguousarray(query_var, dtype=np.float64)
     if rows is None:
         rows = sample_rows(points, outputs, width_sq)
-    if not _both_loaded:
-        _load_both(queries, query_var, points_t, width_sq, inverse_width_sq,
-                   _width_range(width_sq, width_range), rows, cut, sums, sums_sq)  # fmt: skip
     if candidates is None:
         _all_sums(queries, query_var, points_t, width_sq, inverse_width_sq,
                   _width_range(width_sq, width_range), rows, cut, sums, sums_sq)  # fmt: skip
@@ -256,26 +253,6 @@ def pruned_sums(
         indptr, cols = candidates
         _candidate_sums(queries, query_var, rows, indptr, cols, cut, sums, sums_sq)
     return sums, sums_sq
-
-
-_both_loaded = False
-
-
-def _load_both(queries, query_var, points_t, width_sq, inverse_width_sq, width_range, rows,
-               cut, sums, sums_sq) -> None:  # fmt: skip
-    """Load (or compile) both sum kernels at the first query, each on an empty batch.
-
-    A query takes one path or the other (every sample, or a search's candidates); the
-    path a later query first takes would otherwise load its kernel inside that query
-    (about 70-250 ms from a warm cache), not at the first one.
-    """
-    global _both_loaded
-    _both_loaded = True
-    none = slice(0, 0)
-    _all_sums(queries[none], query_var[none], points_t, width_sq, inverse_width_sq,
-              width_range, rows, cut, sums[none], sums_sq[none])  # fmt: skip
-    _candidate_sums(queries[none], query_var[none], rows, np.zeros(1, dtype=np.intp),
-                    np.zeros(0, dtype=np.intp), cut, sums[none], sums_sq[none])  # fmt: skip
 
 
 def sample_rows(points: np.ndarray, outputs: np.ndarray, width_sq: np.ndarray) -> np.ndarray:

@@ -98,8 +98,11 @@ class Search:
         reach = best.reshape(batch, near).min(axis=1) + cut
         rows, cols = self._balls(queries, variance.max(axis=1), reach)
         self.screen = len(rows) > SCREEN_FRACTION * batch * len(points.xi)
-        if self.screen:  # the next query screens: order the samples now, not inside it
-            self.in_tree_order(points)
+        if self.screen:  # the next query screens: its kernel and order now, not inside it
+            ordered = self.in_tree_order(points)
+            pruned_sums(queries[:0], variance[:0], ordered.xi, ordered.xi_t, ordered.width_sq,
+                        ordered.inverse_width_sq, ordered.outputs, cut,
+                        width_range=ordered.width_range, rows=ordered.rows)  # fmt: skip
         # Pairs come sorted by query, then sample; every query has its nearest samples.
         indptr = np.zeros(batch + 1, dtype=np.intp)
         np.cumsum(np.bincount(rows, minlength=batch), out=indptr[1:])
