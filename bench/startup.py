@@ -2,6 +2,7 @@
 
     python bench/startup.py            # 7 runs of each
     python bench/startup.py --runs 3
+    python bench/startup.py --lwr      # and an LWR model's first queries at M = 1e5
     git archive e31c5de tddp | tar -x -C /tmp/old && python bench/startup.py --cwd /tmp/old \
         --name startup-e31c5de     # the same at an older revision
 
@@ -16,6 +17,7 @@ bench/results/startup.json. The targets of docs/performance.md: ``import tddp`` 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import statistics
@@ -42,6 +44,29 @@ COMMANDS = {
     "tddp --help": [sys.executable, "-m", "tddp.cli", "--help"],
 }
 TARGETS = {"import tddp": 0.4, "tddp validate toy-chain": 0.8}
+
+LWR_QUERIES = """
+import json, sys, time
+sys.path.insert(0, "bench")
+import numpy as np
+from lwr import D_IN, context, truth
+from tddp.plugins.models.lwr import LWRModel
+rng = np.random.default_rng(0)
+x = rng.uniform(0, 1, (100_000, D_IN))
+model = LWRModel(LWRModel.Config(), context(np.tile([0.0, 1.0], (D_IN, 1))))
+model.update(x, truth(x))
+_ = model.kernel_widths
+queries = rng.uniform(0.05, 0.95, (5, D_IN))
+cov = np.zeros((5, D_IN, D_IN))
+cov[:, np.arange(D_IN), np.arange(D_IN)] = 1e-3
+times = []
+for i in range(5):
+    start = time.perf_counter()
+    model.predict(queries[i : i + 1], cov[i : i + 1])
+    times.append(time.perf_counter() - start)
+print(json.dumps(times))
+"""
+"""The first five single queries of a fresh LWR model at M = 1e5 (numba's cache warm)."""
 
 
 def wall(command: list[str], runs: int, cwd: Path = ROOT) -> tuple[list[float], list[float]]:
@@ -89,6 +114,9 @@ def main() -> None:
         "unpacked with git archive) is then imported instead (default: this one)",
     )
     parser.add_argument("--name", default="startup", help="bench/results/NAME.json")
+    parser.add_argument(
+        "--lwr", action="store_true", help="also time an LWR model's first queries at M = 1e5"
+    )
     args = parser.parse_args()
     rows = []
     for name, command in COMMANDS.items():
@@ -105,14 +133,24 @@ def main() -> None:
             ]
         )
     imports = import_times("import tddp", args.cwd)
-    top = [(n.strip(), own, total) for n, own, total in imports if not n.startswith("  ")]
+    # Each package's own import, wherever it first happens (e.g. numpy under tddp.core).
+    top = [(n.strip(), own, total) for n, own, total in imports if "." not in n.strip()]
+    top = [row for row in top if row[0] not in ("tddp", "site", "encodings")]
     top.sort(key=lambda row: -row[2])
     heavy = {"cma", "scipy", "scipy.stats", "numba", "matplotlib", "jax", "mujoco"}
     loaded = sorted({n.strip() for n, _, _ in imports} & heavy)
-    print("slowest top-level imports of `import tddp` (-X importtime, cumulative):")
+    print("slowest packages `import tddp` imports (-X importtime, cumulative):")
     for name, _, total in top[:10]:
         print(f"  {total / 1e3:8.1f} ms  {name}")
     print(f"heavy libraries imported by `import tddp`: {', '.join(loaded) or 'none'}\n")
+    queries = None
+    if args.lwr:
+        command = [sys.executable, "-c", LWR_QUERIES]
+        subprocess.run(command, check=True, capture_output=True, cwd=ROOT)  # warms the cache
+        done = subprocess.run(command, check=True, capture_output=True, text=True, cwd=ROOT)
+        queries = json.loads(done.stdout)
+        print("LWR at M = 1e5, a fresh model's first queries (ms): "
+              + ", ".join(f"{t * 1e3:.1f}" for t in queries) + "\n")  # fmt: skip
     report(
         args.name,
         ["command", "min s", "median s", "min CPU s", "target s", "met (wall)"],
@@ -125,6 +163,7 @@ def main() -> None:
                 {"module": n, "cumulative_us": t, "self_us": s} for n, s, t in top[:20]
             ],
             "heavy_imported": loaded,
+            "lwr_first_queries_s": queries,
         },
     )
 
