@@ -263,8 +263,10 @@ def test_cli_plot_refuses_malformed_trials(results, tmp_path):
 def test_held_values_wrap_between_terms_never_inside_one():
     from tddp.experiments.plots.surface import _held
 
-    fixed = {f"x1.dimension_{k}": -0.000642 * (k + 1) for k in range(9)}
-    units = {"x1.dimension_3": "m²"}
+    names = ["rcv_y", "h_g", "pour_z", "rcv_x", "flow_var", "a_rcv", "neg_a_spill", "v_rcv"]
+    values = [-0.000642, 0.178, 0.447, 0.711, 1.5e-05, 0.25, -0.0125, 0.03]
+    fixed = {f"x1.{n}": v for n, v in zip(names, values, strict=True)}
+    units = {"x1.flow_var": "m²", "x1.h_g": "m"}
     text = _held(fixed, units, 60)
     lines = text.splitlines()
     assert len(lines) > 2 and lines[0].startswith("held at the samples' medians: x1.")
@@ -366,3 +368,13 @@ def test_the_pouring_conditions_are_described_from_the_experiment_file():
         "planner.plugin = ilqr; beyond the paper: Gauss-Newton steps, no noise"
     )
     assert describe_condition(fig8, "UCB/Grad") == "evaluation.kind = ucb, evaluation.f_ucb = 1.0"
+
+
+def test_plot_of_a_folder_that_is_no_results_creates_nothing(tmp_path):
+    missing = tmp_path / "runs" / "nope"
+    outcome = CliRunner().invoke(app, ["plot", str(missing)])
+    assert outcome.exit_code == 1 and "not a results folder" in outcome.output
+    assert not (tmp_path / "runs").exists()
+    (tmp_path / "empty").mkdir()
+    outcome = CliRunner().invoke(app, ["plot", str(tmp_path / "empty")])
+    assert outcome.exit_code == 1 and list((tmp_path / "empty").iterdir()) == []

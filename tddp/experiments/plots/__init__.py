@@ -59,6 +59,7 @@ def plot_results(
     """Draw every figure into ``out`` (default ``DIR/figures``) as PNG and SVG; the paths."""
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "figures"
+    figures = draw(directory, surface)  # before any folder is made: DIR may be no results
     out.mkdir(parents=True, exist_ok=True)
     experiment = (
         read_json(directory / "experiment.json")
@@ -66,7 +67,7 @@ def plot_results(
         else {"name": directory.name}
     )
     written = []
-    for name, figure in draw(directory, surface).items():
+    for name, figure in figures.items():
         for suffix in FORMATS:
             path = out / f"{folder_name(str(experiment['name']), 'experiment')}-{name}.{suffix}"
             figure.savefig(path, dpi=120)

@@ -13,7 +13,7 @@ from tddp.plugins.planners.batches import check_budget, scores
 
 @planner("random")
 class RandomPlanner(Planner):
-    """Samples ``samples`` action sequences within the bounds, keeps the best by J."""
+    """Draws random action sequences within the bounds (``samples`` of them); keeps the best J."""
 
     class Config(PluginConfig):
         # Bounded: the samples are one (K, actions) array, scored in chunks (batches.py).
