@@ -39,8 +39,7 @@ from tddp.core.registry import (
     reward,
 )
 from tddp.core.runner import run_episodes
-from tddp.core.schema import Bifurcation, Process, Stage, TaskSpec
-from tddp.core.schema import Evaluation as EvaluationSpec
+from tddp.core.schema import Bifurcation, EvaluationSpec, Process, Stage, TaskSpec
 from tddp.core.suites import suite
 from tddp.core.task import Evaluation, Plan, Problem, Task, load_task
 from tddp.plugins.executors.base import Executor, Outcome

@@ -14,12 +14,34 @@ import re
 
 #: The page: sections of documented objects, by dotted name, in order.
 SECTIONS: list[tuple[str, list[str]]] = [
-    ("Tasks", ["tddp.load_task", "tddp.Task", "tddp.Evaluation", "tddp.Plan", "tddp.Problem"]),
+    (
+        "Tasks",
+        [
+            "tddp.load_task",
+            "tddp.Task",
+            "tddp.Evaluation",
+            "tddp.Plan",
+            "tddp.Problem",
+            "tddp.BatchEvaluation",
+            "tddp.Criterion",
+            "tddp.ACTION_TOLERANCE",
+        ],
+    ),
     (
         "Task definitions",
         ["tddp.TaskSpec", "tddp.Stage", "tddp.Process", "tddp.Bifurcation", "tddp.EvaluationSpec"],
     ),
-    ("Learning and the database", ["tddp.learn", "tddp.Result", "tddp.Database"]),
+    (
+        "Learning and the database",
+        [
+            "tddp.learn",
+            "tddp.Result",
+            "tddp.run_episodes",
+            "tddp.EpisodeResult",
+            "tddp.EpisodeCallback",
+            "tddp.Database",
+        ],
+    ),
     (
         "Plugins",
         [
@@ -28,6 +50,8 @@ SECTIONS: list[tuple[str, list[str]]] = [
             "tddp.planner",
             "tddp.environment",
             "tddp.executor",
+            "tddp.Executor",
+            "tddp.Outcome",
             "tddp.function_model",
             "tddp.function_reward",
             "tddp.make",
@@ -74,6 +98,26 @@ _SECTION = re.compile(
     r"^(Args|Arguments|Parameters|Returns|Yields|Raises|Attributes|Examples?|Note|Notes):\s*$"
 )
 _ITEM = re.compile(r"^([\w*]+)(\s*\([^)]*\))?:\s*(.*)$")
+
+
+#: Where a documented constant is defined: its description is the string literal after
+#: its assignment there (an attribute docstring, as mkdocstrings reads it).
+CONSTANTS = {"tddp.ACTION_TOLERANCE": "tddp.core.nodes"}
+
+
+def _constant_doc(name: str) -> str:
+    """The attribute docstring of constant ``name`` in its defining module."""
+    import ast
+
+    module = importlib.import_module(CONSTANTS[name])
+    body = ast.parse(inspect.getsource(module)).body
+    short = name.rsplit(".", 1)[1]
+    for node, after in zip(body, body[1:], strict=False):
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        if any(isinstance(t, ast.Name) and t.id == short for t in targets):
+            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                return inspect.cleandoc(after.value.value)
+    raise LookupError(f"{name}: no docstring after its assignment in {module.__name__}")
 
 
 def _resolve(name: str):
@@ -183,6 +227,10 @@ def api_reference() -> str:
         for name in names:
             obj = _resolve(name)
             lines += [f"### {name}", ""]
+            if name in CONSTANTS:
+                lines += ["```python", f"{name.rsplit('.', 1)[1]} = {obj!r}", "```", ""]
+                lines += docstring_markdown(_constant_doc(name), documented) + [""]
+                continue
             if _is_model(obj):
                 fields = ", ".join(f"`{f.alias or n}`" for n, f in obj.model_fields.items())
                 text = f"A pydantic model; fields: {fields}." if fields else "A pydantic model."

@@ -64,13 +64,13 @@ def _cell(text: str) -> str:
 
 def schema_fields() -> list[tuple[str, str, str, str]]:
     """Every schema field, dotted as in ``field_docs()``: (key, type, default, description)."""
-    from tddp.core.schema import Bifurcation, Evaluation, Process, Stage, TaskSpec
+    from tddp.core.schema import Bifurcation, EvaluationSpec, Process, Stage, TaskSpec
 
     nested = {
         "stages": (Stage, ".*."),
         "bifurcation": (Bifurcation, "."),
         "processes": (Process, "[]."),
-        "evaluation": (Evaluation, "."),
+        "evaluation": (EvaluationSpec, "."),
     }
     rows = []
 

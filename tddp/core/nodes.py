@@ -20,9 +20,9 @@ from tddp.core.schema import Stage
 
 ACTION_TOLERANCE = 1e-4
 """How far past a bound an action may lie and still be taken as the bound, as a fraction
-of the bound's range (`StageInfo.check_action`): rounding, such as a task file's 1.5708
-for π/2 or a planner's last step, not a different action. Anything further out is
-refused."""
+of the bound's range ([`Task.check_action`][tddp.Task.check_action], the one action
+check of environments): rounding, such as a task file's 1.5708 for π/2 or a planner's
+last step, not a different action. Anything further out is refused."""
 
 
 @dataclass

@@ -47,7 +47,7 @@ class Problem:
 
     ``selections`` fixes the skill of every selecting stage at or after ``stage``
     ({stage: skill}); the actions of skills not chosen are not part of the problem.
-    Made by [`Task.problem`][tddp.Task.problem] from the task's graph and criterion.
+    Made by ``Task.problem`` from the task's graph and criterion.
     """
 
     def __init__(

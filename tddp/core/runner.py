@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterable, Sequence
 from tddp.core.database import Database
 from tddp.core.episode import EpisodeResult, episode_seeds, run_episode
 from tddp.core.errors import TddpError
+from tddp.core.protocols import Planner
 from tddp.core.task import Task
 from tddp.reporting import EpisodeCallback
 
@@ -24,7 +25,7 @@ def run_episodes(
     seed: int,
     record: Database,
     *,
-    planner=None,
+    planner: Planner | None = None,
     models: Database | None = None,
     stored_index: Callable[[int], int] | None = None,
     update: bool = True,

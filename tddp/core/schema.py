@@ -250,7 +250,7 @@ class Process(pydantic.BaseModel):
         return _check_block(value)
 
 
-class Evaluation(pydantic.BaseModel):
+class EvaluationSpec(pydantic.BaseModel):
     """The evaluation J_n: ``sum`` of expected rewards (Eq. 1) or ``ucb`` (Eq. 2)."""
 
     model_config = _STRICT
@@ -318,7 +318,9 @@ class TaskSpec(pydantic.BaseModel):
     )
     stages: dict[str, Stage] = Field(min_length=1, description="Stages by name.")
     processes: list[Process] = Field(default_factory=list, description="Processes (edges).")
-    evaluation: Evaluation = Field(default_factory=Evaluation, description="Evaluation J_n.")
+    evaluation: EvaluationSpec = Field(
+        default_factory=EvaluationSpec, description="Evaluation J_n."
+    )
     planner: PluginBlock = Field(
         default_factory=lambda: {"plugin": "gd"}, description="Planner plugin block."
     )
@@ -375,7 +377,7 @@ def field_docs() -> dict[str, str]:
                 "stages": (Stage, ".*."),
                 "bifurcation": (Bifurcation, "."),
                 "processes": (Process, "[]."),
-                "evaluation": (Evaluation, "."),
+                "evaluation": (EvaluationSpec, "."),
             }.get(name if model in (TaskSpec, Stage) else "")
             if sub:
                 walk(sub[0], key + sub[1])

@@ -35,7 +35,15 @@ from tddp.core.schema import TaskSpec
 if TYPE_CHECKING:
     from tddp.core.database import Database
 
-__all__ = ["MAX_SELECTIONS", "Evaluation", "Plan", "Problem", "Task", "load_task"]
+__all__ = [
+    "MAX_SELECTIONS",
+    "Evaluation",
+    "Plan",
+    "Problem",
+    "Task",
+    "load_task",
+    "located_task",
+]
 
 
 @dataclass
@@ -57,10 +65,13 @@ class Evaluation:
 class Task:
     """A validated task: its definition (``spec``), graph, criterion, planner and hash."""
 
-    def __init__(self, spec: TaskSpec, lines: LineMap | None = None, source: str | None = None):
+    def __init__(self, spec: TaskSpec, *, source: str | None = None):
+        self._build(spec, LineMap(source), source)
+
+    def _build(self, spec: TaskSpec, lines: LineMap, source: str | None) -> None:
         self.spec = spec
         self.source = source
-        self.lines = lines or LineMap(source)
+        self.lines = lines  # where each field of the definition was written, for messages
         self.graph: Graph = build_graph(spec, self.lines)
         self.criterion = ExpectedReward(spec.evaluation.kind, spec.evaluation.f_ucb)
         problems: list[str] = []
@@ -325,6 +336,14 @@ def _canonical(value: Any) -> Any:
     return repr(value)
 
 
+def located_task(spec: TaskSpec, lines: LineMap, source: str | None = None) -> Task:
+    """The [`Task`][tddp.Task] of ``spec`` read from a file, its problems located by
+    ``lines`` (file, line and field); what `load_task` and experiment files build."""
+    task = Task.__new__(Task)
+    task._build(spec, lines, source)
+    return task
+
+
 def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:
     """A validated [`Task`][tddp.Task] from a YAML path, a dict or a [`TaskSpec`][tddp.TaskSpec].
 
@@ -342,4 +361,4 @@ def load_task(source: str | Path | Mapping[str, Any] | TaskSpec) -> Task:
         spec = TaskSpec.model_validate(data)
     except pydantic.ValidationError as error:
         raise ValidationError(pydantic_problems(error, lines, model=TaskSpec), name) from None
-    return Task(spec, lines, name)
+    return located_task(spec, lines, name)

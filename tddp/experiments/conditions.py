@@ -29,7 +29,7 @@ from tddp.core.loader import (
     require_mapping,
 )
 from tddp.core.schema import TaskSpec
-from tddp.core.task import Task
+from tddp.core.task import Task, located_task
 from tddp.experiments.merging import MergedLines, apply_condition, merge
 from tddp.experiments.schema import Block, Condition, ExperimentSpec, folder_name
 
@@ -126,7 +126,7 @@ def _resolve(
     merged = apply_condition(merged, condition, where, task_file, lines, origins, problems)
     try:
         task_spec = TaskSpec.model_validate(merged)
-        checked = Task(task_spec, merged_lines, str(path))
+        checked = located_task(task_spec, merged_lines, str(path))
     except pydantic.ValidationError as error:
         problems.extend(pydantic_problems(error, merged_lines))
         return None
