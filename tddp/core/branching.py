@@ -22,7 +22,7 @@ from tddp.core.errors import TddpError
 from tddp.core.graph_checks import missing_stage
 from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap
-from tddp.core.nodes import StageInfo
+from tddp.core.nodes import StageInfo, input_layout
 from tddp.core.protocols import ProcessContext
 from tddp.core.schema import Stage
 
@@ -159,16 +159,14 @@ def build_branchings(
             )
             st = stages[name]
             info.state_slices, info.action_slices = state_slices, action_slices
+            input_names, input_bounds = input_layout(stages, state_slices, action_slices)
             info.context = ProcessContext(
                 name=f"{name}->{{{','.join(branches)}}}",
                 inputs=(name,),
                 output=name,
-                input_names=tuple(f"{name}.{d}" for d in st.context.state_names)
-                + tuple(f"{name}.{a}" for a in st.action_names),
+                input_names=input_names,
                 output_names=tuple(f"{name}.p_{b}" for b in branches),
-                input_bounds=np.concatenate([st.context.state_bounds, st.action_bounds]).reshape(
-                    -1, 2
-                ),
+                input_bounds=input_bounds,
                 output_bounds=np.tile([0.0, 1.0], (len(branches), 1)),
                 state_dim=st.dim,
                 action_dim=st.action_dim,

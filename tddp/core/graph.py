@@ -24,7 +24,7 @@ from tddp.core.errors import GraphError, PluginError, TddpError
 from tddp.core.graph_checks import cycle_problems, missing_stage
 from tddp.core.lazy import networkx as nx
 from tddp.core.loader import LineMap, Location, pydantic_problems
-from tddp.core.nodes import ACTION_TOLERANCE, ProcessInfo, StageInfo
+from tddp.core.nodes import ACTION_TOLERANCE, ProcessInfo, StageInfo, input_layout
 from tddp.core.protocols import ProcessContext, StageContext
 from tddp.core.schema import MAX_DIMENSIONS, Process, Stage, TaskSpec
 
@@ -298,10 +298,7 @@ def _process_info(
         {name: stages[name].dim for name in process.inputs},
         {name: stages[name].action_dim for name in process.inputs},
     )
-    state_names = [f"{name}.{d}" for name in state_slices for d in stages[name].context.state_names]
-    action_names = [f"{name}.{a}" for name in action_slices for a in stages[name].action_names]
-    bounds = [stages[name].context.state_bounds for name in state_slices]
-    bounds += [stages[name].action_bounds for name in action_slices]
+    input_names, input_bounds = input_layout(stages, state_slices, action_slices)
     state_dim = sum(stages[name].dim for name in state_slices)
     offset = state_dim + sum(stages[name].action_dim for name in action_slices)
     if offset > MAX_DIMENSIONS:
@@ -318,9 +315,9 @@ def _process_info(
         name=f"{'+'.join(process.inputs)}->{process.output}",
         inputs=tuple(process.inputs),
         output=process.output,
-        input_names=tuple(state_names + action_names),
+        input_names=input_names,
         output_names=tuple(f"{process.output}.{d}" for d in out.context.state_names),
-        input_bounds=np.concatenate(bounds).reshape(-1, 2),
+        input_bounds=input_bounds,
         output_bounds=out.context.state_bounds,
         state_dim=state_dim,
         action_dim=offset - state_dim,

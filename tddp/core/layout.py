@@ -4,7 +4,8 @@ A process's input is its input stages' states concatenated in the order of ``fro
 followed by the actions of those input stages that have one, in the same order
 (docs/architecture.md). `slices` says where each part sits; everything that
 builds such vectors — the forward pass, the reference search, the model update of the
-learning loop and the database's samples — calls `assemble`. The covariance of a
+learning loop, the simulated environment and the database's process samples — calls
+`assemble`, and the input's names and bounds are laid out by `lay_out`. The covariance of a
 belief over that input is block-diagonal (`assemble_covariance`), with zero blocks
 for the actions: they are chosen, not uncertain.
 """
@@ -44,6 +45,22 @@ def slices(
             action_slices[name] = slice(offset, offset + action_dims[name])
             offset += action_dims[name]
     return state_slices, action_slices
+
+
+def lay_out(
+    state_slices: Slices,
+    action_slices: Slices,
+    state_parts: Mapping[str, Sequence],
+    action_parts: Mapping[str, Sequence],
+) -> list:
+    """Per-stage parts of the input (its names, its rows of bounds) as one list in the
+    input's order: each input stage's state part, then each acting stage's action part."""
+    out: list = []
+    for name in state_slices:
+        out.extend(state_parts[name])
+    for name in action_slices:
+        out.extend(action_parts[name])
+    return out
 
 
 def _width(state_slices: Slices, action_slices: Slices) -> int:

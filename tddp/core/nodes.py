@@ -1,5 +1,6 @@
 """The nodes and edges of the graph: `StageInfo` (a stage, its action bounds and the one
-action check) and `ProcessInfo` (a process, its plugin and its input layout).
+action check) and `ProcessInfo` (a process, its plugin and its input layout), and
+`input_layout`, the names and bounds of a process's or a bifurcation's input.
 
 Both are built by `tddp.core.graph.build_graph` and reached through a task's graph
 (``task.graph.stages[name]``, ``task.graph.processes``).
@@ -120,3 +121,23 @@ class ProcessInfo:
     def assemble_covariance(self, covs: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
         """The block-diagonal input covariance (B, D_in, D_in) of the input stages' beliefs."""
         return layout.assemble_covariance(self.state_slices, self.action_slices, covs, batch)
+
+
+def input_layout(
+    stages: Mapping[str, StageInfo], state_slices: layout.Slices, action_slices: layout.Slices
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """The names (``stage.dimension``) and bounds (D_in, 2) of an input laid out by
+    ``state_slices`` and ``action_slices`` (`tddp.core.layout.lay_out`)."""
+    names = layout.lay_out(
+        state_slices,
+        action_slices,
+        {n: [f"{n}.{d}" for d in stages[n].context.state_names] for n in state_slices},
+        {n: [f"{n}.{a}" for a in stages[n].action_names] for n in action_slices},
+    )
+    bounds = layout.lay_out(
+        state_slices,
+        action_slices,
+        {n: stages[n].context.state_bounds for n in state_slices},
+        {n: stages[n].action_bounds for n in action_slices},
+    )
+    return tuple(names), np.array(bounds, dtype=float).reshape(-1, 2)
