@@ -53,6 +53,7 @@ def test_the_first_ten_episodes_print_what_the_page_shows(tmp_path):
     page = shown()
     assert printed[0] == "runs/pouring-st5.sqlite: 10 episodes run, 0 already done"
     assert printed[1:6] == page[1:6]  # title, frame, header and the row of episodes 1-10
-    assert printed[6] == page[-9]  # the table's bottom
-    assert printed[-5:-4] == page[-6:-5]  # the reward scale
-    assert printed[-4:] == page[-4:]  # what the task file declares to compare with
+    assert printed[6] == page[-7] and printed[6].startswith("└")  # the table's bottom
+    assert printed[7] == page[-6]  # the reward scale
+    assert printed[8].startswith("last 10 episodes (1-10): mean reward ")
+    assert printed[9:] == page[-4:]  # what the task file declares to compare with
