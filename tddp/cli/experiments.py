@@ -426,7 +426,10 @@ def _trials_arg(text: str) -> list[tuple[int, int]] | str:
         raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text[:80]!r}")
     for first, last in ranges:
         if first > last:
-            raise TddpError(f"--trials: the range {first}-{last} is empty (FIRST > LAST)")
+            raise TddpError(
+                f"--trials must name trials 0, 1, ...: the range {first}-{last} is empty "
+                "(FIRST > LAST)"
+            )
     return ranges
 
 
