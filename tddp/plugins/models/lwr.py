@@ -28,6 +28,13 @@ lines, each option with its description), the derived state and ``predict``; the
 numerics live in ``lwr_fit``, ``lwr_kernels``, ``lwr_numerics`` and ``lwr_search``; the
 samples in a ``SampleStore`` (``sample_store``), dims, update prologue and files in
 ``learned.LearnedModel``.
+
+With ``robust: bisquare`` each sample's kernel weight is multiplied by a robustness
+weight from its leave-one-out residual (``lwr_robust``), weighing is exact at every M,
+and the down-weighted samples' rate and size are added to the output covariance.
+
+Size: about 475 lines: the option table (each option documented where it is declared)
+and the derived state it keeps in step with the samples belong to the one class.
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ from tddp.plugins.models.compiled import announce_compilation
 from tddp.plugins.models.lwr_fit import output_belief
 from tddp.plugins.models.lwr_kernels import log_weights, sample_rows
 from tddp.plugins.models.lwr_numerics import FeatureLayout, update_nearest
+from tddp.plugins.models.lwr_robust import RobustWeights, risk_from_sums, row_sums
 from tddp.plugins.models.lwr_search import Points, Search
 from tddp.plugins.models.sample_store import grow, numeric
 
@@ -127,6 +135,41 @@ class LWRModel(learned.LearnedModel):
             "below it every sample is weighed (exact).",
         )
 
+        robust: Literal["off", "bisquare"] = Field(
+            "off",
+            description="Robust local fitting: 'bisquare' multiplies each sample's kernel "
+            "weight by Tukey's bisquare of its leave-one-out residual over a robust scale "
+            "(MAD), so rare gross outliers hardly move the fit; weighing is then exact "
+            "at every M. 'off' = the paper's fit.",
+        )
+        robust_tuning: float = Field(
+            4.685, gt=0, description="Bisquare constant t: weight 0 from |e| ≥ t·s on."
+        )
+        robust_scale_floor: float = Field(
+            0.2,
+            ge=0,
+            description="Smallest robust scale s, as a fraction of the outputs' standard "
+            "deviation: noiseless data (MAD ≈ 0) then does not reject the samples at a "
+            "genuine discontinuity.",
+        )
+        robust_iterations: int = Field(
+            3, ge=1, le=20, description="Reweighting passes at each refit of the weights."
+        )
+        robust_start: int = Field(
+            20, ge=2, description="Samples before the first refit (all weigh 1 before)."
+        )
+        robust_growth: float = Field(
+            1.25,
+            gt=1,
+            description="Refit all robustness weights when the samples grow by this factor "
+            "since the last refit; samples in between are judged against the last refit.",
+        )
+        outlier_risk: bool = Field(
+            True,
+            description="With robust fitting, add the down-weighted samples' local rate × "
+            "mean squared residual to the output covariance (their risk stays in the plan).",
+        )
+
         @pydantic.model_validator(mode="after")
         def _widths_ordered(self):
             if self.c_min > self.c_max:
@@ -141,6 +184,7 @@ class LWRModel(learned.LearnedModel):
         self._search: Search | None = None  # KD trees of a large memory
         self._screen = False  # whether its ball queries returned many samples
         self._points: Points | None = None
+        self._robust: RobustWeights | None = None
 
     # -- samples -------------------------------------------------------------------
 
@@ -164,6 +208,21 @@ class LWRModel(learned.LearnedModel):
         self._refresh()
         return self._scale.copy()
 
+    @property
+    def robust_weights(self) -> np.ndarray:
+        """r_k (M,) of ``robust: bisquare`` (ones when off): see ``lwr_robust``."""
+        robust = self._robust_state()
+        return np.ones(self.store.count) if robust is None else robust.weights.copy()
+
+    def _robust_state(self) -> RobustWeights | None:
+        if self.config.robust == "off" or self.store.count == 0:
+            return None
+        self._refresh()
+        if self._robust is None:
+            self._robust = RobustWeights(self)
+        self._robust.update(self)
+        return self._robust
+
     def update(self, inputs: np.ndarray, outputs: np.ndarray) -> None:
         """Add samples ``inputs (M, D_in)``, ``outputs (M, D_out)`` (or one sample as 1-D).
 
@@ -181,6 +240,16 @@ class LWRModel(learned.LearnedModel):
         Returns mean (B, D_out), covariance (B, D_out, D_out) and Jacobian β
         (B, D_out, D_in) of the output mean w.r.t. the input mean.
         """
+        return self._belief(mean, cov)[:3]
+
+    def outlier_risk(self, mean: np.ndarray, cov: np.ndarray | None = None):
+        """(p (B,), P (B, D_out, D_out)) of ``robust: bisquare`` at the input beliefs: the
+        local rate of down-weighted samples and P = p · their mean squared residual, the
+        term ``outlier_risk: true`` adds to the covariance. Zeros when robust is off."""
+        belief = self._belief(mean, cov)
+        return belief[3], belief[4]
+
+    def _belief(self, mean, cov):
         if not self.ready:
             raise TddpError(
                 f"lwr model{self._where()} has {self.store.count} sample(s) and needs "
@@ -198,7 +267,9 @@ class LWRModel(learned.LearnedModel):
         else:
             variance = np.zeros_like(queries)
         count = self.store.count
-        if count >= self.config.tree_min_samples:
+        robust = self._robust_state()
+        risk = None
+        if count >= self.config.tree_min_samples and robust is None:
             points = self._search_points()
             if self._search is None:
                 self._search = Search(points, screen=self._screen)
@@ -206,7 +277,7 @@ class LWRModel(learned.LearnedModel):
                 points, queries, variance, self.config.prune_threshold
             )
         else:
-            sums, sums_sq = self._dense_sums(queries, variance)
+            sums, sums_sq, risk = self._dense_sums(queries, variance, robust)
         prediction, out_cov, jacobian = output_belief(
             sums,
             sums_sq,
@@ -219,10 +290,17 @@ class LWRModel(learned.LearnedModel):
             count,
             self.config.error_dof,
         )
-        return prediction + self._output_ref, out_cov, jacobian
+        rate = np.zeros(len(queries))
+        risk_cov = np.zeros_like(out_cov)
+        if risk is not None:
+            rate, risk_cov = risk_from_sums(risk, self.output_dim)
+            if self.config.outlier_risk:
+                out_cov += risk_cov
+        return prediction + self._output_ref, out_cov, jacobian, rate, risk_cov
 
-    def _dense_sums(self, queries: np.ndarray, variance: np.ndarray):
-        """W Φ and W² Φ' with every sample weighed, in chunks of queries (bounded memory)."""
+    def _dense_sums(self, queries: np.ndarray, variance: np.ndarray, robust=None):
+        """W Φ and W² Φ' with every sample weighed, in chunks of queries (bounded memory);
+        with ``robust``, W includes r and the sums of its risk rows come third (else None)."""
         count = self.store.count
         features, features_sq = self._features[:count], self._features_sq[:count]
         chunk = max(1, DENSE_CHUNK_ELEMENTS // count)
@@ -231,13 +309,20 @@ class LWRModel(learned.LearnedModel):
         # One weight buffer for every chunk: the same arithmetic on the same shapes as a
         # buffer per chunk, without allocating and first-touching it again each time.
         buffer = np.empty((min(chunk, len(queries)), count))
+        risk = None if robust is None else np.empty((len(queries), robust.risk_rows.shape[1]))
         for start in range(0, len(queries), chunk):
             part = slice(start, start + chunk)
             weights = buffer[: len(queries[part])]
             self._dense_weights(queries[part], variance[part], weights)
+            if robust is not None:  # sums row by row: the same bits in any batch
+                risk[part] = row_sums(weights, robust.risk_rows)
+                weights *= robust.weights
+                sums[part] = row_sums(weights, features)
+                sums_sq[part] = row_sums(np.square(weights, out=weights), features_sq)
+                continue
             np.matmul(weights, features, out=sums[part])
             np.matmul(np.square(weights, out=weights), features_sq, out=sums_sq[part])
-        return sums, sums_sq
+        return sums, sums_sq, risk
 
     def _dense_weights(
         self, queries: np.ndarray, variance: np.ndarray, out: np.ndarray | None = None
@@ -342,7 +427,7 @@ class LWRModel(learned.LearnedModel):
         cfg = self.config
         widths = np.clip(cfg.c_gain * np.sqrt(self._nearest_sq[:count]), cfg.c_min, cfg.c_max)
         self._width_sq[:count] = np.square(widths)
-        if count < cfg.tree_min_samples:  # the exact path's feature rows
+        if count < cfg.tree_min_samples or cfg.robust != "off":  # the exact path's rows
             if old == 0:
                 self._features = np.empty((capacity, self._layout.size))
                 self._features_sq = np.empty((capacity, self._layout.size_squared))
