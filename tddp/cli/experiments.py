@@ -11,6 +11,7 @@ from rich.table import Table
 
 from tddp.cli.common import PluginsOption, console, fail, load_plugins
 from tddp.cli.compare_tables import markdown_table, paired_cells, reach_table
+from tddp.cli.folders import only_trials, surface_trials, trials_arg, unscored, window_arg
 from tddp.core.errors import TddpError
 from tddp.reporting import SCORE_MEANING, number, reward_scale
 
@@ -133,14 +134,14 @@ def experiment(
         )
     for figure in written:
         print(figure)
-    unscored = _unscored(report.results)
-    for condition, reason in unscored.items():
+    failed_everywhere = unscored(report.results)
+    for condition, reason in failed_everywhere.items():
         print(
             f"warning: condition {condition!r}: every episode of its trials failed "
             f"(the first: {reason}); it has no score",
             file=sys.stderr,
         )
-    if report.results and len(unscored) == len({r["condition"] for r in report.results}):
+    if report.results and len(failed_everywhere) == len({r["condition"] for r in report.results}):
         print(
             "error: every episode of every trial failed, so nothing was learned or compared "
             "(the reasons are above and in each trial's result.json)",
@@ -149,33 +150,6 @@ def experiment(
         raise typer.Exit(1)
     if report.failed:
         raise typer.Exit(1)
-
-
-def _episodes(node) -> list[dict]:
-    """Every episode record of a trial's result (on-line: ``episodes``; off-line: those of
-    each model set's test episodes)."""
-    if isinstance(node, dict):
-        listed = node.get("episodes")
-        found = [e for e in listed if isinstance(e, dict)] if isinstance(listed, list) else []
-        for key, value in node.items():
-            if key != "episodes" and isinstance(value, dict | list):
-                found += _episodes(value)
-        return found
-    if isinstance(node, list):
-        return [e for item in node for e in _episodes(item)]
-    return []
-
-
-def _unscored(results) -> dict[str, str]:
-    """The conditions whose every episode failed, each with the first failure's reason."""
-    episodes: dict[str, list[dict]] = {}
-    for result in results:
-        episodes.setdefault(result["condition"], []).extend(_episodes(result))
-    return {
-        condition: next((str(e.get("reason")) for e in found if e.get("reason")), "no reason")
-        for condition, found in episodes.items()
-        if found and all(e.get("status") == "failed" for e in found)
-    }
 
 
 def _condition_table(
@@ -276,7 +250,7 @@ def plot_command(
         load_plugins(plugins)
         surface = {k: v for k, v in {"stage": stage, "x": x, "y": y}.items() if v is not None}
         if trials is not None:
-            surface["trials"] = _surface_trials(_trials_arg(trials), directory)
+            surface["trials"] = surface_trials(trials_arg(trials), directory)
         written = plot_results(directory, out, surface=surface or None)
     except (TddpError, OSError) as error:
         fail(error)
@@ -331,10 +305,10 @@ def compare_command(
     from tddp.experiments.comparison import comparison_rows, folder_results
 
     try:
-        window = _window_arg(episodes) if episodes is not None else None
+        window = window_arg(episodes) if episodes is not None else None
         order, results = folder_results(directory)
         if trials is not None:
-            order, results = _only_trials(order, results, _trials_arg(trials), directory)
+            order, results = only_trials(order, results, trials_arg(trials), directory)
         if baseline is not None and baseline not in order:
             raise TddpError(
                 f"--baseline {baseline!r}: no complete trial of it in {directory} "
@@ -372,82 +346,3 @@ def compare_command(
         window,
         baseline or order[0],
     )
-
-
-def _surface_trials(ranges, directory: Path):
-    """plot --trials: the complete trials of ``directory`` that ``ranges`` name."""
-    if ranges == "all":
-        return "all"
-    present = {
-        int(path.parent.name)
-        for path in directory.glob("trials/*/*/result.json")
-        if path.parent.name.isdigit()
-    }
-    if not present:  # not a results folder, or nothing complete: plot_results says which
-        return [ranges[0][0]]
-    chosen = _chosen(ranges, present)
-    if not chosen:
-        raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")
-    return chosen
-
-
-def _window_arg(text: str) -> tuple[int, int]:
-    """--episodes: FIRST-LAST, 1-based and inclusive."""
-    first, sep, last = text.partition("-")
-    try:
-        window = (int(first), int(last if sep else first))
-    except ValueError:
-        raise TddpError(f"--episodes must be FIRST-LAST (e.g. 21-30), got {text!r}") from None
-    if not 1 <= window[0] <= window[1]:
-        raise TddpError(f"--episodes {text!r}: need 1 <= FIRST <= LAST")
-    return window
-
-
-def _trials_arg(text: str) -> list[tuple[int, int]] | str:
-    """--trials: ``all``, or trial numbers and ranges FIRST-LAST separated by commas.
-
-    The ranges are kept as (FIRST, LAST) pairs and tested against the trials a folder
-    has (`_chosen`), never expanded: ``0-99999999999`` costs what ``0-1`` does.
-    """
-    if text.strip() == "all":
-        return "all"
-    ranges: list[tuple[int, int]] = []
-    try:
-        for part in (p.strip() for p in text.split(",")):
-            if part:
-                first, sep, last = part.partition("-")
-                ranges.append((int(first), int(last if sep else first)))
-    except ValueError:
-        raise TddpError(
-            f"--trials must be all or numbers and ranges separated by commas (e.g. 0,1,2 "
-            f"or 0-7), got {text[:80]!r}"
-        ) from None
-    if not ranges or min(first for first, _ in ranges) < 0:
-        raise TddpError(f"--trials must name trials 0, 1, ... or be all, got {text[:80]!r}")
-    for first, last in ranges:
-        if first > last:
-            raise TddpError(
-                f"--trials must name trials 0, 1, ...: the range {first}-{last} is empty "
-                "(FIRST > LAST)"
-            )
-    return ranges
-
-
-def _chosen(ranges: list[tuple[int, int]], present) -> list[int]:
-    """The trial numbers of ``present`` that ``ranges`` name, in the order named, once."""
-    have, out = sorted(set(present)), {}
-    for first, last in ranges:
-        out.update(dict.fromkeys(n for n in have if first <= n <= last))
-    return list(out)
-
-
-def _only_trials(order, results, chosen, directory):
-    """compare --trials: keep the chosen trial numbers of every condition."""
-    if chosen == "all":
-        return order, results
-    wanted = set(_chosen(chosen, (int(r["trial"]) for r in results)))
-    kept = [r for r in results if int(r["trial"]) in wanted]
-    if not kept:
-        raise TddpError(f"--trials: no complete trial of {directory} has one of the numbers given")
-    present = {r["condition"] for r in kept}
-    return [c for c in order if c in present], kept
