@@ -223,12 +223,24 @@ def test_observed_numbers_beyond_any_float_are_refused():
 
 @pytest.mark.parametrize("count", [str(2**63), str(MAX_EPISODES + 1)])
 def test_episode_counts_beyond_the_maximum_are_usage_errors(tmp_path, count):
+    """Refused before any episode runs (they used to run until killed: here every
+    episode fails, so that the old behaviour ends at --max-failures instead of never)."""
+    spec = yaml.safe_load(LEARN.read_text())
+    spec["environment"].update(plugin="flaky-simulated", fail_every=1)
+    task = tmp_path / "task.yaml"
+    task.write_text(yaml.safe_dump(spec))
     db = tmp_path / "e.sqlite"
-    learn = runner.invoke(app, ["learn", str(TOY), "-n", count, "--db", str(db), "-q"])
+    argv = ["learn", str(task), "-n", count, "--db", str(db), "-q", "--max-failures", "1"]
+    learn = runner.invoke(app, [*argv, "--plugins", str(PLUGINS)])
     assert "1000000" in clean(learn, code=2)
-    suite = runner.invoke(app, ["suite", "run", "pouring", "st5", "-n", count, "--out", str(db)])
-    assert "1000000" in clean(suite, code=2)
     assert not db.exists()
+    code = "import sys; from tddp.cli import main; sys.argv = ['tddp', *sys.argv[1:]]; main()"
+    suite = ["suite", "run", "pouring", "st5", "-n", count, "--out", str(tmp_path / "s")]
+    done = subprocess.run(  # the time limit ends the old behaviour, an endless suite run
+        [sys.executable, "-c", code, *suite], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2 and "1000000" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "s").exists()
 
 
 def _collection(root: Path, trials=(0, 1, 2)) -> Path:
