@@ -69,3 +69,15 @@ def test_no_plugin_description_doubles_a_word():
     assert outcome.exit_code == 0 and "random" in outcome.output
     doubled = re.findall(r"\b(\w+) \1\b", outcome.output, flags=re.IGNORECASE)
     assert not doubled, f"`tddp plugins` repeats {doubled}"
+
+
+def test_the_compile_note_and_the_docs_state_one_measured_range():
+    import inspect
+
+    from tddp.plugins.models import compiled
+
+    note = re.search(r"on first use \(([^,]*), ", inspect.getsource(compiled.announce_compilation))
+    assert note is not None and note.group(1) == "10–30 s"  # bench/lwr_compile.py
+    for page in ("lwr.md", "getting-started.md"):
+        text = " ".join((ROOT / "docs" / page).read_text().split())
+        assert "pause of 10–30 s" in text, f"docs/{page} states another compile pause"

@@ -39,8 +39,9 @@ def announce_compilation(what: str) -> None:
     """Say on stderr, once per process, that first use will compile kernels (a pause).
 
     numba compiles on a kernel's first call; without machine code in its cache (the
-    first run after installing or changing tddp) that takes about 10 s, which would
-    otherwise look like a hang. ``what`` names the user of the kernels.
+    first run after installing or changing tddp) that takes 10–30 s, which would
+    otherwise look like a hang (bench/lwr_compile.py: 18 s of CPU time on a 2-core x86-64
+    machine, more wall time under load). ``what`` names the user of the kernels.
     """
     global _announced
     if _announced:
@@ -50,7 +51,7 @@ def announce_compilation(what: str) -> None:
     # uses a kernel no earlier task used compiles only that one, without a note.
     if _uncached or not any(_cached(k) for k in _kernels):
         print(
-            f"tddp: compiling the kernels of {what} on first use (about 10 s, "
+            f"tddp: compiling the kernels of {what} on first use (10–30 s, "
             "once; later runs load them from numba's cache)",
             file=sys.stderr,
             flush=True,
