@@ -40,7 +40,7 @@ def announce_compilation(what: str) -> None:
 
     numba compiles on a kernel's first call; without machine code in its cache (the
     first run after installing or changing tddp) that takes 10–30 s, which would
-    otherwise look like a hang (bench/lwr_compile.py: 18 s of CPU time on a 2-core x86-64
+    otherwise look like a hang (bench/lwr_compile.py: 17–21 s of CPU time on a 2-core x86-64
     machine, more wall time under load). ``what`` names the user of the kernels.
     """
     global _announced
