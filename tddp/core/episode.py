@@ -5,7 +5,7 @@ Every episode's seeds derive from the run's root seed and the episode's index (n
 gives what it gave the first time. `run_episode` runs three named steps around an
 `EpisodeTrace`: `act` (plan and step the stages through an
 `tddp.core.cursor.EpisodeCursor`), `learn` (the learned models' ``update``) and, when
-the episode has a database row, `Recorder.write` (the episode in one transaction); an
+the episode has a database row, `EpisodeWriter.write` (the episode in one transaction); an
 episode interrupted midway leaves nothing but its ``running`` row, and is redone from
 its start.
 """
@@ -72,7 +72,7 @@ def episode_seeds(seed: int, index: int) -> tuple[int, np.random.SeedSequence]:
     return env_seed, sequence.spawn(1)[0]
 
 
-class Recorder:
+class EpisodeWriter:
     """Writes one episode to its database row: each plan as it is made, the rest at the end."""
 
     def __init__(self, database: Database, episode_id: int):
@@ -141,19 +141,19 @@ def run_episode(
     learned beforehand).
     """
     record = database if record is None else record
-    recorder = (
-        Recorder(record, episode_id) if record is not None and episode_id is not None else None
+    writer = (
+        EpisodeWriter(record, episode_id) if record is not None and episode_id is not None else None
     )
     env_seed, planner_seed = episode_seeds(seed, index)
     rng = np.random.default_rng(planner_seed)
     began = time.perf_counter()
-    trace = act(task, env, env_seed, rng, database, planner, recorder)
+    trace = act(task, env, env_seed, rng, database, planner, writer)
     # The models learn before the episode is recorded, so that an update a model refuses
     # is recorded as the episode's failure (a resumed run's warm start then meets it too).
     learn(task.graph, trace, update)
-    if recorder is not None:
-        recorder.keep_planner_state(planner if planner is not None else task.planner(), trace)
-        recorder.write(task.graph, trace)
+    if writer is not None:
+        writer.keep_planner_state(planner if planner is not None else task.planner(), trace)
+        writer.write(task.graph, trace)
     return EpisodeResult(
         index,
         env_seed,
@@ -172,7 +172,7 @@ def act(
     rng: np.random.Generator,
     database: Database | None,
     planner=None,
-    recorder: Recorder | None = None,
+    writer: EpisodeWriter | None = None,
 ) -> EpisodeTrace:
     """Reset, then plan and act (and select) at each stage whose turn it is, to the end.
 
@@ -189,8 +189,8 @@ def act(
                 stage, cursor.states[stage], database, observed=others, rng=rng, planner=planner
             )
             trace.plan_seconds += plan.seconds
-            if recorder is not None:
-                recorder.plan(stage, plan)
+            if writer is not None:
+                writer.plan(stage, plan)
             if task.graph.stages[stage].action_dim:
                 cursor.act(stage, task.action_vector(stage, plan.actions[stage]))
             if stage in cursor.selecting:
