@@ -33,7 +33,7 @@ With ``robust: bisquare`` each sample's kernel weight is multiplied by a robustn
 weight from its leave-one-out residual (``lwr_robust``), weighing is exact at every M,
 and the down-weighted samples' rate and size are added to the output covariance.
 
-Size: about 475 lines: the option table (each option documented where it is declared)
+Size: about 480 lines: the option table (each option documented where it is declared)
 and the derived state it keeps in step with the samples belong to the one class.
 """
 

@@ -86,7 +86,6 @@ class SubsetFit:
         self.layout: FeatureLayout = model._layout
         self.outputs = model.store.outputs[:count] - self.ref
         self.features = self.layout.features(self.xi, self.width_sq, self.outputs)
-        self.features_sq = self.layout.features_squared(self.xi)
         self.ridge, self.error_dof = cfg.ridge, cfg.error_dof
 
     def fit(self, queries: np.ndarray, r: np.ndarray, exclude: np.ndarray | None):
@@ -98,7 +97,8 @@ class SubsetFit:
             logs[np.arange(batch), exclude] = -np.inf
         weights = np.exp(logs) * r
         sums = weights @ self.features
-        sums_sq = np.square(weights) @ self.features_sq
+        # W² Φ' only enters Q's degrees of freedom; the prediction does not read it.
+        sums_sq = np.zeros((batch, self.layout.size_squared))
         count = len(self.xi) - (exclude is not None)
         prediction, _, _ = output_belief(
             sums, sums_sq, self.layout, queries, np.zeros_like(queries),
