@@ -78,7 +78,7 @@ def _cases(family, count, bases, root: Path, seed: int):
     return out
 
 
-@pytest.mark.parametrize(("family", "seed"), [("numbers", 3), ("paths", 4)])
+@pytest.mark.parametrize(("family", "seed"), [("numbers", 8), ("paths", 4)])
 def test_hostile_inputs_end_cleanly(family, seed, bases, tmp_path):
     cases = _cases(family, 24, bases, tmp_path, seed)
     listing = tmp_path / "argv.json"
