@@ -226,3 +226,16 @@ def test_robust_path_is_exact_at_large_memories(monkeypatch):
 def test_bad_robust_options_are_refused(options):
     with pytest.raises(pydantic.ValidationError):
         LWRModel.Config(**options)
+
+
+def test_task_files_take_the_option_and_name_a_bad_value():
+    import yaml
+
+    import tddp
+
+    task = yaml.safe_load((ROOT / "tests" / "data" / "learn-task.yaml").read_text())
+    task["processes"][0]["model"]["robust"] = "bisquare"
+    tddp.load_task(task)
+    task["processes"][0]["model"]["robust"] = "huber"
+    with pytest.raises(tddp.TddpError, match=r"processes\[0\]\.model\.robust"):
+        tddp.load_task(task)
