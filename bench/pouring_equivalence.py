@@ -289,34 +289,52 @@ def print_table(title: str, rows: list[dict]) -> None:
 
 
 def combine(paths: list[Path], name: str) -> int:
-    """Parts of a run made in several processes, with the checks over all episodes."""
+    """Parts of a run made in several processes (random seeds on one side or both, and
+    landscape cells, also from parts stopped early: their ``.partial.json``), with the
+    checks over every episode that both scenes ran."""
     parts = [json.loads(p.read_text()) for p in paths]
-    out = {k: parts[0][k] for k in ("old", "new")}
-    old = [r for p in parts for r in p["random"]["old"]]
-    new = [r for p in parts for r in p["random"]["new"]]
-    out["random"] = {"old": old, "new": new}
-    out["seeds"] = max(len(old), len(new))
-    out["checks"] = {"random": compare(old, new)}
+    out = {"old": "v1", "new": "v2", "parts": [str(p) for p in paths]}
+    old, new, land_old, land_new = {}, {}, {}, {}
     for p in parts:
-        if "landscape" in p:
-            for key in ("landscape", "landscape_summary", "landscape_replay_identical"):
-                out[key] = p[key]
-            out["checks"]["landscape"] = p["checks"]["landscape"]
-            print(f"landscape: 3 stored v1 cells re-run bit for bit: {p[key]}")
-            out["checks"]["all"] = compare(old + p["landscape"]["old"], new + p["landscape"]["new"])
+        if "random" in p:
+            old |= {r["seed"]: r for r in p["random"]["old"]}
+            new |= {r["seed"]: r for r in p["random"]["new"]}
+            out["old"], out["new"] = p["old"], p["new"]
+        if isinstance(p.get("old"), list):  # a landscape part
+            land_old |= {r["index"]: r for r in p["old"]}
+            land_new |= {r["index"]: r for r in p["new"]}
+    seeds = sorted(set(old) & set(new))  # paired by seed
+    old, new = [old[k] for k in seeds], [new[k] for k in seeds]
+    cells = sorted(set(land_old) & set(land_new))
+    land_old, land_new = [land_old[k] for k in cells], [land_new[k] for k in cells]
+    out["seeds"], out["landscape_cells"] = seeds, cells
+    out["random"] = {"old": old, "new": new}
+    out["landscape"] = {"old": land_old, "new": land_new}
+    out["checks"] = {"random": compare(old, new)}
+    if cells:
+        out["checks"]["landscape"] = compare(land_old, land_new)
+        if len(cells) == len(landscape_cells()[0]):  # the whole grid: the ridge too
+            data = landscape_cells()[1]
+            summary = {
+                side: landscape_summary(rows, data["grid"], data["fine_grid"])
+                for side, rows in (("old", land_old), ("new", land_new))
+            }
+            out["landscape_summary"] = summary
+            out["checks"]["landscape"] += landscape_checks(summary["old"], summary["new"])
+        out["checks"]["all"] = compare(old + land_old, new + land_new)
     out["median_wall_random"] = {
         side: float(np.median([r["wall"] for r in out["random"][side]])) for side in ("old", "new")
     }
     out["passed"] = all(r["passed"] for rows in out["checks"].values() for r in rows)
-    out["wall_seconds"] = sum(p["wall_seconds"] for p in parts)
-    out["parts"] = [str(p) for p in paths]
-    report_checks(out, len(old), name)
+    out["wall_seconds"] = sum(p.get("wall_seconds", 0.0) for p in parts)
+    print(f"{len(seeds)} random-action seeds and {len(cells)} landscape cells on both scenes")
+    report_checks(out, len(old), name, len(cells))
     return 0 if out["passed"] else 1
 
 
-def report_checks(out: dict, n: int, name: str) -> None:
+def report_checks(out: dict, n: int, name: str, cells: int = 250) -> None:
     for part, rows in out["checks"].items():
-        what = {"random": f"{n} random-action seeds", "landscape": "250 landscape cells",
+        what = {"random": f"{n} random-action seeds", "landscape": f"{cells} landscape cells",
                 "all": "all episodes"}[part]  # fmt: skip
         print_table(f"{out['old']} against {out['new']}: {what}", rows)
     walls = out.get("median_wall_random", {})
@@ -334,6 +352,11 @@ def report_checks(out: dict, n: int, name: str) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=200, help="random-action seeds 0..N-1")
+    parser.add_argument("--first", type=int, default=0, help="the first seed (default 0)")
+    parser.add_argument(
+        "--landscape-part", default="0/1", metavar="K/M",
+        help="run only the landscape cells whose index is K modulo M (to run it in parts)",
+    )  # fmt: skip
     parser.add_argument("--landscape", action="store_true", help="also the 250 landscape cells")
     parser.add_argument("--old", default="v1")
     parser.add_argument("--new", default="v2")
@@ -343,27 +366,33 @@ def main(argv=None) -> int:
         help="write the old scene's random-action outcomes (the tests' data)",
     )  # fmt: skip
     parser.add_argument(
-        "--combine",
-        nargs=2,
-        type=Path,
-        default=None,
-        metavar=("RANDOM", "LANDSCAPE"),
-        help="join two earlier runs' JSON (one with the random seeds, one with --landscape) "
-        "and check all their episodes together",
-    )
+        "--side", choices=("both", "old", "new"), default="both",
+        help="run the random seeds on one scene only (to run the sides in two processes)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--combine", nargs="+", type=Path, default=None, metavar="JSON",
+        help="join earlier runs' JSON (random seeds on both sides or on one side each, and "
+        "one with --landscape) and check all their episodes together",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.combine:
         return combine(args.combine, args.name)
     began = time.perf_counter()
     old_episode = PouringEpisode(record=False, version=args.old)
     new_episode = PouringEpisode(record=False, version=args.new)
-    seeds = range(args.seeds)
+    seeds = range(args.first, args.first + args.seeds)
     old, new = [], []
+    partial = ROOT / "bench" / "results" / f"{args.name}.partial.json"
+    partial.parent.mkdir(exist_ok=True)
     for seed in seeds:  # in turn, so that a change of load hits both scenes alike
         if args.side != "new":
             old += random_episodes(old_episode, [seed])
         if args.side != "old":
             new += random_episodes(new_episode, [seed])
+        # after every seed, so that a part stopped early still counts (--combine)
+        partial.write_text(json.dumps({"old": args.old, "new": args.new, "wall_seconds":
+                           time.perf_counter() - began, "random": {"old": old, "new": new}},
+                           default=float))  # fmt: skip
         if seed % 20 == 19:
             print(f"{seed + 1} seeds, {time.perf_counter() - began:.0f} s", flush=True)
     if args.write_reference:
@@ -389,15 +418,23 @@ def main(argv=None) -> int:
         cells, data = landscape_cells()
         if args.old != "v1":
             raise SystemExit("--landscape compares with the stored v1 episodes: --old v1")
-        replay = [landscape_episode(cells[i], args.old) for i in (0, 100, 230)]
-        identical = [r["reward"] == cells[i]["reward"] for r, i in zip(replay, (0, 100, 230),
-                     strict=True)]  # fmt: skip
-        out["landscape_replay_identical"] = identical
-        print(f"landscape: 3 stored v1 cells re-run bit for bit: {identical}")
-        old_l = [stored_outcome(c) for c in cells]
+        part, parts = map(int, args.landscape_part.split("/"))
+        if part == 0:  # once, in the first part
+            replay = [landscape_episode(cells[i], args.old) for i in (0, 100, 230)]
+            identical = [r["reward"] == cells[i]["reward"] for r, i in zip(replay, (0, 100, 230),
+                         strict=True)]  # fmt: skip
+            out["landscape_replay_identical"] = identical
+            print(f"landscape: 3 stored v1 cells re-run bit for bit: {identical}")
+        chosen = [i for i in range(len(cells)) if i % parts == part]
+        old_l = [stored_outcome(cells[i]) for i in chosen]
         new_l = []
-        for i, cell in enumerate(cells):
-            new_l.append(landscape_episode(cell, args.new))
+        partial = ROOT / "bench" / "results" / f"{args.name}.landscape.partial.json"
+        for i in chosen:
+            new_l.append(landscape_episode(cells[i], args.new))
+            new_l[-1]["index"] = old_l[len(new_l) - 1]["index"] = i
+            partial.write_text(
+                json.dumps({"old": old_l[: len(new_l)], "new": new_l}, default=float)
+            )
             if i % 50 == 49:
                 print(f"{i + 1} landscape cells, {time.perf_counter() - began:.0f} s", flush=True)
         out["landscape"] = {"old": old_l, "new": new_l}
@@ -406,6 +443,8 @@ def main(argv=None) -> int:
             "new": landscape_summary(new_l, data["grid"], data["fine_grid"]),
         }
         out["landscape_summary"] = summary
+        if parts > 1:
+            raise SystemExit("a landscape part: join the parts with --combine")
         checks["landscape"] = compare(old_l, new_l) + landscape_checks(
             summary["old"], summary["new"]
         )

@@ -204,11 +204,11 @@ def test_scene_v2_keeps_the_restitution_at_its_longer_timestep():
             version = scene.SCENES[name]
             k, b = scene.ball_solref(material, version)
             assert np.sqrt(-k) * version.timestep == pytest.approx(0.5)
-            drops.append(_drop_restitution(k, b, version.timestep))
+            drops.append(_ball_drop(k, b, version.timestep))
         assert drops[1] == pytest.approx(drops[0], abs=0.02), (material, drops)
 
 
-def _drop_restitution(k: float, b: float, dt: float) -> float:
+def _ball_drop(k: float, b: float, dt: float) -> float:
     import mujoco
 
     xml = f"""<mujoco><option timestep="{dt}" gravity="0 0 -1" integrator="implicitfast"/>

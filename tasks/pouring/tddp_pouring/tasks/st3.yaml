@@ -21,4 +21,4 @@ processes:
   - {from: [x1], to: x2, model: {plugin: lwr}}
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
-environment: {plugin: pouring, decomposition: st3, material: bouncy, receiver: default}
+environment: {plugin: pouring, decomposition: st3, material: bouncy, receiver: default, scene: v2}

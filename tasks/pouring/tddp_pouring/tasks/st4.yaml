@@ -35,4 +35,4 @@ processes:
   - {from: [x2], to: x3, model: {plugin: lwr}}
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
-environment: {plugin: pouring, decomposition: st4, material: bouncy, receiver: default}
+environment: {plugin: pouring, decomposition: st4, material: bouncy, receiver: default, scene: v2}

@@ -70,4 +70,4 @@ processes:
   - {from: [shake_x3], to: shake_x4, model: {plugin: lwr}}
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
-environment: {plugin: pouring, decomposition: skills, material: bouncy, receiver: default}
+environment: {plugin: pouring, decomposition: skills, material: bouncy, receiver: default, scene: v2}

@@ -50,4 +50,4 @@ processes:
   - {from: [tip_x3], to: tip_x4, model: {plugin: lwr}}
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
-environment: {plugin: pouring, decomposition: skills, material: bouncy, receiver: default}
+environment: {plugin: pouring, decomposition: skills, material: bouncy, receiver: default, scene: v2}

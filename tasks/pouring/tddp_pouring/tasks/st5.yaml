@@ -53,4 +53,4 @@ processes:
   - {from: [x3], to: x4, model: {plugin: lwr}}
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
-environment: {plugin: pouring, decomposition: st5, material: bouncy, receiver: default}
+environment: {plugin: pouring, decomposition: st5, material: bouncy, receiver: default, scene: v2}
