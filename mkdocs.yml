@@ -29,6 +29,7 @@ nav:
       - Neural-network models: nn.md
       - The episode database: database.md
       - Experiments: experiments.md
+      - Learning: learning.md
       - Gymnasium and a model-free baseline: gymnasium.md
   - Results: results.md
   - Reference:

@@ -50,6 +50,7 @@ DEFAULT = "lwr+gd"
 CONDITIONS: dict[str, dict] = {
     "lwr+gd": {},
     "lwr-no-expectation": {"models": {"lwr": {"expectation": False}}},
+    "lwr-robust": {"models": {"lwr": {"robust": "bisquare"}}},
     "nn-ensemble5": {"models": {"lwr": {"plugin": "nn", "ensemble": 5}}},
     "episode_cma": {"planner": {"plugin": "episode_cma", "policy": "linear"}},
 }
