@@ -1,6 +1,7 @@
 """The learning testbed's benchmark: conditions × seeds × episodes, with and without pushes.
 
     python bench/learning.py                               # 10 seeds × 60 episodes, all conditions
+                                                           # (nn-ensemble5 alone: about an hour)
     python bench/learning.py --seeds 3 --episodes 30 --conditions lwr+gd episode_cma
     python bench/learning.py --seeds 2 --conditions nn-ensemble5 --name learning-nn
 
@@ -17,9 +18,10 @@ added later is one line there. Reported per condition and variant, over the epis
 the last third (41–60 of 60): the mean reward as a fraction of the variant's optimum with
 a bootstrap 95 % interval over the seeds; the seeds stuck (their mean below a fifth of
 the optimum) with a Wilson interval; and the paired difference to ``lwr+gd`` of the same
-variant (bootstrap 95 %, in fractions of the optimum). The table is printed and written
-with everything measured to ``bench/results/NAME.json``; the trials stay in
-``bench/results/NAME/``.
+variant (bootstrap 95 %, in fractions of the optimum); in the JSON also pushes − clean per
+condition, paired by seed (the variants share start states and noise). The table is
+printed and written with everything measured to ``bench/results/NAME.json``; the trials
+stay in ``bench/results/NAME/``.
 """
 
 from __future__ import annotations
@@ -118,6 +120,10 @@ def summarise(rewards: dict, conditions: list[str], window: tuple[int, int]) -> 
                 diff = paired_difference(score, scores[DEFAULT])
                 entry["minus_default"] = [diff.mean, diff.low, diff.high]
             out[f"{condition}/{variant}"] = entry
+    for condition in conditions:  # what the pushes cost: the variants share starts and noise
+        pushed, clean = (out[f"{condition}/{v}"]["per_seed"] for v in ("pushes", "clean"))
+        diff = paired_difference(pushed, clean)
+        out[f"{condition}/pushes"]["minus_clean"] = [diff.mean, diff.low, diff.high]
     return out
 
 

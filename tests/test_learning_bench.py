@@ -127,6 +127,9 @@ def test_a_tiny_run_writes_the_table_and_its_data(tmp_path, capsys):
         assert low <= mean <= high
         assert entry["stuck"][:2] == [int(entry["fraction"][0] < 0.2), 1]
         assert "minus_default" not in entry
+    pushed, clean = (data["summary"][f"lwr+gd/{v}"] for v in ("pushes", "clean"))
+    assert pushed["minus_clean"][0] == pytest.approx(pushed["per_seed"][0] - clean["per_seed"][0])
+    assert "minus_clean" not in clean
     table = capsys.readouterr().out
     assert "lwr+gd/pushes" in table and "lwr+gd/clean" in table
     assert (tmp_path / "tiny" / "comparison.csv").exists()
