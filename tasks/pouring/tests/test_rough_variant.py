@@ -123,6 +123,7 @@ def test_the_rough_skill_file_is_the_skill_graph_on_the_variant():
     assert rough["environment"] == plain["environment"] | {
         "material": "rough",
         "source": "narrow_mouth",
+        "scene": "v1",  # scene v2 does not make this variant faster (tasks/pouring/README.md)
     }
     for key in ("name", "description", "environment"):
         rough.pop(key), plain.pop(key)

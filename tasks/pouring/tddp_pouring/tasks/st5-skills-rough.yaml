@@ -71,4 +71,5 @@ processes:
 evaluation: {kind: sum}
 planner: {plugin: gd, noise: true}
 environment:
-  {plugin: pouring, decomposition: skills, material: rough, receiver: default, source: narrow_mouth}
+  {plugin: pouring, decomposition: skills, material: rough, receiver: default, source: narrow_mouth,
+   scene: v1}   # v2 is no faster on this material (README, Scene versions)
