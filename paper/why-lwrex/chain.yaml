@@ -1,4 +1,4 @@
-# The synthetic chain of chain_outliers.py (chain.py has its true processes): a task on
+# The synthetic chain of chain_outliers.py (lwrex_chain.py has its true processes): a task on
 # learned LWR models shaped like the pouring decomposition, as bench/plan.py's task_spec
 # was at d77d435. chain.task(expectation) sets every model's expectation improvement.
 name: pouring-like

@@ -1,6 +1,6 @@
 """C. The synthetic chain of ``bench/plan.py`` with heavy-tailed outliers in one process.
 
-The chain's true functions and its task are ``chain.py`` and ``chain.yaml``, a copy of
+The chain's true functions and its task are ``lwrex_chain.py`` and ``chain.yaml``, a copy of
 ``bench/plan.py``'s; the random training episodes are drawn as that script draws them and
 the two conditions are its Grad/Full and Grad/NoLWRex. Each seed learns its own models
 from its own random episodes (``--separate-models`` there: seed s learns from the
@@ -31,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-import chain
+import lwrex_chain as chain
 import lwrex_measures as measures
 import numpy as np
 

@@ -86,7 +86,7 @@ def test_compare_trials_keeps_the_chosen_trials_of_every_condition(tmp_path):
     first = runner.invoke(app, ["compare", str(folder), "--trials", "0-1", "--markdown"])
     assert first.exit_code == 0, first.output
     assert "| Base | 2 | +0.500 ± 0.500 |" in first.output
-    assert "| Other | 2 | +0.600 ± 0.500 | +0.100 [+0.100, +0.100] | 2/0 |" in first.output
+    assert "| Other | 2 | +0.600 ± 0.500 | +0.100 (no interval: 2 trials) | 2/0 |" in first.output
     last = runner.invoke(app, ["compare", str(folder), "--trials", "2,3", "--markdown"])
     assert "| Other | 2 | +2.600 ± 0.500 |" in last.output
     every = runner.invoke(app, ["compare", str(folder), "--trials", "all", "--markdown"])

@@ -159,9 +159,13 @@ def test_tutorial_4_planner_plugin_in_an_experiment(tmp_path):
     )
     seconds = re.compile(r"\(\d+\.\d s\)")
     revision = re.compile(r"at revision [0-9a-f]{12}(\+dirty)?$", re.MULTILINE)
+    estimate = re.compile(
+        r"at [0-9.e+-]+ s per episode (\(one episode, measured now\)): about [^;]+;"
+    )
 
-    def steady(text: str) -> str:  # but for the seconds and the revision it ran at
-        return revision.sub("at revision R", seconds.sub("(s)", text))
+    def steady(text: str) -> str:  # but for the seconds, the estimate and the revision
+        text = estimate.sub(r"at T s per episode \1: about T;", seconds.sub("(s)", text))
+        return revision.sub("at revision R", text)
 
     assert steady(shown) in steady(done.stdout), done.stdout
     assert done.stdout.strip().endswith("cma gd zoom")
