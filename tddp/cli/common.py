@@ -50,8 +50,30 @@ def metavar(param) -> str | None:
 # typer >= 0.2x prints Python annotations (<bool>, <list[str]>) in help; these CLI-style
 # names replace them for every option and argument of this app.
 # The usage line likewise shows an argument as NAME (required) or [NAME], not {name}.
+#
+# These replace typer internals, so pyproject.toml pins typer to the minor version they
+# were written against, and tests/cli/test_typer_internals.py checks each one is there.
+TYPER_INTERNALS = (
+    (typer.core.TyperOption, "display_type_rich"),
+    (typer.core.TyperArgument, "display_type_rich"),
+    (typer.core.TyperArgument, "_usage_display_name"),
+    (typer.rich_utils, "_fix_linebreaks"),
+)
+
+
+def _replace(owner, name: str, value) -> None:
+    """Set ``owner.name`` to ``value``; an ImportError if typer no longer has ``name``."""
+    if not hasattr(owner, name):
+        raise ImportError(
+            f"tddp's command line needs typer's {getattr(owner, '__name__', owner)}.{name}, "
+            f"which typer {typer.__version__} does not have; install the typer version "
+            "tddp pins (pip install -e . reinstalls it)"
+        )
+    setattr(owner, name, value)
+
+
 for _kind in (typer.core.TyperOption, typer.core.TyperArgument):
-    _kind.display_type_rich = lambda self, ctx: metavar(self)
+    _replace(_kind, "display_type_rich", lambda self, ctx: metavar(self))
 
 
 def _usage_name(self) -> str:
@@ -59,7 +81,7 @@ def _usage_name(self) -> str:
     return name + ("..." if self.nargs != 1 else "")
 
 
-typer.core.TyperArgument._usage_display_name = _usage_name
+_replace(typer.core.TyperArgument, "_usage_display_name", _usage_name)
 
 
 def _paragraphs(paragraphs: list[str], markup_mode) -> str:
@@ -74,7 +96,7 @@ def _paragraphs(paragraphs: list[str], markup_mode) -> str:
     )
 
 
-typer.rich_utils._fix_linebreaks = _paragraphs
+_replace(typer.rich_utils, "_fix_linebreaks", _paragraphs)
 
 
 def command_app(**options) -> typer.Typer:

@@ -3,8 +3,8 @@
 An atomic write lets a reader see either the old file or the whole new one. The readers
 (`read_regular`, `read_json`) refuse a named pipe, a device, a directory or a /proc file
 with one `TddpError` line instead of blocking on it or reading without end, and a JSON
-file gets the depth limit of task files (`tddp.core.loader.MAX_DEPTH`) and a size limit
-(`MAX_JSON_BYTES`).
+file gets the depth limit of task files (`MAX_DEPTH`, which the task-file loader uses
+too) and a size limit (`MAX_JSON_BYTES`).
 """
 
 from __future__ import annotations
@@ -20,6 +20,10 @@ from pathlib import Path
 from typing import IO, Any
 
 from tddp.core.errors import TddpError
+
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists in a task, experiment or JSON file, counted
+after alias expansion (task files) or as parsed (JSON)."""
 
 MAX_JSON_BYTES = 64 * 1024 * 1024
 """Largest JSON file read (64 MiB): a trial's result.json of 300 episodes is about 56 kB."""
@@ -109,10 +113,8 @@ def parse_json(text: str, what: str) -> Any:
     """JSON text parsed under the limits of task files; a one-line `TddpError` if not.
 
     Refuses text longer than `MAX_JSON_BYTES`, nesting deeper than
-    `tddp.core.loader.MAX_DEPTH`, integers beyond Python's digit limit and malformed text.
+    `MAX_DEPTH`, integers beyond Python's digit limit and malformed text.
     """
-    from tddp.core.loader import MAX_DEPTH
-
     if len(text) > MAX_JSON_BYTES:
         raise TddpError(f"{what}: larger than {MAX_JSON_BYTES} bytes")
     try:

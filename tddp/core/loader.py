@@ -19,7 +19,7 @@ import pydantic
 import yaml
 
 from tddp.core.errors import TddpError, ValidationError
-from tddp.core.files import read_regular
+from tddp.core.files import MAX_DEPTH, read_regular
 
 Location = tuple[Any, ...]
 
@@ -63,8 +63,6 @@ class LineMap:
 # otherwise expand into gigabytes before any field is checked.
 MAX_DOCUMENT_BYTES = 1_048_576
 """Largest file read (1 MiB); task files are a few kilobytes."""
-MAX_DEPTH = 64
-"""Deepest nesting of mappings and lists, counted after alias expansion."""
 MAX_NODES = 100_000
 """Most values (mappings, lists, scalars) in a document after alias expansion."""
 _KEY_CHARS = 80  # longer keys are shortened in messages

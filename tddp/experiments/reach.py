@@ -27,23 +27,6 @@ from tddp.core.errors import TddpError
 from tddp.experiments.revisions import check_revisions
 from tddp.experiments.statistics import paired_difference, wilson
 
-REACH_COLUMNS = (
-    "condition",
-    "trials",
-    "episodes",
-    "reached",
-    "reached_low",
-    "reached_high",
-    "median_episodes",
-    "baseline",
-    "paired_trials",
-    "difference",
-    "difference_low",
-    "difference_high",
-    "earlier",
-    "later",
-)
-
 
 def episodes_to_reach(
     rewards: Sequence[float | None], level: float, window: int = 10
