@@ -32,6 +32,11 @@ def shown() -> list[str]:
     return block.splitlines()
 
 
+def cells(line: str) -> list[str]:
+    """A table line's cells without the padding (frame lines become empty cells)."""
+    return [cell.strip(" ━─") for cell in re.split(r"[│┃┏┳┓┡╇┩└┴┘]", line)]
+
+
 def test_the_page_shows_numbers_not_placeholders():
     lines = shown()
     assert not any("..." in line or "…" in line for line in lines)
@@ -52,8 +57,10 @@ def test_the_first_ten_episodes_print_what_the_page_shows(tmp_path):
     printed = done.stdout.splitlines()
     page = shown()
     assert printed[0] == "runs/pouring-st5.sqlite: 10 episodes run, 0 already done"
-    assert printed[1:6] == page[1:6]  # title, frame, header and the row of episodes 1-10
-    assert printed[6] == page[-7] and printed[6].startswith("└")  # the table's bottom
+    # title, header and the row of episodes 1-10, cell by cell: the columns' widths
+    # depend on the widest value of all the rows, and the page shows 40 episodes
+    assert [cells(line) for line in printed[1:6]] == [cells(line) for line in page[1:6]]
+    assert printed[6].startswith("└") and page[-7].startswith("└")  # the table's bottom
     assert printed[7] == page[-6]  # the reward scale
     assert printed[8].startswith("last 10 episodes (1-10): mean reward ")
     assert printed[9:] == page[-4:]  # what the task file declares to compare with
