@@ -26,6 +26,7 @@ from tddp.core.errors import EpisodeFailure
 from tddp.core.faults import blamed
 from tddp.core.graph import Graph
 from tddp.core.problem import Plan
+from tddp.core.protocols import StatefulPlanner
 from tddp.core.task import Task
 
 
@@ -87,9 +88,9 @@ class EpisodeWriter:
 
     def keep_planner_state(self, planner, trace: EpisodeTrace) -> None:
         """The planner's ``state()`` into ``trace.carried``; one it cannot give fails the
-        episode. A planner that does not derive from `tddp.Planner` and has no
-        ``state`` carries nothing."""
-        if getattr(planner, "state", None) is None:
+        episode. A planner that is not a `StatefulPlanner` (one that does not derive
+        from `tddp.Planner` and lacks ``state`` or ``restore``) carries nothing."""
+        if not isinstance(planner, StatefulPlanner):
             return
         try:
             with blamed("planner", planner, "state()"):

@@ -22,6 +22,7 @@ from tddp.core.database import Database
 from tddp.core.episode import EpisodeResult, episode_seeds, run_episode
 from tddp.core.errors import DatabaseError, TddpError
 from tddp.core.faults import blamed
+from tddp.core.protocols import StatefulPlanner
 from tddp.core.runner import MAX_FAILURES, run_episodes
 from tddp.core.task import Task
 from tddp.reporting import EpisodeCallback, EpisodeProgress, mode_of
@@ -178,7 +179,7 @@ def _learn(task, episodes, db, seed, planner, progress, callback, given, max_fai
         return result
     planner = planner or task.planner()
     carried = db.latest_state("planner")
-    if carried is not None and hasattr(planner, "restore"):
+    if carried is not None and isinstance(planner, StatefulPlanner):
         with blamed("planner", planner, f"restore from {db.path}"):
             planner.restore(carried)
     recent = [row.total_reward for row in db.episodes("done")]
